@@ -1,0 +1,184 @@
+"""Plugin discovery and the component registry (pluggy underneath).
+
+``load_registry()`` builds a :class:`Registry` from every distribution that declares the
+``gautoao.plugins`` entry-point group (the built-ins included); set ``GAUTOAO_DISABLE_PLUGIN_AUTOLOAD=1``
+to skip discovery, and register plugins yourself with :meth:`Registry.register_plugin` (tests do).
+Nothing is discovered at import time.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata as md
+import os
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import pluggy
+from pydantic import BaseModel, ConfigDict
+
+from . import hookspec
+from .errors import PluginError
+from .types import KINDS, Kind
+
+#: Set to 1/true to stop entry-point discovery (only plugins registered by hand are used).
+DISABLE_AUTOLOAD_ENV = "GAUTOAO_DISABLE_PLUGIN_AUTOLOAD"
+
+
+class PluginOptions(BaseModel):
+    """Base of every plugin's options model: unknown keys are rejected, every field documented."""
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+@dataclass(frozen=True)
+class ComponentSpec:
+    """One component a plugin contributes.
+
+    kind: one of KINDS. name: unique within the kind, written ``plugin: NAME`` in YAML.
+    options: pydantic model of its options (subclass :class:`PluginOptions`).
+    factory: ``factory(options_instance) -> component`` (imports heavy packages lazily).
+    summary: one line for ``gautoao plugins``.
+    check: optional ``check() -> None | str``; a string is the reason it is unusable here
+    (missing package, no GPU, ...). It must not raise and must be cheap-ish.
+    """
+
+    kind: Kind
+    name: str
+    options: type[BaseModel]
+    factory: Callable[[Any], Any]
+    summary: str = ""
+    check: Callable[[], str | None] | None = None
+    #: Filled by the registry: the distribution (or "<name>" for plugins registered by hand).
+    distribution: str = ""
+
+    def availability(self) -> tuple[bool, str]:
+        if self.check is None:
+            return True, ""
+        try:
+            reason = self.check()
+        except Exception as exc:  # a broken check must not hide the other plugins
+            return False, f"availability check failed: {type(exc).__name__}: {exc}"
+        return (reason is None), (reason or "")
+
+
+@dataclass
+class LoadFailure:
+    """A plugin entry point that could not be imported or answered badly."""
+
+    distribution: str
+    entry_point: str
+    error: str
+
+
+@dataclass
+class Registry:
+    """All components by (kind, name), plus the plugins that failed to load."""
+
+    manager: pluggy.PluginManager = field(default_factory=lambda: _new_manager())
+    failures: list[LoadFailure] = field(default_factory=list)
+    _components: dict[tuple[str, str], ComponentSpec] = field(default_factory=dict)
+
+    def register_plugin(self, plugin: object, distribution: str = "<direct>") -> None:
+        """Register a plugin object or module and add its components.
+
+        Raises PluginError when a component name is already taken in its kind (naming both
+        providers) or a spec is malformed; in that case nothing of this plugin is added.
+        """
+        name = getattr(plugin, "__name__", None) or type(plugin).__name__
+        if self.manager.is_registered(plugin):
+            return
+        self.manager.register(plugin, name=f"{distribution}:{name}")
+        try:
+            impl = getattr(plugin, "gautoao_components", None)
+            specs = list(impl() if impl is not None else [])
+            staged: dict[tuple[str, str], ComponentSpec] = {}
+            for spec in specs:
+                self._validate_spec(spec, distribution)
+                key = (spec.kind, spec.name)
+                prior = self._components.get(key) or staged.get(key)
+                if prior is not None:
+                    raise PluginError(
+                        f"duplicate {spec.kind} plugin name '{spec.name}': provided by "
+                        f"'{prior.distribution}' and by '{distribution}'; uninstall one of them")
+                staged[key] = _with_distribution(spec, distribution)
+        except Exception:
+            self.manager.unregister(plugin)
+            raise
+        self._components.update(staged)
+
+    def load_entry_points(self) -> None:
+        """Import every ``gautoao.plugins`` entry point; failures are recorded, not raised."""
+        for ep in _entry_points():
+            dist = ep.dist.name if ep.dist is not None else "<unknown>"
+            try:
+                module = ep.load()
+                self.register_plugin(module, distribution=dist)
+            except Exception as exc:  # report which distribution broke, keep the others
+                self.failures.append(LoadFailure(dist, f"{ep.name} = {ep.value}", f"{type(exc).__name__}: {exc}"))
+
+    def specs(self, kind: str | None = None) -> list[ComponentSpec]:
+        items = [s for s in self._components.values() if kind is None or s.kind == kind]
+        return sorted(items, key=lambda s: (KINDS.index(s.kind), s.name))
+
+    def names(self, kind: str) -> list[str]:
+        return [s.name for s in self.specs(kind)]
+
+    def get(self, kind: str, name: str) -> ComponentSpec:
+        """The spec of ``name``; PluginError listing the valid names if unknown."""
+        if kind not in KINDS:
+            raise PluginError(f"unknown component kind '{kind}'; kinds are: {', '.join(KINDS)}")
+        spec = self._components.get((kind, name))
+        if spec is None:
+            known = ", ".join(self.names(kind)) or "(none installed)"
+            raise PluginError(f"unknown {kind} plugin '{name}'; installed {kind} plugins: {known}")
+        return spec
+
+    def create(self, kind: str, name: str, options: Any = None) -> Any:
+        """Validate ``options`` (a mapping or model instance) and build the component."""
+        spec = self.get(kind, name)
+        ok, reason = spec.availability()
+        if not ok:
+            raise PluginError(f"{kind} plugin '{name}' is not usable here: {reason}")
+        opts = options if isinstance(options, spec.options) else spec.options.model_validate(options or {})
+        return spec.factory(opts)
+
+    @staticmethod
+    def _validate_spec(spec: object, distribution: str) -> None:
+        if not isinstance(spec, ComponentSpec):
+            raise PluginError(f"plugin from '{distribution}' returned {type(spec).__name__}, expected ComponentSpec")
+        if spec.kind not in KINDS:
+            raise PluginError(f"plugin from '{distribution}' declares unknown kind '{spec.kind}'; kinds: {', '.join(KINDS)}")
+        if not spec.name or not spec.name.replace("-", "").replace("_", "").isalnum():
+            raise PluginError(f"plugin from '{distribution}': invalid {spec.kind} name {spec.name!r} (use letters, digits, - and _)")
+        if not (isinstance(spec.options, type) and issubclass(spec.options, BaseModel)):
+            raise PluginError(f"{spec.kind} plugin '{spec.name}' from '{distribution}': options must be a pydantic model class")
+        if not callable(spec.factory):
+            raise PluginError(f"{spec.kind} plugin '{spec.name}' from '{distribution}': factory is not callable")
+
+
+def _with_distribution(spec: ComponentSpec, distribution: str) -> ComponentSpec:
+    from dataclasses import replace
+
+    return replace(spec, distribution=distribution)
+
+
+def _new_manager() -> pluggy.PluginManager:
+    pm = pluggy.PluginManager(hookspec.PROJECT)
+    pm.add_hookspecs(hookspec)
+    return pm
+
+
+def _entry_points() -> list[md.EntryPoint]:
+    return sorted(md.entry_points(group=hookspec.ENTRY_POINT_GROUP), key=lambda e: (e.dist.name if e.dist else "", e.name))
+
+
+def autoload_disabled() -> bool:
+    return os.environ.get(DISABLE_AUTOLOAD_ENV, "").strip().lower() in {"1", "true", "yes", "on"}
+
+
+def load_registry(autoload: bool | None = None) -> Registry:
+    """A fresh registry; discovers entry points unless disabled by argument or environment."""
+    reg = Registry()
+    if autoload if autoload is not None else not autoload_disabled():
+        reg.load_entry_points()
+    return reg

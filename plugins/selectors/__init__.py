@@ -1,0 +1,8 @@
+"""Built-in plugin module 'selectors' (placeholder: contributes nothing yet)."""
+
+from gautoao_core.hookspec import hookimpl
+
+
+@hookimpl
+def gautoao_components():
+    return []
