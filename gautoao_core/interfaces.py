@@ -84,6 +84,14 @@ class Camera(Device):
     def read(self, timeout_s: float = 5.0) -> Frame:
         """Grab the next frame (requires connect)."""
 
+    def T_W_C(self) -> np.ndarray | None:
+        """Known camera pose in the robot base frame (simulation, calibrated rig), else None."""
+        return None
+
+    def labels_info(self) -> dict[str, Any] | None:
+        """``labels.json`` content when the source delivers ground-truth labels, else None."""
+        return None
+
     def depth_scale(self) -> float:
         """Metres per depth unit of the device's raw stream (RealSense default 0.001)."""
         return 0.001

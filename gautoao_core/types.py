@@ -150,6 +150,10 @@ class ImageInput:
     rgb: np.ndarray
     labels: np.ndarray | None = None
     view_id: int = 0
+    #: label id -> name (``labels.json``: 0 background, 1 gripper, 10+k parts); simulations only.
+    label_names: dict[int, str] | None = None
+    #: The held object's description (``labels.json``), e.g. "a bouquet of sunflowers"; simulations only.
+    object_description: str | None = None
 
 
 @dataclass

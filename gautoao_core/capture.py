@@ -1,0 +1,418 @@
+"""The capture folder: reader, writer and validation.
+
+Layout (docs/capture-format.md)::
+
+    CAPTURE/
+      transforms.json          nerfstudio-compatible: intrinsics + per-frame camera-to-object
+                               transform (= T_E_C, OpenGL axes), file paths
+      gautoao_capture.json     sidecar with the raw robot data: T_W_C, per-frame T_W_E, joints,
+                               both clocks' timestamps, depth scale, serials, sources (plugins+options)
+      images/frame_00000.png   RGB uint8
+      depth/frame_00000.png    uint16 millimetres (value * depth_scale = metres; 0 = no reading)
+      masks/frame_00000.png    optional, uint8 0/255: pixels rigid in E (object + gripper)
+      labels/frame_00000.png   optional ground truth: 0 background, 1 gripper, 10+k part k
+      labels.json              optional: object, description, parts, synonyms, tasks
+
+Writes are atomic: every file is written under a temporary name and renamed; a frame counts only
+once its entry is in both JSON files, which are rewritten (atomically) after its image files. An
+interrupted capture is therefore never corrupt, and ``CaptureWriter(..., resume=True)`` continues
+after the last complete frame.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import CaptureError
+from .geometry import CV_TO_GL, T_E_C_from_arm, rigidity_error
+from .types import ArmState, Frame, Intrinsics
+
+TRANSFORMS = "transforms.json"
+SIDECAR = "gautoao_capture.json"
+LABELS_INFO = "labels.json"
+FORMAT_VERSION = 1
+#: Allowed deviation from a rigid transform (rotation orthonormality, det, last row).
+RIGID_TOL = 1e-4
+#: Allowed disagreement between transforms.json and inv(T_W_E) @ T_W_C from the sidecar (m / unitless).
+CONSISTENCY_TOL = 1e-5
+
+
+# ----------------------------------------------------------------------------- atomic file I/O
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_json(path: Path, obj: Any) -> None:
+    atomic_write_bytes(path, (json.dumps(obj, indent=2) + "\n").encode())
+
+
+def encode_png(image: np.ndarray) -> bytes:
+    """PNG bytes of a uint8 HxW, uint8 HxWx3 (RGB) or uint16 HxW image."""
+    import cv2
+
+    img = image
+    if img.ndim == 3:
+        img = np.ascontiguousarray(img[:, :, ::-1])  # OpenCV writes BGR
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:
+        raise CaptureError(f"could not encode a {image.dtype} {image.shape} image as PNG")
+    return buf.tobytes()
+
+
+def atomic_write_png(path: Path, image: np.ndarray) -> None:
+    atomic_write_bytes(path, encode_png(image))
+
+
+def read_png(path: Path, *, color: bool) -> np.ndarray:
+    """Read a PNG: RGB uint8 HxWx3 when ``color``, else the stored single channel unchanged."""
+    import cv2
+
+    flag = cv2.IMREAD_COLOR if color else cv2.IMREAD_UNCHANGED
+    img = cv2.imread(str(path), flag)
+    if img is None:
+        raise CaptureError(f"{path}: unreadable or corrupt image file")
+    if color:
+        return np.ascontiguousarray(img[:, :, ::-1])
+    if img.ndim == 3:
+        img = img[:, :, 0]
+    return img
+
+
+def png_size(path: Path) -> tuple[int, int] | None:
+    """(width, height) from a PNG header without decoding; None if not a PNG."""
+    with open(path, "rb") as f:
+        head = f.read(24)
+    if len(head) < 24 or head[:8] != b"\x89PNG\r\n\x1a\n":
+        return None
+    w, h = struct.unpack(">II", head[16:24])
+    return int(w), int(h)
+
+
+def depth_to_png(depth_m: np.ndarray, depth_scale: float = 0.001) -> np.ndarray:
+    """float32 metres (0/NaN = none) -> uint16 units of ``depth_scale``; out-of-range -> 0."""
+    d = np.nan_to_num(depth_m.astype(np.float64), nan=0.0) / depth_scale
+    d = np.where((d > 0) & (d < 65535.5), np.round(d), 0)
+    return d.astype(np.uint16)
+
+
+def depth_from_png(raw: np.ndarray, depth_scale: float = 0.001) -> np.ndarray:
+    """uint16 depth units -> float32 metres (0 stays 0 = no reading)."""
+    return (raw.astype(np.float32) * np.float32(depth_scale)).astype(np.float32)
+
+
+# ----------------------------------------------------------------------------- data model
+@dataclass
+class CaptureFrame:
+    """One frame of a capture: file paths (absolute), poses and timestamps.
+
+    T_E_C: 4x4 camera pose in the object/end-effector frame, OpenCV axes.
+    T_W_E, joints, t_cam, t_arm: from the sidecar (None for plain nerfstudio folders).
+    """
+
+    index: int
+    name: str
+    rgb_path: Path
+    depth_path: Path | None
+    T_E_C: np.ndarray
+    mask_path: Path | None = None
+    label_path: Path | None = None
+    T_W_E: np.ndarray | None = None
+    joints: np.ndarray | None = None
+    t_cam: float | None = None
+    t_arm: float | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class Capture:
+    """A validated capture folder. Images load lazily with the ``load_*`` methods."""
+
+    root: Path
+    intrinsics: Intrinsics
+    frames: list[CaptureFrame]
+    depth_scale: float = 0.001
+    T_W_C: np.ndarray | None = None
+    sidecar: dict[str, Any] | None = None
+    labels_info: dict[str, Any] | None = None
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    @property
+    def has_arm_poses(self) -> bool:
+        return self.sidecar is not None
+
+    def load_rgb(self, i: int) -> np.ndarray:
+        return read_png(self.frames[i].rgb_path, color=True)
+
+    def load_depth(self, i: int) -> np.ndarray:
+        """float32 metres HxW (0 = no reading); zeros if the frame has no depth file."""
+        p = self.frames[i].depth_path
+        if p is None:
+            return np.zeros((self.intrinsics.height, self.intrinsics.width), np.float32)
+        return depth_from_png(read_png(p, color=False), self.depth_scale)
+
+    def load_mask(self, i: int) -> np.ndarray | None:
+        p = self.frames[i].mask_path
+        return None if p is None else read_png(p, color=False) > 127
+
+    def load_labels(self, i: int) -> np.ndarray | None:
+        p = self.frames[i].label_path
+        return None if p is None else read_png(p, color=False).astype(np.uint8)
+
+    def load_frame(self, i: int) -> Frame:
+        """The frame as a camera would deliver it (used by the replay camera)."""
+        f = self.frames[i]
+        return Frame(rgb=self.load_rgb(i), depth=self.load_depth(i), K=self.intrinsics.K,
+                     timestamp=float(f.t_cam or 0.0),
+                     serial=str((self.sidecar or {}).get("camera_serial", "")), labels=self.load_labels(i))
+
+
+# ----------------------------------------------------------------------------- writer
+def frame_name(index: int) -> str:
+    return f"frame_{index:05d}"
+
+
+class CaptureWriter:
+    """Writes a capture folder frame by frame, atomically.
+
+    intrinsics: colour-stream intrinsics; T_W_C: 4x4 static camera pose in the robot base frame;
+    sources: plugins and options used (stored in the sidecar); labels_info: the ``labels.json``
+    content when ground-truth labels are written. ``resume=True`` reopens an existing capture
+    (its intrinsics and T_W_C must match) and continues after its last complete frame.
+    """
+
+    def __init__(self, root: str | Path, intrinsics: Intrinsics, T_W_C: np.ndarray, *,
+                 depth_scale: float = 0.001, camera_serial: str = "", arm_serial: str = "",
+                 sources: dict[str, Any] | None = None, labels_info: dict[str, Any] | None = None,
+                 resume: bool = False) -> None:
+        self.root = Path(root)
+        self.intrinsics = intrinsics
+        self.T_W_C = np.asarray(T_W_C, dtype=np.float64)
+        if rigidity_error(self.T_W_C) > RIGID_TOL:
+            raise CaptureError(f"T_W_C is not a rigid transform: {self.T_W_C.tolist()}")
+        self.depth_scale = depth_scale
+        self._frames_tf: list[dict[str, Any]] = []
+        self._frames_raw: list[dict[str, Any]] = []
+        exists = (self.root / SIDECAR).exists() or (self.root / TRANSFORMS).exists()
+        if exists and not resume:
+            raise CaptureError(f"{self.root} already holds a capture; use --resume to continue it "
+                               "or choose another output folder")
+        if exists:
+            self._reopen()
+        else:
+            self.root.mkdir(parents=True, exist_ok=True)
+        self._meta = {
+            "format": "gautoao-capture", "version": FORMAT_VERSION, "T_W_C": self.T_W_C.tolist(),
+            "depth_scale": depth_scale, "camera_serial": camera_serial, "arm_serial": arm_serial,
+            "sources": sources or {},
+        }
+        if labels_info is not None:
+            atomic_write_json(self.root / LABELS_INFO, labels_info)
+        self._labels = labels_info is not None or (self.root / LABELS_INFO).exists()
+        self._flush()
+
+    def _reopen(self) -> None:
+        cap = read_capture(self.root, verify="header")
+        if cap.sidecar is None or cap.T_W_C is None:
+            raise CaptureError(f"{self.root}: cannot resume a capture without its sidecar {SIDECAR}")
+        if cap.intrinsics != self.intrinsics:
+            raise CaptureError(f"{self.root}: cannot resume, the camera intrinsics differ from the existing capture "
+                               f"({cap.intrinsics} vs {self.intrinsics})")
+        if np.abs(cap.T_W_C - self.T_W_C).max() > 1e-9:
+            raise CaptureError(f"{self.root}: cannot resume, T_W_C differs from the existing capture")
+        tf = json.loads((self.root / TRANSFORMS).read_text())
+        self._frames_tf = list(tf["frames"])
+        self._frames_raw = list(cap.sidecar["frames"])
+
+    @property
+    def n_frames(self) -> int:
+        return len(self._frames_raw)
+
+    def frame_records(self) -> list[dict[str, Any]]:
+        """The sidecar entries of the frames written so far (copies)."""
+        return [dict(f) for f in self._frames_raw]
+
+    def completed_targets(self) -> set[int]:
+        """``target`` values of the frames written so far (the capture loop's pose indices)."""
+        return {int(f["target"]) for f in self._frames_raw if "target" in f}
+
+    def write_frame(self, frame: Frame, arm: ArmState, *, mask: np.ndarray | None = None,
+                    extra: dict[str, Any] | None = None) -> int:
+        """Write one frame (images first, then the JSON entries). Returns its index."""
+        frame.validate()
+        h, w = frame.rgb.shape[:2]
+        if (w, h) != (self.intrinsics.width, self.intrinsics.height):
+            raise CaptureError(f"frame is {w}x{h}, the capture is {self.intrinsics.width}x{self.intrinsics.height}")
+        T_W_E = np.asarray(arm.T_W_E, dtype=np.float64)
+        if rigidity_error(T_W_E) > RIGID_TOL:
+            raise CaptureError(f"arm pose T_W_E is not a rigid transform: {T_W_E.tolist()}")
+        idx = self.n_frames
+        name = frame_name(idx)
+        atomic_write_png(self.root / "images" / f"{name}.png", frame.rgb)
+        atomic_write_png(self.root / "depth" / f"{name}.png", depth_to_png(frame.depth, self.depth_scale))
+        entry: dict[str, Any] = {"file_path": f"images/{name}.png", "depth_file_path": f"depth/{name}.png"}
+        if mask is not None:
+            atomic_write_png(self.root / "masks" / f"{name}.png", (mask.astype(np.uint8) * 255))
+            entry["mask_path"] = f"masks/{name}.png"
+        if frame.labels is not None:
+            atomic_write_png(self.root / "labels" / f"{name}.png", frame.labels)
+        T_E_C = T_E_C_from_arm(T_W_E, self.T_W_C)
+        entry["transform_matrix"] = (T_E_C @ CV_TO_GL).tolist()
+        raw = {"name": name, "T_W_E": T_W_E.tolist(), "joints": np.asarray(arm.joints, float).tolist(),
+               "t_cam": float(frame.timestamp), "t_arm": float(arm.timestamp), **(extra or {})}
+        self._frames_tf.append(entry)
+        self._frames_raw.append(raw)
+        self._flush()
+        return idx
+
+    def _flush(self) -> None:
+        k = self.intrinsics
+        tf = {"camera_model": "OPENCV", "fl_x": k.fx, "fl_y": k.fy, "cx": k.cx, "cy": k.cy, "w": k.width,
+              "h": k.height, "k1": k.distortion[0], "k2": k.distortion[1], "p1": k.distortion[2],
+              "p2": k.distortion[3], "depth_unit_scale_factor": self.depth_scale, "frames": self._frames_tf}
+        # Sidecar first: a frame listed in transforms.json always has its raw data.
+        atomic_write_json(self.root / SIDECAR, {**self._meta, "frames": self._frames_raw})
+        atomic_write_json(self.root / TRANSFORMS, tf)
+
+
+# ----------------------------------------------------------------------------- reader
+def _load_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise CaptureError(f"{path} is missing") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CaptureError(f"{path}: not valid JSON ({exc})") from None
+
+
+def _matrix(value: Any, where: str) -> np.ndarray:
+    try:
+        T = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise CaptureError(f"{where}: not a numeric 4x4 matrix") from None
+    if T.shape == (3, 4):
+        T = np.vstack([T, [0.0, 0.0, 0.0, 1.0]])
+    if T.shape != (4, 4):
+        raise CaptureError(f"{where}: expected a 4x4 matrix, got shape {T.shape}")
+    if not np.all(np.isfinite(T)):
+        raise CaptureError(f"{where}: contains NaN or inf")
+    err = rigidity_error(T)
+    if err > RIGID_TOL:
+        raise CaptureError(f"{where}: not a rigid transform (error {err:.2e}: rotation not orthonormal, "
+                           "scaled, or last row not 0 0 0 1)")
+    return T
+
+
+def _intrinsics(tf: dict[str, Any], where: Path) -> Intrinsics:
+    try:
+        w, h = int(tf["w"]), int(tf["h"])
+        fx, fy, cx, cy = (float(tf[k]) for k in ("fl_x", "fl_y", "cx", "cy"))
+    except KeyError as exc:
+        raise CaptureError(f"{where}: missing camera key {exc.args[0]!r} (need fl_x, fl_y, cx, cy, w, h)") from None
+    except (TypeError, ValueError) as exc:
+        raise CaptureError(f"{where}: bad camera value ({exc})") from None
+    if w <= 0 or h <= 0 or fx <= 0 or fy <= 0 or not all(np.isfinite([fx, fy, cx, cy])):
+        raise CaptureError(f"{where}: invalid intrinsics w={w} h={h} fl_x={fx} fl_y={fy} cx={cx} cy={cy}")
+    dist = tuple(float(tf.get(k, 0.0)) for k in ("k1", "k2", "p1", "p2"))
+    return Intrinsics(w, h, fx, fy, cx, cy, dist)  # type: ignore[arg-type]
+
+
+def read_capture(root: str | Path, *, verify: str = "full") -> Capture:
+    """Read and validate a capture folder (ours, or a plain nerfstudio RGB-D folder).
+
+    verify: ``"full"`` decodes every image (catches corrupt files), ``"header"`` checks files exist
+    and their PNG headers give the right size, ``"none"`` checks the JSON only.
+    Raises CaptureError naming the frame and the problem.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        raise CaptureError(f"{root}: not a capture folder (no such directory)")
+    tf = _load_json(root / TRANSFORMS)
+    if not isinstance(tf, dict) or not isinstance(tf.get("frames"), list):
+        raise CaptureError(f"{root / TRANSFORMS}: expected an object with a 'frames' list")
+    intr = _intrinsics(tf, root / TRANSFORMS)
+    sidecar = _load_json(root / SIDECAR) if (root / SIDECAR).exists() else None
+    depth_scale = float((sidecar or {}).get("depth_scale", tf.get("depth_unit_scale_factor", 0.001)))
+    T_W_C = _matrix(sidecar["T_W_C"], f"{root / SIDECAR}: T_W_C") if sidecar and "T_W_C" in sidecar else None
+    raw_frames = (sidecar or {}).get("frames")
+    if sidecar is not None and (not isinstance(raw_frames, list) or len(raw_frames) != len(tf["frames"])):
+        n = len(raw_frames) if isinstance(raw_frames, list) else "no"
+        raise CaptureError(f"{root}: {TRANSFORMS} lists {len(tf['frames'])} frames but {SIDECAR} has {n}; "
+                           "the capture was edited by hand or is from two runs")
+    labels_info = _load_json(root / LABELS_INFO) if (root / LABELS_INFO).exists() else None
+    frames: list[CaptureFrame] = []
+    for i, entry in enumerate(tf["frames"]):
+        where = f"{root.name}: frame {i}"
+        if not isinstance(entry, dict) or "file_path" not in entry or "transform_matrix" not in entry:
+            raise CaptureError(f"{where}: entry needs 'file_path' and 'transform_matrix'")
+        where = f"{root.name}: frame {i} ({entry['file_path']})"
+        T_E_C = _matrix(entry["transform_matrix"], f"{where}: transform_matrix") @ CV_TO_GL
+        rgb_path = root / entry["file_path"]
+        depth_path = root / entry["depth_file_path"] if entry.get("depth_file_path") else None
+        mask_path = root / entry["mask_path"] if entry.get("mask_path") else None
+        stem = Path(entry["file_path"]).stem
+        label_path = root / "labels" / f"{stem}.png"
+        cf = CaptureFrame(index=i, name=stem, rgb_path=rgb_path, depth_path=depth_path, T_E_C=T_E_C,
+                          mask_path=mask_path, label_path=label_path if label_path.exists() else None)
+        if sidecar is not None:
+            raw = raw_frames[i]
+            cf.T_W_E = _matrix(raw.get("T_W_E"), f"{where}: sidecar T_W_E")
+            cf.joints = np.asarray(raw.get("joints", []), dtype=np.float64)
+            cf.t_cam, cf.t_arm = raw.get("t_cam"), raw.get("t_arm")
+            cf.extra = {k: v for k, v in raw.items() if k not in {"T_W_E", "joints", "t_cam", "t_arm", "name"}}
+            if T_W_C is not None:
+                expected = T_E_C_from_arm(cf.T_W_E, T_W_C)
+                if np.abs(expected - T_E_C).max() > CONSISTENCY_TOL:
+                    raise CaptureError(f"{where}: transform_matrix disagrees with inv(T_W_E) @ T_W_C from the "
+                                       "sidecar; one of the two files was changed")
+        _check_files(cf, intr, verify, where)
+        frames.append(cf)
+    if not frames:
+        raise CaptureError(f"{root}: the capture has no frames")
+    return Capture(root=root, intrinsics=intr, frames=frames, depth_scale=depth_scale, T_W_C=T_W_C,
+                   sidecar=sidecar, labels_info=labels_info)
+
+
+def _check_files(cf: CaptureFrame, intr: Intrinsics, verify: str, where: str) -> None:
+    if verify == "none":
+        return
+    want = (intr.width, intr.height)
+    for label, path, color in (("image", cf.rgb_path, True), ("depth", cf.depth_path, False),
+                               ("mask", cf.mask_path, False), ("labels", cf.label_path, False)):
+        if path is None:
+            continue
+        if not path.is_file():
+            raise CaptureError(f"{where}: {label} file {path} is missing")
+        if verify == "full":
+            try:
+                img = read_png(path, color=color)
+            except CaptureError:
+                raise CaptureError(f"{where}: {label} file {path.name} is unreadable or corrupt") from None
+            size = (img.shape[1], img.shape[0])
+            if label == "depth" and img.dtype != np.uint16:
+                raise CaptureError(f"{where}: depth file {path.name} is {img.dtype}, expected 16-bit PNG (millimetres)")
+        else:
+            size = png_size(path) or want
+        if size != want:
+            raise CaptureError(f"{where}: {label} file {path.name} is {size[0]}x{size[1]}, the capture is "
+                               f"{want[0]}x{want[1]}")

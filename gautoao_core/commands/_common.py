@@ -1,0 +1,27 @@
+"""Helpers shared by the sub-commands."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+
+def add_overrides(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-o", "--override", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config value, e.g. -o reconstruct.iterations=200 (repeatable)")
+
+
+def registry() -> Any:
+    from gautoao_core.registry import load_registry
+
+    return load_registry()
+
+
+def default_run_dir(name: str) -> Path:
+    """A new folder ``runs/<name>-NNN`` under the current directory."""
+    base = Path("runs")
+    k = 1
+    while (base / f"{name}-{k:03d}").exists():
+        k += 1
+    return base / f"{name}-{k:03d}"

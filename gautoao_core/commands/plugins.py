@@ -1,0 +1,44 @@
+"""`gautoao plugins [--json]`: every installed component, its provider and whether it is usable here."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from ._common import registry
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("plugins", help="list installed plugins (kind, name, provider, usable here?)")
+    p.add_argument("--json", action="store_true", help="print a JSON list of rows")
+    p.set_defaults(func=_run)
+
+
+def rows(reg) -> list[dict]:
+    out = []
+    for spec in reg.specs():
+        ok, reason = spec.availability()
+        out.append({"kind": spec.kind, "name": spec.name, "distribution": spec.distribution,
+                    "summary": spec.summary, "available": ok, "reason": reason})
+    return out
+
+
+def _run(args: argparse.Namespace) -> int:
+    reg = registry()
+    table = rows(reg)
+    if args.json:
+        print(json.dumps(table, indent=2))
+    else:
+        widths = [max([len(r[k]) for r in table] + [len(k)]) for k in ("kind", "name", "distribution")]
+        head = ("KIND", "NAME", "PROVIDER")
+        print("  ".join(h.ljust(w) for h, w in zip(head, widths)) + "  USABLE  SUMMARY")
+        for r in table:
+            usable = "yes" if r["available"] else "no"
+            line = "  ".join(r[k].ljust(w) for k, w in zip(("kind", "name", "distribution"), widths))
+            print(f"{line}  {usable:<6}  {r['summary']}")
+            if not r["available"]:
+                print(" " * (sum(widths) + 6) + f"  -> {r['reason']}")
+    for f in reg.failures:  # never hidden, never fatal
+        print(f"warning: plugin '{f.entry_point}' from distribution '{f.distribution}' failed to load: {f.error}",
+              file=__import__("sys").stderr)
+    return 0

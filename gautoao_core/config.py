@@ -1,0 +1,312 @@
+"""Run configs: YAML -> pydantic, with plugin options validated by each plugin's own model.
+
+``load_config(path, overrides)`` parses and validates the structure; ``resolve(cfg, registry)``
+validates every ``{plugin: NAME, ...}`` against the registry. Both raise ConfigError whose lines
+name the YAML path of each bad value, e.g. ``reconstruct.splatter.tile_size: Input should be a
+valid integer (got 'big')``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal, Sequence
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from .acquisition import CaptureLoopOptions, TrajectoryOptions
+from .components import ArmRef, CameraRef, ComponentRef
+from .errors import ConfigError, PluginError
+from .preprocess.config import PreprocessConfig
+from .query.config import QueryConfig
+from .reconstruct.config import ReconstructConfig
+
+Stage = Literal["capture", "preprocess", "reconstruct", "query"]
+STAGES: tuple[Stage, ...] = ("capture", "preprocess", "reconstruct", "query")
+
+
+class CaptureConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    camera: CameraRef = Field(default_factory=lambda: CameraRef(plugin="sim"), description="The static RGB-D camera.")
+    arm: ArmRef = Field(default_factory=lambda: ArmRef(plugin="sim"), description="The arm holding the object.")
+    T_W_C: list[list[float]] | None = Field(None, description=(
+        "Camera pose in the robot base frame (4x4, metres). null = T_W_C_file, else the camera's own (simulation)."))
+    T_W_C_file: Path | None = Field(None, description="calibration.json written by `gautoao calibrate` (relative to the config file).")
+    input: Path | None = Field(None, description="Use this existing capture folder instead of capturing (relative to the config file).")
+    trajectory: TrajectoryOptions = Field(default_factory=TrajectoryOptions, description="Poses to visit.")
+    loop: CaptureLoopOptions = Field(default_factory=CaptureLoopOptions, description="How each pose is visited.")
+
+
+class RunConfig(BaseModel):
+    """A whole run: which stages, and the options of each."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = Field("run", description="Run name, used for the run folder when --out is not given.")
+    seed: int = Field(0, description="Seed for every random choice of the run (simulation, initialisation).")
+    stages: list[Stage] = Field(default_factory=lambda: list(STAGES), description="Stages to run, in pipeline order.")
+    capture: CaptureConfig = Field(default_factory=CaptureConfig, description="Capture stage.")
+    preprocess: PreprocessConfig = Field(default_factory=PreprocessConfig, description="Preprocess stage.")
+    reconstruct: ReconstructConfig = Field(default_factory=ReconstructConfig, description="Reconstruct stage.")
+    query: QueryConfig = Field(default_factory=QueryConfig, description="Query stage.")
+    #: Folder the config file was read from (relative paths in it resolve against this).
+    base_dir: Path = Field(Path("."), exclude=True, description="(set by the loader)")
+
+
+def _loc(loc: Sequence[Any]) -> str:
+    return ".".join(str(p) for p in loc) or "(top level)"
+
+
+def _format(err: ValidationError, prefix: str = "") -> list[str]:
+    lines = []
+    for e in err.errors():
+        path = ".".join(x for x in (prefix, _loc(e["loc"])) if x)
+        msg = "unknown key (not an option here; check the spelling)" if e["type"] == "extra_forbidden" else e["msg"]
+        got = "" if e["type"] in ("missing", "extra_forbidden") else f" (got {e.get('input')!r})"
+        lines.append(f"{path}: {msg}{got}")
+    return lines
+
+
+def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
+    """Apply ``dotted.key=value`` overrides (value parsed as YAML) to a raw config mapping."""
+    for item in overrides:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"override {item!r}: expected dotted.key=value, e.g. reconstruct.iterations=200")
+        try:
+            value = yaml.safe_load(text) if text.strip() else ""
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"override {item!r}: value is not valid YAML ({exc})") from None
+        node = data
+        parts = key.strip().split(".")
+        for p in parts[:-1]:
+            nxt = node.get(p)
+            if nxt is None:
+                nxt = node[p] = {}
+            if not isinstance(nxt, dict):
+                raise ConfigError(f"override {item!r}: '{p}' is not a section")
+            node = nxt
+        node[parts[-1]] = value
+    return data
+
+
+def load_config(path: str | Path | None = None, overrides: Sequence[str] = (), *,
+                data: dict[str, Any] | None = None) -> RunConfig:
+    """Load a YAML config (or ``data``) with overrides. Raises ConfigError with YAML paths."""
+    base = Path(".")
+    if data is None and path is not None:
+        p = Path(path)
+        try:
+            text = p.read_text()
+        except OSError as exc:
+            raise ConfigError(f"cannot read config {p}: {exc.strerror or exc}") from None
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"{p}: not valid YAML: {exc}") from None
+        base = p.resolve().parent
+    data = {} if data is None else data
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path or 'config'}: the top level must be a mapping of sections, got {type(data).__name__}")
+    data = apply_overrides(data, overrides)
+    try:
+        cfg = RunConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(f"invalid config {path or ''}:\n  " + "\n  ".join(_format(exc))) from None
+    cfg.base_dir = base
+    return cfg
+
+
+def iter_components(model: BaseModel, prefix: str = "") -> list[tuple[str, ComponentRef]]:
+    """Every ComponentRef in the config with its dotted path, in field order."""
+    found: list[tuple[str, ComponentRef]] = []
+
+    def walk(value: Any, path: str) -> None:
+        if isinstance(value, ComponentRef):
+            found.append((path, value))
+        elif isinstance(value, BaseModel):
+            for name in type(value).model_fields:
+                walk(getattr(value, name), f"{path}.{name}" if path else name)
+        elif isinstance(value, (list, tuple)):
+            for i, v in enumerate(value):
+                walk(v, f"{path}.{i}")
+
+    walk(model, prefix)
+    return found
+
+
+def resolve(cfg: RunConfig, registry: Any, *, stages: Sequence[str] | None = None) -> RunConfig:
+    """Validate every component's options with its plugin's model (for the given stages only).
+
+    Collects all problems, then raises one ConfigError listing each with its YAML path.
+    """
+    wanted = set(stages if stages is not None else cfg.stages)
+    problems: list[str] = []
+    for path, comp in iter_components(cfg):
+        if path.split(".")[0] not in wanted:
+            continue
+        try:
+            spec = registry.get(comp.kind, comp.plugin)
+        except PluginError as exc:
+            problems.append(f"{path}.plugin: {exc}")
+            continue
+        try:
+            comp._options = spec.options.model_validate(comp.raw_options())
+        except ValidationError as exc:
+            problems.extend(_format(exc, path))
+    if problems:
+        raise ConfigError("invalid config:\n  " + "\n  ".join(problems))
+    return cfg
+
+
+def resolve_path(cfg: RunConfig, p: Path | None) -> Path | None:
+    """A path from the config, relative to the config file's folder."""
+    if p is None:
+        return None
+    return p if p.is_absolute() else (cfg.base_dir / p)
+
+
+# ----------------------------------------------------------------------------- show / reference
+def _field_comment(model: type[BaseModel], name: str) -> str:
+    f = model.model_fields[name]
+    return (f.description or "").strip()
+
+
+def show(cfg: RunConfig) -> str:
+    """The resolved config as YAML, each key preceded by its description."""
+    out: list[str] = []
+
+    def emit(value: Any, indent: int, model: type[BaseModel] | None, key: str | None) -> None:
+        pad = "  " * indent
+        if key is not None and model is not None and key in model.model_fields:
+            desc = _field_comment(model, key)
+            if desc:
+                out.append(f"{pad}# {desc}")
+        if isinstance(value, ComponentRef):
+            out.append(f"{pad}{key}:")
+            out.append(f"{pad}  plugin: {value.plugin}")
+            opts = value._options
+            if opts is not None:
+                for name in type(opts).model_fields:
+                    emit_scalar(getattr(opts, name), indent + 1, type(opts), name)
+            else:
+                for k, v in value.raw_options().items():
+                    out.append(f"{pad}  {k}: {yaml.safe_dump(v, default_flow_style=True).strip()}")
+            return
+        if isinstance(value, BaseModel):
+            if key is not None:
+                out.append(f"{pad}{key}:")
+                indent += 1
+            for name in type(value).model_fields:
+                if type(value).model_fields[name].exclude:
+                    continue
+                emit(getattr(value, name), indent, type(value), name)
+            return
+        if isinstance(value, list) and value and isinstance(value[0], BaseModel):
+            out.append(f"{pad}{key}:")
+            for item in value:
+                sub: list[str] = []
+                saved = len(out)
+                emit(item, indent + 2, None, None)
+                sub = out[saved:]
+                del out[saved:]
+                first = True
+                for line in sub:
+                    if first and not line.lstrip().startswith("#"):
+                        out.append(f"{pad}  - {line.strip()}")
+                        first = False
+                    else:
+                        out.append(line)
+            return
+        emit_scalar(value, indent, None, key)
+
+    def emit_scalar(value: Any, indent: int, model: type[BaseModel] | None, key: str | None) -> None:
+        pad = "  " * indent
+        if model is not None and key is not None:
+            desc = _field_comment(model, key)
+            if desc:
+                out.append(f"{pad}# {desc}")
+        if isinstance(value, BaseModel):
+            out.append(f"{pad}{key}:")
+            for name in type(value).model_fields:
+                emit_scalar(getattr(value, name), indent + 1, type(value), name)
+            return
+        if isinstance(value, Path):
+            value = str(value)
+        dumped = yaml.safe_dump(_jsonable(value), default_flow_style=True, width=1000).strip()
+        if dumped.endswith("\n..."):
+            dumped = dumped[:-4].strip()
+        out.append(f"{pad}{key}: {dumped.removesuffix('...').strip()}")
+
+    emit(cfg, 0, None, None)
+    return "\n".join(out) + "\n"
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, BaseModel):
+        return v.model_dump(mode="json")
+    if isinstance(v, Path):
+        return str(v)
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    return v
+
+
+def to_dict(cfg: RunConfig) -> dict[str, Any]:
+    """The resolved config as plain data (components with all their options), for run folders."""
+
+    def conv(value: Any) -> Any:
+        if isinstance(value, ComponentRef):
+            return value.describe()
+        if isinstance(value, BaseModel):
+            return {k: conv(getattr(value, k)) for k, f in type(value).model_fields.items() if not f.exclude}
+        if isinstance(value, (list, tuple)):
+            return [conv(v) for v in value]
+        if isinstance(value, Path):
+            return str(value)
+        return value
+
+    return conv(cfg)
+
+
+def model_reference(model: type[BaseModel], title: str) -> str:
+    """Markdown table of a model's options (name, type, default, description)."""
+    rows = [f"### {title}", "", "| option | type | default | description |", "|---|---|---|---|"]
+    for name, f in model.model_fields.items():
+        if f.exclude:
+            continue
+        ann = getattr(f.annotation, "__name__", None) or str(f.annotation).replace("typing.", "")
+        if f.default_factory is not None:
+            try:
+                default = f.default_factory()  # type: ignore[call-arg]
+            except TypeError:
+                default = "(computed)"
+        else:
+            default = f.default
+        if isinstance(default, ComponentRef):
+            default = f"plugin: {default.plugin}"
+        elif isinstance(default, BaseModel):
+            default = "(section)"
+        elif isinstance(default, list) and default and isinstance(default[0], BaseModel):
+            default = [d.plugin if isinstance(d, ComponentRef) else d.model_dump() for d in default]
+        text = "" if str(default) == "PydanticUndefined" else f"`{default}`"
+        rows.append(f"| `{name}` | `{ann}` | {text} | {(f.description or '').replace('|', '/')} |")
+    return "\n".join(rows) + "\n"
+
+
+def reference_markdown(registry: Any) -> str:
+    """The config reference (docs/config-reference.md): every section and every plugin's options."""
+    parts = ["# Config reference", "",
+             "Generated from the option models by `gautoao config reference`; do not edit by hand.", "",
+             "## Run sections", ""]
+    parts.append(model_reference(RunConfig, "top level"))
+    for title, model in (("capture", CaptureConfig), ("capture.trajectory", TrajectoryOptions),
+                         ("capture.loop", CaptureLoopOptions), ("preprocess", PreprocessConfig),
+                         ("reconstruct", ReconstructConfig), ("query", QueryConfig)):
+        parts.append(model_reference(model, title))
+    parts += ["## Plugins", "", "Each component is written `{plugin: NAME, ...options}`.", ""]
+    for spec in registry.specs():
+        parts.append(model_reference(spec.options, f"{spec.kind} `{spec.name}` ({spec.distribution})").rstrip()
+                     + f"\n\n{spec.summary}\n")
+    return "\n".join(parts)

@@ -1,0 +1,106 @@
+"""The pipeline runner and the run folder.
+
+Run folder layout (docs/architecture.md)::
+
+    RUN/
+      config.yaml        the resolved config (every default filled in)
+      capture/           the capture folder (capture stage, or a copy reference via capture.input)
+      preprocess/        masks, depth-coverage report, per-frame features (preprocess stage)
+      scene/             Gaussians (PLY), features sidecar, metadata (reconstruct stage)
+      results/<task>/    result.json, part.ply, heat maps (query stage)
+      report.html        the page a person looks at
+      run.json           stages run, timings, versions
+
+Every stage reads and writes only files in the run folder, so any stage can be re-run alone.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import yaml
+
+from .capture import atomic_write_bytes, atomic_write_json
+from .config import STAGES, RunConfig, resolve, resolve_path, to_dict
+from .errors import GautoaoError
+
+#: stage name -> "module:function"; each function takes a RunContext.
+STAGE_FUNCTIONS = {
+    "capture": "gautoao_core.stages:capture_stage",
+    "preprocess": "gautoao_core.preprocess.stage:run",
+    "reconstruct": "gautoao_core.reconstruct.stage:run",
+    "query": "gautoao_core.query.stage:run",
+}
+
+
+@dataclass
+class RunContext:
+    """What a stage gets: the resolved config, the registry, the run folder, a log."""
+
+    cfg: RunConfig
+    registry: Any
+    run_dir: Path
+    log: Callable[[str], None] = print
+    timings: dict[str, float] = field(default_factory=dict)
+    resume: bool = False
+
+    @property
+    def capture_dir(self) -> Path:
+        given = resolve_path(self.cfg, self.cfg.capture.input)
+        return given if given is not None else self.run_dir / "capture"
+
+    @property
+    def preprocess_dir(self) -> Path:
+        return self.run_dir / "preprocess"
+
+    @property
+    def scene_dir(self) -> Path:
+        return self.run_dir / "scene"
+
+    @property
+    def results_dir(self) -> Path:
+        return self.run_dir / "results"
+
+
+def _stage_fn(name: str) -> Callable[[RunContext], Any]:
+    mod, _, fn = STAGE_FUNCTIONS[name].partition(":")
+    try:
+        module = importlib.import_module(mod)
+    except ModuleNotFoundError as exc:
+        if exc.name == mod:
+            raise GautoaoError(f"stage '{name}' is not available in this version") from None
+        raise
+    return getattr(module, fn)
+
+
+def run_pipeline(cfg: RunConfig, registry: Any, run_dir: str | Path, *, log: Callable[[str], None] = print,
+                 resume: bool = False) -> RunContext:
+    """Resolve the config, write it into the run folder, and run its stages in order."""
+    resolve(cfg, registry)
+    order = [s for s in STAGES if s in cfg.stages]
+    ctx = RunContext(cfg, registry, Path(run_dir), log=log, resume=resume)
+    ctx.run_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(ctx.run_dir / "config.yaml", yaml.safe_dump(to_dict(cfg), sort_keys=False).encode())
+    for name in order:
+        fn = _stage_fn(name)
+        t0 = time.perf_counter()
+        log(f"[{name}] ...")
+        fn(ctx)
+        ctx.timings[name] = round(time.perf_counter() - t0, 3)
+        log(f"[{name}] done in {ctx.timings[name]:.1f} s")
+        _write_run_json(ctx, order)
+    return ctx
+
+
+def _write_run_json(ctx: RunContext, order: list[str]) -> None:
+    from . import __version__
+
+    path = ctx.run_dir / "run.json"
+    prev = json.loads(path.read_text()) if path.exists() else {}
+    timings = {**prev.get("timings_s", {}), **ctx.timings}
+    atomic_write_json(path, {"gautoao": __version__, "stages": order, "timings_s": timings})

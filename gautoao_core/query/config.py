@@ -1,0 +1,29 @@
+"""Options of the query stage."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from ..components import PartSelectorRef
+
+
+class TaskSpec(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    task: str = Field(description="What the robot must do with the object, e.g. 'put it into the vase'.")
+    part: str | None = Field(None, description="Ground-truth or forced part; null = ask the part selectors.")
+
+
+class QueryConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    object: str | None = Field(None, description="Object phrase; null = the capture's labels.json description.")
+    tasks: list[TaskSpec] = Field(default_factory=lambda: [TaskSpec(task="enjoy it"), TaskSpec(task="put it into the vase")],
+                                  description="Tasks to answer; one result folder each.")
+    part_selectors: list[PartSelectorRef] = Field(
+        default_factory=lambda: [PartSelectorRef(plugin="expert")],
+        description="Part selectors tried in order (a fallback chain) until one gives a valid answer.")
+    mode: Literal["gautoao", "langsplat"] = Field("gautoao", description=(
+        "gautoao: two-stage query (object at the coarse level, DINO mask + flood fill, part at the finest level); "
+        "langsplat: one query at the level with the highest relevancy (the baseline)."))

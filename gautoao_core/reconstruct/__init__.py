@@ -1,0 +1,1 @@
+"""Reconstruct stage: Gaussians in the end-effector frame with lifted CLIP and DINO features."""
