@@ -1,0 +1,16 @@
+"""`gautoao capture` (not implemented yet)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("capture", help="(not implemented yet)")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from gautoao_core.errors import GautoaoError
+
+    raise GautoaoError("'gautoao capture' is not implemented yet")

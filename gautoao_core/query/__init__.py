@@ -1,0 +1,1 @@
+"""Query stage: part selection, relevancy, two-stage query, part pose."""
