@@ -1,0 +1,26 @@
+"""Differentiable Gaussian splatting on the CPU, shared by the ``splatter`` plugins.
+
+Modules (torch and numba are imported lazily, never by ``import gautoao_core``):
+
+* :mod:`.projection` - EWA projection in plain torch (gsplat 1.5 conventions, 0.3 px low-pass,
+  opacity-aware radii), so ``means2d`` is a real graph intermediate.
+* :mod:`.reference` - ``torch-ref`` tile rasteriser differentiated by autograd (the oracle).
+* :mod:`.cpu` / :mod:`._numba_kernels` - the fast ``cpu`` rasteriser with an analytic backward.
+* :mod:`.render` - :func:`rasterize`, the functional core returning a ``RasterOutput``.
+* :mod:`.strategy` - clone / split / prune densification usable with every backend.
+* :mod:`.scenes` - random scenes and cameras for tests and benchmarks.
+* :mod:`.benchmark` - the ``gautoao bench splat`` measurements.
+
+Most users go through the registry: ``load_registry().create("splatter", "cpu").rasterize(...)``.
+"""
+
+from __future__ import annotations
+
+__all__ = ["rasterize"]
+
+
+def rasterize(*args, **kwargs):
+    """See :func:`gautoao_core.splat.render.rasterize` (imported lazily)."""
+    from .render import rasterize as _r
+
+    return _r(*args, **kwargs)

@@ -1,0 +1,129 @@
+"""``cpu``: tile rasteriser in numba with an analytic backward pass (torch.autograd.Function).
+
+Only the 2D blending is custom; projection stays in torch (see projection.py), so autograd
+carries the gradients from means2d/conics/depths back to means, quats and scales.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .projection import TILE_SIZE, Projected
+
+if TYPE_CHECKING:
+    import torch
+
+#: Seconds the first call in this process spent compiling or loading the numba kernels (None
+#: until then). Reported by ``gautoao bench splat``.
+FIRST_USE_S: float | None = None
+
+
+def _kernels():
+    global FIRST_USE_S
+    t0 = time.perf_counter()
+    from . import _numba_kernels as k
+
+    if FIRST_USE_S is None:
+        _warm(k)
+        FIRST_USE_S = time.perf_counter() - t0
+    return k
+
+
+def _warm(k) -> None:
+    """Compile (or load from cache) every kernel on a tiny problem, so timings exclude it."""
+    f = np.float32
+    rects = np.array([[[0, 0, 1, 1]]], np.int32)
+    order = np.zeros((1, 1), np.int64)
+    offsets, ids = k.bin_tiles(rects, order, 1, 1)
+    m2 = np.full((1, 1, 2), 4.0, f)
+    con = np.array([[[1.0, 0.0, 1.0]]], f)
+    op = np.full((1, 1), 0.5, f)
+    col = np.ones((1, 3), f)
+    dep = np.ones((1, 1), f)
+    rad = np.full((1, 1, 2), 3, np.int32)
+    oc, od = np.zeros((1, 8, 8, 3), f), np.zeros((1, 8, 8), f)
+    ot, ol = np.zeros((1, 8, 8), f), np.zeros((1, 8, 8), np.int32)
+    k.raster_fwd(m2, con, op, col, dep, rad, offsets, ids, 8, 8, 1, 1, oc, od, ot, ol)
+    P = _threads()
+    k.raster_bwd(m2, con, op, col, dep, rad, offsets, ids, 8, 8, 1, 1, ot, ol, np.ones_like(oc), np.ones_like(od),
+                 np.ones_like(ot), np.zeros((P, 1, 1, 2), f), np.zeros((P, 1, 1, 3), f), np.zeros((P, 1, 1), f),
+                 np.zeros((P, 1, 3), f), np.zeros((P, 1, 1), f))
+
+
+def _threads() -> int:
+    import numba
+
+    return int(numba.get_num_threads())
+
+
+def _np(t: "torch.Tensor", dtype=np.float32) -> np.ndarray:
+    return np.ascontiguousarray(t.detach().cpu().numpy(), dtype=dtype)
+
+
+def _make_function():
+    import torch
+
+    class _Raster(torch.autograd.Function):
+        @staticmethod
+        def forward(ctx, means2d, conics, opac, colors, depths, radii, tile_rects, width, height):
+            k = _kernels()
+            C, N = depths.shape
+            D = colors.shape[1]
+            tx, ty = (width + TILE_SIZE - 1) // TILE_SIZE, (height + TILE_SIZE - 1) // TILE_SIZE
+            order = torch.sort(depths.detach(), dim=1, stable=True).indices.numpy().astype(np.int64)
+            offsets, ids = k.bin_tiles(_np(tile_rects, np.int32), order, tx, ty)
+            arrs = (_np(means2d), _np(conics), _np(opac), _np(colors), _np(depths), _np(radii, np.int32))
+            oc = np.zeros((C, height, width, D), np.float32)
+            od = np.zeros((C, height, width), np.float32)
+            ot = np.ones((C, height, width), np.float32)
+            ol = np.zeros((C, height, width), np.int32)
+            k.raster_fwd(*arrs, offsets, ids, width, height, tx, ty, oc, od, ot, ol)
+            ctx.saved = (arrs, offsets, ids, ot, ol, width, height, tx, ty)
+            ctx.dtypes = (means2d.dtype, conics.dtype, opac.dtype, colors.dtype, depths.dtype)
+            return torch.from_numpy(oc), torch.from_numpy(od), torch.from_numpy(ot)
+
+        @staticmethod
+        def backward(ctx, g_col, g_dep, g_T):
+            import numba
+
+            k = _kernels()
+            arrs, offsets, ids, ot, ol, width, height, tx, ty = ctx.saved
+            m2, con, op, col, dep, _ = arrs
+            C, N = dep.shape
+            D = col.shape[1]
+            shape = (C, height, width)
+            gc = _np(g_col) if g_col is not None else np.zeros(shape + (D,), np.float32)
+            gd = _np(g_dep) if g_dep is not None else np.zeros(shape, np.float32)
+            gt = _np(g_T) if g_T is not None else np.zeros(shape, np.float32)
+            P = _threads()
+            bufs = (np.zeros((P, C, N, 2), np.float32), np.zeros((P, C, N, 3), np.float32),
+                    np.zeros((P, C, N), np.float32), np.zeros((P, N, D), np.float32),
+                    np.zeros((P, C, N), np.float32))
+            old = numba.set_parallel_chunksize(1)  # tiles differ a lot in cost: hand them out one by one
+            try:
+                k.raster_bwd(*arrs, offsets, ids, width, height, tx, ty, ot, ol, gc, gd, gt, *bufs)
+            finally:
+                numba.set_parallel_chunksize(old)
+            outs = [torch.from_numpy(b.sum(axis=0) if P > 1 else b[0]).to(dt) for b, dt in
+                    zip(bufs, (ctx.dtypes[0], ctx.dtypes[1], ctx.dtypes[2], ctx.dtypes[3], ctx.dtypes[4]))]
+            return outs[0], outs[1], outs[2], outs[3], outs[4], None, None, None, None
+
+    return _Raster
+
+
+_FN = None
+
+
+def rasterize_2d(proj: Projected, colors: "torch.Tensor", width: int, height: int,
+                 tile_size: int = TILE_SIZE) -> tuple["torch.Tensor", "torch.Tensor", "torch.Tensor"]:
+    """Same contract as :func:`gautoao_core.splat.reference.rasterize_2d`, computed by numba."""
+    global _FN
+    if tile_size != TILE_SIZE:
+        raise ValueError(f"the cpu kernels are built for {TILE_SIZE}x{TILE_SIZE} tiles")
+    if _FN is None:
+        _FN = _make_function()
+    return _FN.apply(proj.means2d, proj.conics, proj.opacities, colors, proj.depths, proj.radii,
+                     proj.tile_rects, int(width), int(height))
