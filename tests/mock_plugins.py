@@ -121,7 +121,7 @@ class MockDino(FeatureExtractor):
 
 
 class MockSplatter(Splatter):
-    """Dense all-pairs isotropic splatting: fine for a few Gaussians in tests, nothing else."""
+    """Dense all-pairs EWA splatting (every Gaussian at every pixel): fine for a few Gaussians in tests only."""
 
     def rasterize(self, means, quats, scales, opacities, colors, viewmats, Ks, width, height, *,
                   near_plane=0.01, far_plane=1e10, backgrounds=None):
@@ -136,9 +136,23 @@ class MockSplatter(Splatter):
             zc = z.clamp(min=near_plane)
             uv = pc[:, :2] / zc[:, None] * torch.stack([Ks[c, 0, 0], Ks[c, 1, 1]]) + Ks[c, :2, 2]
             m2d.append(uv)
-            sig = scales.mean(1) * Ks[c, 0, 0] / zc + 0.3
-            d2 = (xs[None] - uv[:, 0, None, None]) ** 2 + (ys[None] - uv[:, 1, None, None]) ** 2
-            a = (opacities[:, None, None] * torch.exp(-0.5 * d2 / sig[:, None, None] ** 2) * vis[:, None, None]).clamp(max=0.99)
+            q = quats / quats.norm(dim=1, keepdim=True)
+            w_, x_, y_, z_ = q.unbind(1)
+            R = torch.stack([1 - 2 * (y_ * y_ + z_ * z_), 2 * (x_ * y_ - w_ * z_), 2 * (x_ * z_ + w_ * y_),
+                             2 * (x_ * y_ + w_ * z_), 1 - 2 * (x_ * x_ + z_ * z_), 2 * (y_ * z_ - w_ * x_),
+                             2 * (x_ * z_ - w_ * y_), 2 * (y_ * z_ + w_ * x_), 1 - 2 * (x_ * x_ + y_ * y_)], 1).view(-1, 3, 3)
+            M = viewmats[c, :3, :3] @ R * scales[:, None, :]
+            cov = M @ M.transpose(1, 2)
+            fx, fy = Ks[c, 0, 0], Ks[c, 1, 1]
+            zero = torch.zeros_like(zc)
+            J = torch.stack([fx / zc, zero, -fx * pc[:, 0] / zc**2, zero, fy / zc, -fy * pc[:, 1] / zc**2], 1).view(-1, 2, 3)
+            cov2 = J @ cov @ J.transpose(1, 2) + 0.3 * torch.eye(2)
+            inv = torch.linalg.inv(cov2)
+            dx = xs[None] - uv[:, 0, None, None]
+            dy = ys[None] - uv[:, 1, None, None]
+            d2 = inv[:, 0, 0, None, None] * dx**2 + 2 * inv[:, 0, 1, None, None] * dx * dy + inv[:, 1, 1, None, None] * dy**2
+            sig = torch.ones_like(zc)
+            a = (opacities[:, None, None] * torch.exp(-0.5 * d2 / sig[:, None, None]) * vis[:, None, None]).clamp(max=0.99)
             order = torch.argsort(z)
             a = a[order]
             T = torch.cumprod(torch.cat([torch.ones_like(a[:1]), 1 - a[:-1]]), 0)
