@@ -24,9 +24,10 @@ import json
 import re
 import time
 import unicodedata
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence, Union
+from typing import Any, Union
 
 from .errors import SelectionError
 from .interfaces import PartSelector
@@ -108,7 +109,7 @@ class Vocabulary:
     terms: tuple[tuple[str, str], ...] = field(repr=False)
 
     @classmethod
-    def build(cls, parts: Sequence[str], synonyms: Mapping[str, Sequence[str]] | None = None) -> "Vocabulary":
+    def build(cls, parts: Sequence[str], synonyms: Mapping[str, Sequence[str]] | None = None) -> Vocabulary:
         """``parts``: canonical names; ``synonyms``: canonical name -> other names of it.
 
         Synonym keys that are not in ``parts`` are matched to a part the plural-aware way
@@ -207,15 +208,15 @@ def validate_answer(text: str | None, vocabulary: Vocabulary | None = None) -> V
         words.pop(0)
     if not words:
         return Verdict(False, reason="empty answer after removing articles")
+    if any(w in _SENTENCE_WORDS for w in words):
+        return Verdict(False, reason=f"'{' '.join(words)}' looks like a sentence, not a part name")
+    if any(w in _CONJUNCTIONS for w in words):
+        return Verdict(False, reason=f"'{' '.join(words)}' names more than one part; expected exactly one")
     if len(words) > MAX_WORDS:
         return Verdict(False, reason=f"answer has {len(words)} words; a part name has at most {MAX_WORDS}")
     bad = [w for w in words if not _WORD.match(w)]
     if bad:
         return Verdict(False, reason=f"'{bad[0]}' is not a word (letters only in a part name)")
-    if any(w in _CONJUNCTIONS for w in words):
-        return Verdict(False, reason=f"'{' '.join(words)}' names more than one part; expected exactly one")
-    if any(w in _SENTENCE_WORDS for w in words):
-        return Verdict(False, reason=f"'{' '.join(words)}' looks like a sentence, not a part name")
     phrase = " ".join(words)
     if vocabulary:
         canon, reason = vocabulary.match(phrase)
