@@ -31,10 +31,10 @@ def _run(args: argparse.Namespace) -> int:
     else:
         widths = [max([len(r[k]) for r in table] + [len(k)]) for k in ("kind", "name", "distribution")]
         head = ("KIND", "NAME", "PROVIDER")
-        print("  ".join(h.ljust(w) for h, w in zip(head, widths)) + "  USABLE  SUMMARY")
+        print("  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True)) + "  USABLE  SUMMARY")
         for r in table:
             usable = "yes" if r["available"] else "no"
-            line = "  ".join(r[k].ljust(w) for k, w in zip(("kind", "name", "distribution"), widths))
+            line = "  ".join(r[k].ljust(w) for k, w in zip(("kind", "name", "distribution"), widths, strict=True))
             print(f"{line}  {usable:<6}  {r['summary']}")
             if not r["available"]:
                 print(" " * (sum(widths) + 6) + f"  -> {r['reason']}")

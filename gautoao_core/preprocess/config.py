@@ -7,6 +7,27 @@ from pydantic import BaseModel, ConfigDict, Field
 from ..components import FeatureExtractorRef, SegmenterRef
 
 
+class IsolationOptions(BaseModel):
+    """How the held object and gripper are separated from everything static in the world."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    center_E: list[float] = Field([0.0, 0.0, 0.08], min_length=3, max_length=3, description=(
+        "Centre of the held object in the end-effector frame E (m); projected into each image as the segmenter's "
+        "point prompt and used as the centre of the depth window."))
+    radius_m: float = Field(0.35, gt=0, description=(
+        "Depth window: pixels whose back-projected point lies farther than this from center_E (in E) are background."))
+    min_inside: float = Field(0.6, ge=0, le=1, description=(
+        "A 'whole'-level mask belongs to the held object when at least this fraction of its valid-depth pixels "
+        "lies inside the depth window."))
+    min_part_overlap: float = Field(0.5, ge=0, le=1, description=(
+        "A subpart/part mask is kept when at least this fraction of it lies inside the object mask."))
+    prompt_point: list[float] | None = Field(None, min_length=2, max_length=2, description=(
+        "Fixed point prompt (u, v) in pixels; null = project center_E with T_W_E and T_W_C."))
+    prompt_box: list[float] | None = Field(None, min_length=4, max_length=4, description=(
+        "Fixed box prompt (x0, y0, x1, y1) in pixels; pixels outside it are background. null = none."))
+
+
 class PreprocessConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
@@ -17,4 +38,9 @@ class PreprocessConfig(BaseModel):
     dino: FeatureExtractorRef = Field(default_factory=lambda: FeatureExtractorRef(plugin="sim-dino"),
                                       description="Dense self-supervised features (DINO family).")
     theta_d: float = Field(0.5, ge=0.0, le=1.0, description=(
-        "Depth-coverage threshold: a mask is kept only if (mask pixels with valid depth) / (mask pixels) >= theta_d."))
+        "Depth-coverage threshold theta_d: a mask is kept only if R_d = (mask pixels with valid depth) / "
+        "(mask pixels) >= theta_d."))
+    min_mask_pixels: int = Field(20, ge=1, description="Masks smaller than this (pixels) are dropped as noise.")
+    feature_stride: int = Field(2, ge=1, le=16, description=(
+        "Feature maps are stored at the image size divided by this integer (2: 320x240 -> 160x120)."))
+    isolation: IsolationOptions = Field(default_factory=IsolationOptions, description="Object isolation.")

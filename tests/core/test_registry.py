@@ -108,8 +108,9 @@ def test_env_var_disables_autoload(monkeypatch):
 
 
 def test_options_model_validates_on_create(mock_registry):
-    from gautoao_core.errors import GautoaoError  # noqa: F401
     from pydantic import ValidationError
+
+    from gautoao_core.errors import GautoaoError  # noqa: F401
 
     with pytest.raises(ValidationError):
         mock_registry.create("camera", "mock", {"widht": 3})

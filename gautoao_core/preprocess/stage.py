@@ -1,0 +1,160 @@
+"""The preprocess stage: ``gautoao run`` with ``stages: [preprocess]`` runs it alone.
+
+For every frame of the capture: isolate the held object and gripper (segmenter masks prompted at
+the projected object centre + a depth window in E), drop masks whose depth coverage R_d is below
+theta_d, embed the kept masks of each level with CLIP, compute DINO features, and write it all
+into ``RUN/preprocess/`` (layout in :mod:`gautoao_core.preprocess.io`). A frame with no usable
+mask is excluded (``used: false`` with the reason). Per-frame results are cached by a key over
+the frame's content, the models' identities and the options, so a re-run recomputes nothing.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..capture import Capture, atomic_write_bytes, atomic_write_json, atomic_write_png, read_capture
+from ..errors import ConfigError
+from ..progress import progress
+from ..types import LEVELS, ImageInput
+from .config import PreprocessConfig
+from .features import level_maps, upsample_dense
+from .io import FRAMES_JSON, cached_key, save_frame_features
+from .isolation import depth_window, isolate, prompts_for
+
+
+def _label_names(cap: Capture) -> tuple[dict[int, str] | None, str | None]:
+    info = cap.labels_info or {}
+    parts = info.get("parts")
+    names = {int(k): str(v) for k, v in parts.items()} if isinstance(parts, dict) else None
+    if names is not None:
+        names.setdefault(1, "gripper")
+    return names, info.get("description") or info.get("object")
+
+
+def frame_key(rgb: np.ndarray, depth: np.ndarray, labels: np.ndarray | None, T_E_C: np.ndarray,
+              identities: list[str], options: dict[str, Any]) -> str:
+    h = hashlib.sha256()
+    for arr in (rgb, depth, labels if labels is not None else np.zeros(0), T_E_C):
+        h.update(np.ascontiguousarray(arr).tobytes())
+    h.update(json.dumps([identities, options], sort_keys=True, default=str).encode())
+    return h.hexdigest()[:32]
+
+
+class Preprocessor:
+    """Runs the per-frame work with built components (usable outside the pipeline too)."""
+
+    def __init__(self, cfg: PreprocessConfig, segmenter: Any, clip: Any, dino: Any) -> None:
+        if getattr(clip, "family", None) != "clip":
+            raise ConfigError(f"preprocess.clip.plugin: '{cfg.clip.plugin}' is a {getattr(clip, 'family', '?')} "
+                              "model; a CLIP-family feature extractor is needed here")
+        if getattr(dino, "family", None) != "dino":
+            raise ConfigError(f"preprocess.dino.plugin: '{cfg.dino.plugin}' is a {getattr(dino, 'family', '?')} "
+                              "model; a DINO-family feature extractor is needed here")
+        self.cfg, self.segmenter, self.clip, self.dino = cfg, segmenter, clip, dino
+        self.identities = [segmenter.identity(), clip.identity(), dino.identity()]
+        self.options = cfg.model_dump(mode="json", exclude={"segmenter", "clip", "dino"})
+
+    def run(self, cap: Capture, out: Path, show_progress: bool = True) -> dict[str, Any]:
+        (out / "masks").mkdir(parents=True, exist_ok=True)
+        (out / "features").mkdir(parents=True, exist_ok=True)
+        (out / "frames").mkdir(parents=True, exist_ok=True)
+        names, description = _label_names(cap)
+        w, h = cap.intrinsics.width, cap.intrinsics.height
+        s = self.cfg.feature_stride
+        fsize = [w // s, h // s]
+        entries, reused = [], 0
+        for i in progress(range(len(cap)), desc="preprocess", unit="frame", disable=not show_progress):
+            entry, hit = self._frame(cap, i, out, names, description, fsize)
+            entries.append(entry)
+            reused += hit
+        index = {"frames": [{k: e[k] for k in ("index", "name", "used", "reason", "n_masks")} for e in entries],
+                 "levels": list(LEVELS), "clip_dim": int(self.clip.dim), "dino_dim": int(self.dino.dim),
+                 "feature_stride": s, "feature_size": fsize, "theta_d": self.cfg.theta_d,
+                 "models": self.identities, "reused_from_cache": reused}
+        atomic_write_json(out / FRAMES_JSON, index)
+        atomic_write_json(out / "report.json", {"theta_d": self.cfg.theta_d, "frames": entries})
+        atomic_write_bytes(out / "report.md", _report_md(entries, self.cfg.theta_d).encode())
+        return index
+
+    def _frame(self, cap: Capture, i: int, out: Path, names: dict[int, str] | None, description: str | None,
+               fsize: list[int]) -> tuple[dict[str, Any], bool]:
+        f = cap.frames[i]
+        rgb, depth, labels = cap.load_rgb(i), cap.load_depth(i), cap.load_labels(i)
+        key = frame_key(rgb, depth, labels, f.T_E_C, self.identities, self.options)
+        entry_path = out / "frames" / f"{f.name}.json"
+        feat_path = out / "features" / f"{f.name}.npz"
+        if entry_path.exists():
+            try:
+                entry = json.loads(entry_path.read_text())
+            except json.JSONDecodeError:
+                entry = {}
+            if entry.get("key") == key and (not entry.get("used") or cached_key(feat_path) == key):
+                return entry, True
+        t0 = time.perf_counter()
+        K = cap.intrinsics.K
+        iso_opts = self.cfg.isolation
+        image = ImageInput(rgb=rgb, labels=labels, view_id=i, label_names=names, object_description=description)
+        window = depth_window(depth, K, f.T_E_C, iso_opts)
+        prompts = prompts_for(K, f.T_E_C, depth.shape, iso_opts)
+        masks = self.segmenter.segment(image, prompts).validate(*depth.shape)
+        iso = isolate({lv: masks.levels[lv].masks for lv in LEVELS}, depth, window, theta_d=self.cfg.theta_d,
+                      min_pixels=self.cfg.min_mask_pixels, opts=iso_opts, box=prompts.box)
+        entry: dict[str, Any] = {"index": i, "name": f.name, "key": key,
+                                 "masks": [d.to_json() for d in iso.decisions],
+                                 "n_masks": {lv: int(len(iso.kept[lv])) for lv in LEVELS}}
+        if not iso.usable:
+            n_whole = len(masks.levels["whole"])
+            entry.update(used=False, reason=(f"no usable object mask: {n_whole} whole-level masks, none passed "
+                                             "the depth-coverage filter and the depth window"))
+            feat_path.unlink(missing_ok=True)
+        else:
+            kept = {lv: masks.levels[lv].masks[iso.kept[lv]] for lv in LEVELS}
+            emb = {lv: self.clip.embed_masks(image, kept[lv]) for lv in LEVELS}
+            seg = level_maps(kept, self.cfg.feature_stride)
+            seg = {lv: m[: fsize[1], : fsize[0]] for lv, m in seg.items()}
+            dino = upsample_dense(self.dino.dense(image), (fsize[0], fsize[1]))
+            save_frame_features(feat_path, seg, emb, dino, key)
+            entry.update(used=True, reason="ok")
+        atomic_write_png(out / "masks" / f"{f.name}.png", iso.object_mask.astype(np.uint8) * 255)
+        entry["seconds"] = round(time.perf_counter() - t0, 4)
+        atomic_write_json(entry_path, entry)
+        return entry, False
+
+
+def _report_md(entries: list[dict[str, Any]], theta_d: float) -> str:
+    used = sum(e["used"] for e in entries)
+    lines = ["# Preprocess report", "", f"{used} of {len(entries)} frames used; depth-coverage threshold "
+             f"theta_d = {theta_d:.2f} (R_d = mask pixels with depth / mask pixels).", "",
+             "| frame | used | kept (subpart/part/whole) | dropped: low R_d | dropped: outside object | reason |",
+             "|---|---|---|---|---|---|"]
+    for e in entries:
+        low = sum(1 for m in e["masks"] if not m["kept"] and "R_d" in m["reason"])
+        out = sum(1 for m in e["masks"] if not m["kept"] and "inside" in m["reason"])
+        n = e["n_masks"]
+        lines.append(f"| {e['name']} | {'yes' if e['used'] else 'no'} | {n['subpart']}/{n['part']}/{n['whole']} | "
+                     f"{low} | {out} | {e['reason']} |")
+    return "\n".join(lines) + "\n"
+
+
+def run(ctx: Any) -> dict[str, Any]:
+    """Pipeline entry point."""
+    cfg: PreprocessConfig = ctx.cfg.preprocess
+    cap = read_capture(ctx.capture_dir, verify="header")
+    pre = Preprocessor(cfg, cfg.segmenter.create(ctx.registry), cfg.clip.create(ctx.registry),
+                       cfg.dino.create(ctx.registry))
+    index = pre.run(cap, ctx.preprocess_dir)
+    used = sum(f["used"] for f in index["frames"])
+    ctx.log(f"preprocess: {used}/{len(index['frames'])} frames usable ({index['reused_from_cache']} from cache); "
+            f"report: {ctx.preprocess_dir / 'report.md'}")
+    if used == 0:
+        from ..errors import GautoaoError
+
+        raise GautoaoError(f"preprocess: no frame has a usable object mask; see {ctx.preprocess_dir / 'report.md'} "
+                           "(check preprocess.isolation.center_E / radius_m, or lower theta_d)")
+    return index
