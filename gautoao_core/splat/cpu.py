@@ -59,7 +59,7 @@ def _threads() -> int:
     return int(numba.get_num_threads())
 
 
-def _np(t: "torch.Tensor", dtype=np.float32) -> np.ndarray:
+def _np(t: torch.Tensor, dtype=np.float32) -> np.ndarray:
     return np.ascontiguousarray(t.detach().cpu().numpy(), dtype=dtype)
 
 
@@ -108,7 +108,7 @@ def _make_function():
             finally:
                 numba.set_parallel_chunksize(old)
             outs = [torch.from_numpy(b.sum(axis=0) if P > 1 else b[0]).to(dt) for b, dt in
-                    zip(bufs, (ctx.dtypes[0], ctx.dtypes[1], ctx.dtypes[2], ctx.dtypes[3], ctx.dtypes[4]))]
+                    zip(bufs, (ctx.dtypes[0], ctx.dtypes[1], ctx.dtypes[2], ctx.dtypes[3], ctx.dtypes[4]), strict=True)]
             return outs[0], outs[1], outs[2], outs[3], outs[4], None, None, None, None
 
     return _Raster
@@ -117,8 +117,8 @@ def _make_function():
 _FN = None
 
 
-def rasterize_2d(proj: Projected, colors: "torch.Tensor", width: int, height: int,
-                 tile_size: int = TILE_SIZE) -> tuple["torch.Tensor", "torch.Tensor", "torch.Tensor"]:
+def rasterize_2d(proj: Projected, colors: torch.Tensor, width: int, height: int,
+                 tile_size: int = TILE_SIZE) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Same contract as :func:`gautoao_core.splat.reference.rasterize_2d`, computed by numba."""
     global _FN
     if tile_size != TILE_SIZE:

@@ -52,15 +52,15 @@ class Projected:
     culled).
     """
 
-    means2d: "torch.Tensor"
-    conics: "torch.Tensor"
-    depths: "torch.Tensor"
-    radii: "torch.Tensor"
-    opacities: "torch.Tensor"
-    tile_rects: "torch.Tensor"
+    means2d: torch.Tensor
+    conics: torch.Tensor
+    depths: torch.Tensor
+    radii: torch.Tensor
+    opacities: torch.Tensor
+    tile_rects: torch.Tensor
 
     @property
-    def visible(self) -> "torch.Tensor":
+    def visible(self) -> torch.Tensor:
         return (self.radii > 0).all(dim=-1)
 
 
@@ -71,7 +71,7 @@ def check_inputs(means, quats, scales, opacities, colors, viewmats, Ks, width, h
     def shape(name: str, t, want: tuple) -> None:
         if not isinstance(t, torch.Tensor):
             raise ShapeError(f"{name}: expected a torch.Tensor, got {type(t).__name__}")
-        ok = t.dim() == len(want) and all(w is None or w == s for w, s in zip(want, t.shape))
+        ok = t.dim() == len(want) and all(w is None or w == s for w, s in zip(want, t.shape, strict=False))
         if not ok:
             pretty = "x".join("?" if w is None else str(w) for w in want)
             raise ShapeError(f"{name}: expected shape {pretty}, got {'x'.join(map(str, t.shape)) or 'scalar'}")
@@ -95,7 +95,7 @@ def check_inputs(means, quats, scales, opacities, colors, viewmats, Ks, width, h
         raise ShapeError(f"image size must be positive, got width={width} height={height}")
 
 
-def quat_to_rotmat(quats: "torch.Tensor") -> "torch.Tensor":
+def quat_to_rotmat(quats: torch.Tensor) -> torch.Tensor:
     """(N, 4) wxyz quaternions (any norm) -> (N, 3, 3) rotation matrices."""
     import torch
 
@@ -109,19 +109,19 @@ def quat_to_rotmat(quats: "torch.Tensor") -> "torch.Tensor":
     return torch.stack(rows, dim=-1).reshape(q.shape[:-1] + (3, 3))
 
 
-def covariance3d(quats: "torch.Tensor", scales: "torch.Tensor") -> "torch.Tensor":
+def covariance3d(quats: torch.Tensor, scales: torch.Tensor) -> torch.Tensor:
     """(N, 4) wxyz, (N, 3) linear scales -> (N, 3, 3) world covariance ``R S S R^T``."""
     m = quat_to_rotmat(quats) * scales[:, None, :]
     return m @ m.transpose(-1, -2)
 
 
 def project(
-    means: "torch.Tensor",
-    quats: "torch.Tensor",
-    scales: "torch.Tensor",
-    opacities: "torch.Tensor",
-    viewmats: "torch.Tensor",
-    Ks: "torch.Tensor",
+    means: torch.Tensor,
+    quats: torch.Tensor,
+    scales: torch.Tensor,
+    opacities: torch.Tensor,
+    viewmats: torch.Tensor,
+    Ks: torch.Tensor,
     width: int,
     height: int,
     near_plane: float = 0.01,

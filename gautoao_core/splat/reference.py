@@ -36,8 +36,8 @@ def _tile(mean2d, conic, opac, feats, px, py):
     return w @ feats, t_after[:, -1]
 
 
-def rasterize_2d(proj: Projected, colors: "torch.Tensor", width: int, height: int,
-                 tile_size: int = TILE_SIZE) -> tuple["torch.Tensor", "torch.Tensor", "torch.Tensor"]:
+def rasterize_2d(proj: Projected, colors: torch.Tensor, width: int, height: int,
+                 tile_size: int = TILE_SIZE) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Blend projected Gaussians. Returns raw colours (C,H,W,D), raw depth sum (C,H,W) and
     final transmittance (C,H,W); background and depth normalisation are added by the caller."""
     import torch

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Callable
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from gautoao_core.interfaces import RasterOutput
 
@@ -27,21 +28,22 @@ def _blender(name: str) -> Callable:
 
 
 def rasterize(
-    means: "torch.Tensor",
-    quats: "torch.Tensor",
-    scales: "torch.Tensor",
-    opacities: "torch.Tensor",
-    colors: "torch.Tensor",
-    viewmats: "torch.Tensor",
-    Ks: "torch.Tensor",
+    means: torch.Tensor,
+    quats: torch.Tensor,
+    scales: torch.Tensor,
+    opacities: torch.Tensor,
+    colors: torch.Tensor,
+    viewmats: torch.Tensor,
+    Ks: torch.Tensor,
     width: int,
     height: int,
     *,
     near_plane: float = 0.01,
     far_plane: float = 1e10,
-    backgrounds: "torch.Tensor | None" = None,
+    backgrounds: torch.Tensor | None = None,
     backend: str = "cpu",
     eps2d: float = 0.3,
+    tile_size: int = 16,
 ) -> RasterOutput:
     """gsplat-like rasterisation on the CPU; shapes as in :class:`gautoao_core.interfaces.Splatter`.
 
@@ -53,9 +55,9 @@ def rasterize(
     check_inputs(means, quats, scales, opacities, colors, viewmats, Ks, width, height, backgrounds)
     width, height = int(width), int(height)
     proj = project(means, quats, scales, opacities, viewmats, Ks, width, height,
-                   near_plane=near_plane, far_plane=far_plane, eps2d=eps2d)
+                   near_plane=near_plane, far_plane=far_plane, eps2d=eps2d, tile_size=tile_size)
     blend = BLENDERS.get(backend) or _blender(backend)
-    raw, depth_sum, T = blend(proj, colors, width, height)
+    raw, depth_sum, T = blend(proj, colors, width, height, tile_size=tile_size)
     alphas = (1.0 - T)[..., None]
     out = raw
     if backgrounds is not None:
@@ -70,6 +72,36 @@ def rasterize(
         "width": width,
         "height": height,
         "n_cameras": int(viewmats.shape[0]),
-        "tile_size": 16,
+        "tile_size": tile_size,
     }
     return RasterOutput(colors=out, depths=depths, alphas=alphas, meta=meta)
+
+
+def lift_features(splatter, means, quats, scales, opacities, features, viewmats, Ks, width, height, *,
+                  near_plane: float = 0.01, far_plane: float = 1e10, chunk: int = 64):
+    """Learning-free feature lifting: per-Gaussian blending-weighted sums of 2D features.
+
+    features: (C, H, W, F) float32 per-pixel features of the C views. Returns ``(sums (N, F),
+    weights (N,))`` with ``sums[g] = sum_{c,p} w_gcp F_c(p)`` and ``weights[g] = sum w_gcp``; the
+    lifted feature is ``sums / weights.clamp_min(eps)``. Uses the identity
+    ``d sum(render(colors) * F) / d colors = sum_p w_p F(p)`` (the render is linear in colors), so
+    it costs one render + backward per chunk of ``chunk`` channels; the other parameters get no
+    gradient.
+    """
+    import torch
+
+    n = means.shape[0]
+    f = features.shape[-1]
+    pieces = []
+    ones = torch.ones(features.shape[:-1] + (1,), dtype=features.dtype, device=features.device)
+    target = torch.cat([features, ones], dim=-1)
+    args = [t.detach() for t in (means, quats, scales, opacities)]
+    for a in range(0, f + 1, chunk):
+        b = min(a + chunk, f + 1)
+        colors = torch.zeros(n, b - a, dtype=features.dtype, device=features.device, requires_grad=True)
+        out = splatter.rasterize(args[0], args[1], args[2], args[3], colors, viewmats, Ks, width, height,
+                                 near_plane=near_plane, far_plane=far_plane)
+        (grad,) = torch.autograd.grad((out.colors * target[..., a:b]).sum(), colors)
+        pieces.append(grad)
+    full = torch.cat(pieces, dim=1)
+    return full[:, :f], full[:, f]

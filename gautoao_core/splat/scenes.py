@@ -9,7 +9,7 @@ if TYPE_CHECKING:
     import torch
 
 
-def look_at(eye, target=(0.0, 0.0, 0.0), up=(0.0, -1.0, 0.0)) -> "torch.Tensor":
+def look_at(eye, target=(0.0, 0.0, 0.0), up=(0.0, -1.0, 0.0)) -> torch.Tensor:
     """(4, 4) world-to-camera matrix (OpenCV axes: z forward, y down) looking from eye at target."""
     import torch
 
@@ -29,7 +29,7 @@ def look_at(eye, target=(0.0, 0.0, 0.0), up=(0.0, -1.0, 0.0)) -> "torch.Tensor":
     return m
 
 
-def intrinsics(width: int, height: int, fov_deg: float = 60.0) -> "torch.Tensor":
+def intrinsics(width: int, height: int, fov_deg: float = 60.0) -> torch.Tensor:
     """(3, 3) pinhole K with the given horizontal field of view, principal point at the centre."""
     import torch
 
@@ -38,7 +38,7 @@ def intrinsics(width: int, height: int, fov_deg: float = 60.0) -> "torch.Tensor"
 
 
 def random_scene(n: int, d: int, seed: int = 0, extent: float = 1.0, scale: float | None = None,
-                 opacity: tuple[float, float] = (0.05, 0.95)) -> dict[str, "torch.Tensor"]:
+                 opacity: tuple[float, float] = (0.05, 0.95)) -> dict[str, torch.Tensor]:
     """N Gaussians uniform in a cube of half-size ``extent`` at the origin, with log-normal scales
     around ``scale`` (default: ``0.5 * extent / n**(1/3)``, i.e. a few overlapping layers),
     random rotations, uniform opacities and colours in [0, 1]. Keys: means, quats, scales,
@@ -57,7 +57,7 @@ def random_scene(n: int, d: int, seed: int = 0, extent: float = 1.0, scale: floa
 
 
 def ring_cameras(n_cams: int, width: int, height: int, radius: float = 3.0, fov_deg: float = 60.0,
-                 elevation: float = 0.3) -> tuple["torch.Tensor", "torch.Tensor"]:
+                 elevation: float = 0.3) -> tuple[torch.Tensor, torch.Tensor]:
     """(C,4,4) view matrices on a ring around the origin looking at it, and (C,3,3) Ks."""
     import torch
 

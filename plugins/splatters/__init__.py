@@ -1,8 +1,142 @@
-"""Built-in plugin module 'splatters' (placeholder: contributes nothing yet)."""
+"""Built-in splatter plugins: ``torch-ref``, ``cpu`` and ``gsplat`` (kind ``splatter``).
+
+All three implement :class:`gautoao_core.interfaces.Splatter` (modelled on
+``gsplat.rasterization``) and return a :class:`~gautoao_core.interfaces.RasterOutput`:
+
+* ``torch-ref`` - plain PyTorch tile rasteriser, differentiated by autograd. Slow, obviously
+  correct: the oracle the other backends are tested against.
+* ``cpu`` - numba tile rasteriser with an analytic backward pass; 15-20x faster than torch-ref on
+  2 cores (``gautoao bench splat``). First use compiles the kernels (about 10-20 s, cached on disk
+  afterwards; see :mod:`gautoao_core.splat._numba_kernels`).
+* ``gsplat`` - wraps ``gsplat.rasterization`` on a CUDA GPU (``pip install 'gautoao[cuda]'``);
+  reports itself unusable, with the reason, when there is no GPU or gsplat is missing.
+
+Usage::
+
+    from gautoao_core.registry import load_registry
+    splatter = load_registry().create("splatter", "cpu")        # or {"threads": 2}
+    out = splatter.rasterize(means, quats, scales, opacities, colors, viewmats, Ks, W, H,
+                             near_plane=0.01, far_plane=100.0, backgrounds=None)
+    out.colors   # (C, H, W, D)   out.depths (C, H, W, 1)   out.alphas (C, H, W, 1)
+    out.meta["means2d"].retain_grad()   # before backward, for densification
+    # densify with gautoao_core.splat.strategy.DensifyStrategy (works with every backend)
+
+Arguments: means (N,3) world; quats (N,4) wxyz (any norm); scales (N,3) linear; opacities (N,)
+in [0,1]; colors (N,D), any D (64 and more is fine); viewmats (C,4,4) world-to-camera (OpenCV);
+Ks (C,3,3). Gradients reach means, quats, scales, opacities and colors.
+
+Learning-free feature lifting: the gradient of ``sum(render * F)`` w.r.t. ``colors`` is
+``sum_p w_gp F(p)``, the blending-weight-weighted sum of the 2D features F (C,H,W,D) over the
+pixels each Gaussian touches; with F = 1 it is the weight sum. The ``cpu`` backend computes that
+gradient exactly and costs O(D) per pixel-Gaussian pair;
+:func:`gautoao_core.splat.render.lift_features` wraps it.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from typing import Literal
+
+from pydantic import Field
 
 from gautoao_core.hookspec import hookimpl
+from gautoao_core.registry import ComponentSpec, PluginOptions
+
+
+class _CommonOptions(PluginOptions):
+    eps2d: float = Field(0.3, ge=0.0, description="low-pass added to the 2D covariance diagonal, px^2 (gsplat's 0.3)")
+
+
+class TorchRefOptions(_CommonOptions):
+    tile_size: int = Field(16, ge=1, le=256, description="pixel tile edge used to build the per-tile Gaussian lists")
+
+
+class CpuOptions(_CommonOptions):
+    threads: int = Field(0, ge=0, description="numba worker threads; 0 = numba's default (all cores)")
+
+
+class GsplatOptions(_CommonOptions):
+    tile_size: int = Field(16, ge=1, le=256, description="gsplat tile size in pixels")
+    packed: bool = Field(False, description="gsplat packed mode (less memory for large scenes)")
+    rasterize_mode: Literal["classic", "antialiased"] = Field(
+        "classic", description="gsplat rasterize_mode; 'antialiased' rescales opacity (Mip-Splatting)")
+
+
+def _cpu_blended(backend: str):
+    from gautoao_core.interfaces import Splatter
+
+    class _CpuSplatter(Splatter):
+        device = "cpu"
+
+        def __init__(self, options) -> None:
+            self.options = options
+
+        def rasterize(self, means, quats, scales, opacities, colors, viewmats, Ks, width, height, *,
+                      near_plane=0.01, far_plane=1e10, backgrounds=None):
+            from gautoao_core.splat.render import rasterize
+
+            threads = getattr(self.options, "threads", 0)
+            if threads:
+                import numba
+
+                old = numba.get_num_threads()
+                numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+            try:
+                return rasterize(means, quats, scales, opacities, colors, viewmats, Ks, width, height,
+                                 near_plane=near_plane, far_plane=far_plane, backgrounds=backgrounds,
+                                 backend=backend, eps2d=self.options.eps2d,
+                                 tile_size=getattr(self.options, "tile_size", 16))
+            finally:
+                if threads:
+                    numba.set_num_threads(old)
+
+    _CpuSplatter.__name__ = _CpuSplatter.__qualname__ = "TorchRefSplatter" if backend == "torch-ref" else "CpuSplatter"
+    return _CpuSplatter
+
+
+def _make_cpu(backend: str, options):
+    return _cpu_blended(backend)(options)
+
+
+def _cpu_check() -> str | None:
+    if importlib.util.find_spec("numba") is None:
+        return "numba is not installed; run: pip install numba"
+    return None
+
+
+def gsplat_check() -> str | None:
+    """Why gsplat is unusable here, or None. Never imports gsplat without a CUDA device (on a
+    machine with nvcc but no GPU, gsplat would try to JIT-compile its kernels)."""
+    if importlib.util.find_spec("gsplat") is None:
+        return "gsplat not installed; run: pip install 'gautoao[cuda]'"
+    try:
+        import torch
+    except Exception as exc:  # pragma: no cover - torch is a core dependency
+        return f"torch import failed: {exc}"
+    if not torch.cuda.is_available():
+        return "no CUDA device (torch.cuda.is_available() is False)"
+    try:
+        import gsplat  # noqa: F401
+    except Exception as exc:
+        return f"gsplat import failed: {type(exc).__name__}: {exc}"
+    return None
+
+
+def _make_gsplat(options):
+    from ._gsplat import GsplatSplatter
+
+    return GsplatSplatter(options)
 
 
 @hookimpl
 def gautoao_components():
-    return []
+    return [
+        ComponentSpec(kind="splatter", name="torch-ref", options=TorchRefOptions,
+                      factory=lambda o: _make_cpu("torch-ref", o), check=None,
+                      summary="plain PyTorch tile rasteriser (autograd), the test oracle; slow"),
+        ComponentSpec(kind="splatter", name="cpu", options=CpuOptions,
+                      factory=lambda o: _make_cpu("cpu", o), check=_cpu_check,
+                      summary="numba tile rasteriser with analytic backward (fast on CPU)"),
+        ComponentSpec(kind="splatter", name="gsplat", options=GsplatOptions, factory=_make_gsplat,
+                      check=gsplat_check, summary="gsplat.rasterization on a CUDA GPU"),
+    ]
