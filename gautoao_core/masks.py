@@ -22,7 +22,8 @@ preprocessing take minutes per image).
 
 from __future__ import annotations
 
-from typing import Callable, Literal
+from collections.abc import Callable
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
@@ -141,7 +142,7 @@ def _check_dedup_inputs(masks: np.ndarray, scores: np.ndarray) -> None:
 
 
 def _candidates(masks: np.ndarray, scores: np.ndarray, score_thresh: float) -> np.ndarray:
-    nonempty = masks.reshape(masks.shape[0], -1).any(axis=1)
+    nonempty = masks.reshape(masks.shape[0], masks.shape[1] * masks.shape[2]).any(axis=1)
     cand = np.flatnonzero(nonempty & (np.asarray(scores, np.float64) > score_thresh))
     order = np.argsort(-np.asarray(scores, np.float64)[cand], kind="stable")
     return cand[order]

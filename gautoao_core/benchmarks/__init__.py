@@ -1,0 +1,1 @@
+"""Benchmarks behind ``gautoao bench``: each module exposes ``run(json: bool) -> rows``."""
