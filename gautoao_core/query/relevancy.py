@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ShapeError
+from ..types import check_shape
 
 #: The canonical negative phrases of LERF and LangSplat.
 CANONICAL_NEGATIVES: tuple[str, ...] = ("object", "things", "stuff", "texture")
@@ -104,22 +105,38 @@ def relevancy(
     lead = tuple(features.shape[:-1])
     flat = features.reshape(-1, d)
     rows = flat.shape[0]
-    if torch_mode:
-        out = torch.empty((rows, q.shape[0]), dtype=torch.float32, device=features.device)
-    else:
-        out = np.empty((rows, q.shape[0]), dtype=np.float32)
+    out: Any = (torch.empty((rows, q.shape[0]), dtype=torch.float32, device=features.device) if torch_mode
+                else np.empty((rows, q.shape[0]), dtype=np.float32))
+    p = q.shape[0]
+    texts = torch.cat([q, n]).T if torch_mode else np.concatenate([q, n]).T  # (D, P + K)
     for start in range(0, rows, max(1, int(chunk))):
         f = to(flat[start:start + chunk])
-        norm = (f * f).sum(-1)
-        f = l2_normalise(f)
-        s_pos = f @ q.T  # (c, P)
-        s_neg = (f @ n.T).amax(-1) if torch_mode else (f @ n.T).max(-1)  # (c,) hardest negative decides the min
-        z = temperature * (s_pos - s_neg[:, None])
+        # Normalise the similarities, not the features: one matmul and one norm pass per chunk.
+        norm = f.norm(dim=-1) if torch_mode else np.sqrt(np.einsum("ij,ij->i", f, f))
+        sims = (f @ texts) / (norm.clamp_min(1e-12) if torch_mode else np.maximum(norm, 1e-12))[:, None]
+        s_neg = sims[:, p:].amax(-1) if torch_mode else sims[:, p:].max(-1)  # hardest negative decides the min
+        z = temperature * (sims[:, :p] - s_neg[:, None])
         r = torch.sigmoid(z) if torch_mode else _sigmoid(z)
         r[norm <= 0] = 0.0
         out[start:start + chunk] = r
     out = out.reshape(*lead, q.shape[0])
     return out[..., 0] if single else out
+
+
+def encode_query(extractor: Any, phrases: str | Sequence[str],
+                 negatives: Sequence[str] = CANONICAL_NEGATIVES) -> tuple[np.ndarray, np.ndarray]:
+    """Text embeddings for :func:`relevancy` from a clip-family FeatureExtractor.
+
+    Returns (positives (D,) for one phrase or (P, D) for a list, negatives (K, D)), L2-normalised.
+    """
+    single = isinstance(phrases, str)
+    texts = [phrases] if single else list(phrases)
+    if not texts or not negatives:
+        raise ShapeError("encode_query: give at least one phrase and one negative")
+    emb = l2_normalise(np.asarray(extractor.embed_text([*texts, *negatives]), dtype=np.float32))
+    check_shape("encode_query embeddings", emb, (len(texts) + len(negatives), None))
+    pos, neg = emb[: len(texts)], emb[len(texts):]
+    return (pos[0] if single else pos), neg
 
 
 def _sigmoid(z: np.ndarray) -> np.ndarray:

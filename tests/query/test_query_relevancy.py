@@ -177,3 +177,23 @@ def test_evaluate_view_picks_the_level_with_the_highest_peak():
     assert summary["miou"] == pytest.approx(50 * (score.iou + only_wrong.iou))
     with pytest.raises(ShapeError):
         rel.evaluate_view(np.zeros((2, 5, 5)), np.zeros((4, 4), bool))
+
+
+class _ToyTextEncoder:
+    """A stand-in text encoder: one fixed vector per known word."""
+
+    vectors = {"stem": [3.0, 0, 0, 0], "object": [0, 1.0, 0, 0], "things": [0, 0, 1.0, 0],
+               "stuff": [0, 0, 0, 1.0], "texture": [0, 1.0, 1.0, 0]}
+
+    def embed_text(self, texts):
+        return np.array([self.vectors[t] for t in texts], dtype=np.float32)
+
+
+def test_encode_query_splits_and_normalises():
+    q, n = rel.encode_query(_ToyTextEncoder(), "stem")
+    np.testing.assert_allclose(q, [1, 0, 0, 0])
+    assert n.shape == (4, 4)
+    np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1, atol=1e-6)
+    qs, _ = rel.encode_query(_ToyTextEncoder(), ["stem", "stuff"])
+    assert qs.shape == (2, 4)
+    assert rel.relevancy(np.array([[1.0, 0, 0, 0]]), q, n)[0] > 0.99

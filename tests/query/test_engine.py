@@ -1,0 +1,104 @@
+"""Two-stage query vs the LangSplat baseline on a hand-built scene with known answers.
+
+Scene (in E): a gripper block at the origin and a rod (the object) along +z with two parts,
+'tip' (upper half) and 'shaft' (lower half). CLIP features are built from concept vectors so the
+expected relevancy is known; the coarse level lights up only the rod's lower part (the LangSplat
+failure the two-stage query exists for), DINO separates rod from gripper.
+"""
+
+import numpy as np
+import pytest
+
+from gautoao_core.query.engine import (
+    QueryScene,
+    TwoStageOptions,
+    flood_fill,
+    knn_graph,
+    largest_component,
+    query_gautoao,
+    query_langsplat,
+    virtual_view,
+)
+from gautoao_core.registry import load_registry
+
+D = 16
+
+
+def _concepts():
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(8, D))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    names = ["rod", "tip", "shaft", "gripper", "object", "things", "stuff", "texture"]
+    return dict(zip(names, v, strict=True))
+
+
+def _scene(seed=0):
+    rng = np.random.default_rng(seed)
+    c = _concepts()
+    rod = np.stack([rng.normal(0, 0.004, 400), rng.normal(0, 0.004, 400), rng.uniform(0.03, 0.15, 400)], 1)
+    grip = np.stack([rng.uniform(-0.03, 0.03, 200), rng.uniform(-0.01, 0.01, 200), rng.uniform(-0.02, 0.02, 200)], 1)
+    means = np.concatenate([rod, grip]).astype(np.float32)
+    n = len(means)
+    is_rod = np.arange(n) < 400
+    is_tip = is_rod & (means[:, 2] > 0.09)
+    noise = lambda: rng.normal(0, 0.05, (n, D))  # noqa: E731
+    whole = np.where(is_rod[:, None], c["rod"], c["gripper"]) + noise()
+    whole[is_tip] = c["things"] + rng.normal(0, 0.05, (is_tip.sum(), D))  # coarse level misses half the rod
+    sub = np.where(is_tip[:, None], c["tip"], np.where(is_rod[:, None], c["shaft"], c["gripper"])) + noise()
+    part = whole.copy()
+    dino = np.zeros((n, 4))
+    dino[is_rod, 0] = 1
+    dino[~is_rod, 1] = 1
+    dino += rng.normal(0, 0.05, dino.shape)
+    quats = np.tile([1.0, 0, 0, 0], (n, 1))
+    scene = QueryScene(means, quats.astype(np.float32), np.full((n, 3), 0.004, np.float32), np.full(n, 0.9, np.float32),
+                       np.full((n, 3), 0.5, np.float32),
+                       {"whole": whole.astype(np.float32), "part": part.astype(np.float32), "subpart": sub.astype(np.float32)},
+                       dino.astype(np.float32))
+    return scene, is_rod, is_tip, c
+
+
+@pytest.fixture(scope="module")
+def splatter():
+    return load_registry().create("splatter", "cpu")
+
+
+def _iou(a_idx, b_mask):
+    a = np.zeros(len(b_mask), bool)
+    a[a_idx] = True
+    return (a & b_mask).sum() / max((a | b_mask).sum(), 1)
+
+
+def test_two_stage_recovers_object_and_part(splatter):
+    scene, is_rod, is_tip, c = _scene()
+    neg = np.stack([c[k] for k in ("object", "things", "stuff", "texture")])
+    res = query_gautoao(scene, splatter, c["rod"], c["tip"], neg, TwoStageOptions())
+    assert _iou(res.object_set, is_rod) > 0.95  # the flood fill recovers the whole rod, not the gripper
+    assert _iou(res.part_set, is_tip) > 0.85
+    assert res.seed in np.flatnonzero(is_rod)
+    assert 0 < res.confidence <= 1
+
+
+def test_langsplat_baseline_picks_a_level_without_grouping(splatter):
+    scene, is_rod, is_tip, c = _scene()
+    neg = np.stack([c[k] for k in ("object", "things", "stuff", "texture")])
+    res = query_langsplat(scene, c["tip"], neg, TwoStageOptions())
+    assert res.level == "subpart" and len(res.object_set) == len(scene)
+    assert _iou(res.part_set, is_tip) > 0.8
+
+
+def test_flood_fill_stops_at_dino_boundary():
+    pts = np.array([[0, 0, 0], [0.01, 0, 0], [0.02, 0, 0], [0.03, 0, 0]], float)
+    dino = np.array([[1, 0], [1, 0.1], [0, 1], [1, 0]], float)
+    g = knn_graph(pts, 2, 0.015)
+    assert flood_fill(0, g, dino, 0.9).tolist() == [0, 1]  # node 2 differs; node 3 is only reachable through it
+    assert largest_component(np.array([0, 1, 3]), g).tolist() == [0, 1]
+
+
+def test_virtual_view_sees_the_cloud():
+    scene, *_ = _scene()
+    view, K = virtual_view(scene.means, 64)
+    pc = scene.means @ view[:3, :3].T + view[:3, 3]
+    assert (pc[:, 2] > 0).all()
+    uv = pc[:, :2] / pc[:, 2:] * K[0, 0] + K[0, 2]
+    assert (uv > 0).all() and (uv < 64).all()
