@@ -194,7 +194,9 @@ def validate_answer(text: str | None, vocabulary: Vocabulary | None = None) -> V
         return Verdict(False, reason="empty answer")
     if len(lines) > 1:
         return Verdict(False, reason=f"answer has {len(lines)} lines; expected a single part name")
-    t = re.sub(r"[*_#]+", "", lines[0])
+    # Markdown emphasis and symbols (emoji, bullets) carry no meaning in a part name.
+    t = "".join(ch for ch in lines[0] if unicodedata.category(ch) not in {"So", "Sk", "Cf"})
+    t = re.sub(r"[*_#]+", "", t).lstrip("-• ")
     t = _LABEL.sub("", t).strip().strip(_QUOTES).strip()
     t = t.rstrip(".!;:, ").strip().strip(_QUOTES).strip()
     if not t:

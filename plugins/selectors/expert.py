@@ -166,10 +166,12 @@ class ExpertSelector(PartSelector):
     def lookup(self, object_phrase: str, task: str) -> tuple[_Entry, str] | None:
         """The matching entry and the part it names, or None."""
         obj, tsk = normalise_phrase(object_phrase), normalise_phrase(task)
-        exact = [e for e in self.entries if any(p.exact(obj) for p in e.names)]
-        wild = [e for e in self.entries if e not in exact and any(p.pattern(obj) for p in e.names)]
-        # Stable sort keeps user-table-first file order inside each group.
-        for entry in exact + wild:
+        candidates: list[_Entry] = []
+        for source in dict.fromkeys(e.source for e in self.entries):  # user table first, then default
+            table = [e for e in self.entries if e.source == source]
+            exact = [e for e in table if any(p.exact(obj) for p in e.names)]
+            candidates += exact + [e for e in table if e not in exact and any(p.pattern(obj) for p in e.names)]
+        for entry in candidates:
             for kind in ("exact", "pattern"):
                 for patterns, part in entry.tasks:
                     if any(getattr(p, kind)(tsk) for p in patterns):

@@ -32,6 +32,8 @@ def registry():
     ("sunflower stems", "stems"),
     ("<think>the vase needs the long part</think>\nstem", "stems"),
     ("  `Bloom`  ", "blossoms"),
+    ("Blossoms \U0001F33B", "blossoms"),
+    ("- stem", "stems"),
 ])
 def test_valid_answers_map_to_canonical_parts(raw, part):
     v = validate_answer(raw, SUNFLOWER_VOCAB)
@@ -151,12 +153,16 @@ def test_user_table_takes_precedence(registry, tmp_path):
         "  - object: [bouquet of sunflowers]\n"
         "    tasks:\n"
         "      - {task: enjoy it, part: leaves}\n"
+        "  - object: '*sunflower*'\n"
+        "    tasks:\n"
+        "      - {task: smell it, part: leaves}\n"
         "  - object: '*gnome*'\n"
         "    parts: {hat: [cap], beard: []}\n"
         "    tasks:\n"
         "      - {task: ['paint *'], part: cap}\n")
     sel = registry.create("part_selector", "expert", {"table": str(table)})
     assert sel.select("a bouquet of sunflowers", "enjoy it").part == "leaves"
+    assert sel.select("a bouquet of sunflowers", "smell it").part == "leaves"  # a user pattern beats a default phrase
     assert sel.select("a bouquet of sunflowers", "put it into the vase").part == "stems"  # default still there
     assert sel.select("a garden gnome", "paint it red").part == "cap"
     only = registry.create("part_selector", "expert", {"table": str(table), "use_default_table": False})
