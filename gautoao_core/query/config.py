@@ -7,12 +7,13 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from ..components import PartSelectorRef
+from .engine import TwoStageOptions
 
 
 class TaskSpec(BaseModel):
     model_config = ConfigDict(extra="forbid")
     task: str = Field(description="What the robot must do with the object, e.g. 'put it into the vase'.")
-    part: str | None = Field(None, description="Ground-truth or forced part; null = ask the part selectors.")
+    part: str | None = Field(None, description="Forced part (skips the part selectors); null = ask them.")
 
 
 class QueryConfig(BaseModel):
@@ -27,3 +28,6 @@ class QueryConfig(BaseModel):
     mode: Literal["gautoao", "langsplat"] = Field("gautoao", description=(
         "gautoao: two-stage query (object at the coarse level, DINO mask + flood fill, part at the finest level); "
         "langsplat: one query at the level with the highest relevancy (the baseline)."))
+    two_stage: TwoStageOptions = Field(default_factory=TwoStageOptions, description="Thresholds of the two-stage query.")
+    heatmap_views: int = Field(3, ge=0, description="Capture views rendered as relevancy heat maps per task.")
+    heatmap_width: int = Field(320, ge=16, description="Width (px) of the heat-map renders (height follows the camera).")

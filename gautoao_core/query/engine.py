@@ -1,0 +1,283 @@
+"""The two-stage TOAO query (GauTOAO mode) and the single-query LangSplat baseline, in 3D.
+
+GauTOAO mode, for an object phrase and a part phrase:
+
+1. object relevancy per Gaussian at the coarse CLIP level (``object_level``, default ``whole``);
+2. a DINO foreground mask: DINO features are rendered from a virtual view that looks along the
+   object's axis of least extent (it sees the largest silhouette: for an object held in a gripper
+   there is no table to look down on); their first principal component, thresholded at zero,
+   splits the render in two; the side whose rendered object relevancy is higher is foreground
+   (the sign is chosen automatically, no image-coverage rule needed);
+3. the seed is the most relevant pixel inside that mask, back-projected with the rendered depth,
+   then snapped to the most object-relevant Gaussian near that point;
+4. a flood fill over a k-nearest-neighbour graph of Gaussians (edges no longer than
+   ``fill_radius_m``), accepting a neighbour whose DINO feature has cosine similarity at least
+   ``fill_similarity`` with the seed's, gives the whole object;
+5. part relevancy at the finest level (``part_level``, default ``subpart``) with the part phrase,
+   min-max normalised inside the object and thresholded at ``part_threshold``, restricted to the
+   largest connected piece of the graph, gives the part.
+
+LangSplat mode: one relevancy query with the part phrase at each level; the level with the highest
+peak relevancy wins; the part is the set of Gaussians above the threshold of its normalised
+relevancy; no object grouping.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from ..errors import GautoaoError
+from ..types import LEVELS
+from .relevancy import relevancy
+
+
+class TwoStageOptions(BaseModel):
+    """Thresholds of the two-stage query (defaults set once on the simulated default, see docs)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    object_level: str = Field("whole", description="CLIP level of the object query (coarse).")
+    part_level: str = Field("subpart", description="CLIP level of the part query (finest).")
+    view_size: int = Field(128, ge=16, description="Width and height (px) of the virtual view for the DINO mask.")
+    knn: int = Field(12, ge=2, description="Neighbours per Gaussian in the flood-fill graph.")
+    fill_radius_m: float = Field(0.015, gt=0, description="Longest graph edge (m) the flood fill may cross.")
+    fill_similarity: float = Field(0.8, ge=-1, le=1, description=(
+        "Cosine similarity to the seed's DINO feature a Gaussian needs to join the object."))
+    part_threshold: float = Field(0.5, ge=0, le=1, description=(
+        "Part = object Gaussians whose min-max normalised part relevancy (within the object) exceeds this."))
+    min_opacity: float = Field(0.05, ge=0, le=1, description="Gaussians below this opacity are ignored by queries.")
+
+
+@dataclass
+class QueryScene:
+    """What a query needs of a scene. N Gaussians in E.
+
+    means (N, 3), quats (N, 4) wxyz, scales (N, 3) linear, opacities (N,), rgb (N, 3) in [0, 1];
+    clip: level -> (N, Dc) lifted CLIP features; dino (N, Dd); all float32 numpy.
+    """
+
+    means: np.ndarray
+    quats: np.ndarray
+    scales: np.ndarray
+    opacities: np.ndarray
+    rgb: np.ndarray
+    clip: dict[str, np.ndarray]
+    dino: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.means.shape[0])
+
+
+@dataclass
+class QueryResult:
+    """Gaussian index sets and per-Gaussian scores of one query."""
+
+    mode: str
+    object_set: np.ndarray        # int indices (all Gaussians in langsplat mode)
+    part_set: np.ndarray          # int indices
+    part_relevancy: np.ndarray    # (N,) float32, relevancy used to pick the part
+    object_relevancy: np.ndarray  # (N,) float32 (zeros in langsplat mode)
+    level: str                    # level of the part query
+    seed: int = -1
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def confidence(self) -> float:
+        """Mean part relevancy over the part set (0..1)."""
+        return float(self.part_relevancy[self.part_set].mean()) if len(self.part_set) else 0.0
+
+
+def _unit(x: np.ndarray) -> np.ndarray:
+    return x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-12)
+
+
+def knn_graph(points: np.ndarray, k: int, radius: float) -> list[np.ndarray]:
+    """Neighbour lists: the k nearest points within ``radius`` of each point (scipy cKDTree)."""
+    from scipy.spatial import cKDTree
+
+    k = min(k + 1, len(points))
+    dist, idx = cKDTree(points).query(points, k=k, distance_upper_bound=radius)
+    out = []
+    for i in range(len(points)):
+        ok = (idx[i] < len(points)) & (idx[i] != i)
+        out.append(idx[i][ok])
+    return out
+
+
+def flood_fill(seed: int, graph: list[np.ndarray], dino: np.ndarray, similarity: float,
+               allowed: np.ndarray | None = None) -> np.ndarray:
+    """Breadth-first region growing from ``seed`` over ``graph`` by DINO cosine similarity to the seed."""
+    d = _unit(dino)
+    ref = d[seed]
+    ok = (d @ ref) >= similarity
+    if allowed is not None:
+        ok &= allowed
+    seen = np.zeros(len(graph), bool)
+    seen[seed] = True
+    queue = deque([seed])
+    while queue:
+        i = queue.popleft()
+        for j in graph[i]:
+            if not seen[j] and ok[j]:
+                seen[j] = True
+                queue.append(j)
+    return np.flatnonzero(seen)
+
+
+def largest_component(nodes: np.ndarray, graph: list[np.ndarray]) -> np.ndarray:
+    """The largest connected piece of ``nodes`` in ``graph``."""
+    inside = np.zeros(len(graph), bool)
+    inside[nodes] = True
+    label = np.full(len(graph), -1)
+    best, best_n = np.zeros(0, int), 0
+    for s in nodes:
+        if label[s] >= 0:
+            continue
+        comp = [s]
+        label[s] = s
+        queue = deque([s])
+        while queue:
+            i = queue.popleft()
+            for j in graph[i]:
+                if inside[j] and label[j] < 0:
+                    label[j] = s
+                    comp.append(j)
+                    queue.append(j)
+        if len(comp) > best_n:
+            best, best_n = np.array(sorted(comp)), len(comp)
+    return best
+
+
+def _normalise(x: np.ndarray) -> np.ndarray:
+    lo, hi = float(x.min()), float(x.max())
+    return (x - lo) / (hi - lo) if hi > lo else np.zeros_like(x)
+
+
+def virtual_view(means: np.ndarray, size: int, fov_margin: float = 1.15) -> tuple[np.ndarray, np.ndarray]:
+    """A pinhole view looking at the centroid along the axis of least extent.
+
+    Returns (viewmat world-to-camera 4x4, K 3x3). The axis sign is fixed (towards +z, +y, +x of E
+    first) so the view is deterministic.
+    """
+    c = means.mean(0)
+    evals, evecs = np.linalg.eigh(np.cov((means - c).T) + 1e-12 * np.eye(3))
+    fwd = evecs[:, 0]
+    for ref in (np.array([0, 0, 1.0]), np.array([0, 1.0, 0]), np.array([1.0, 0, 0])):
+        if abs(fwd @ ref) > 1e-3:
+            fwd = fwd * np.sign(fwd @ ref)
+            break
+    up = evecs[:, 2] - (evecs[:, 2] @ fwd) * fwd
+    right = np.cross(fwd, _unit(up))
+    R_wc = np.stack([right, np.cross(fwd, right), fwd], axis=1)  # columns: camera x, y (down), z in E
+    radius = float(np.percentile(np.linalg.norm(means - c, axis=1), 99)) * fov_margin + 1e-3
+    f = size * 0.5 / np.tan(np.radians(25))
+    dist = radius / np.tan(np.radians(25)) + radius
+    eye = c - fwd * dist
+    T_E_C = np.eye(4)
+    T_E_C[:3, :3] = R_wc
+    T_E_C[:3, 3] = eye
+    view = np.linalg.inv(T_E_C)
+    K = np.array([[f, 0, size / 2], [0, f, size / 2], [0, 0, 1.0]])
+    return view, K
+
+
+def render_channels(splatter: Any, scene: QueryScene, channels: np.ndarray, viewmat: np.ndarray, K: np.ndarray,
+                    width: int, height: int, keep: np.ndarray | None = None, chunk: int = 64
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Render (N, D) per-Gaussian channels; returns (image (H, W, D), depth (H, W), alpha (H, W))."""
+    import torch
+
+    sel = np.arange(len(scene)) if keep is None else keep
+    t = {k: torch.as_tensor(np.ascontiguousarray(v[sel]), dtype=torch.float32)
+         for k, v in (("m", scene.means), ("q", scene.quats), ("s", scene.scales), ("o", scene.opacities))}
+    vm = torch.as_tensor(viewmat, dtype=torch.float32)[None]
+    Ks = torch.as_tensor(K, dtype=torch.float32)[None]
+    parts, depth, alpha = [], None, None
+    with torch.no_grad():
+        for s in range(0, channels.shape[1], chunk):
+            col = torch.as_tensor(np.ascontiguousarray(channels[sel, s:s + chunk]), dtype=torch.float32)
+            out = splatter.rasterize(t["m"], t["q"], t["s"], t["o"], col, vm, Ks, width, height)
+            parts.append(out.colors[0].numpy())
+            if depth is None:
+                depth, alpha = out.depths[0, ..., 0].numpy(), out.alphas[0, ..., 0].numpy()
+    return np.concatenate(parts, axis=2), depth, alpha
+
+
+def dino_foreground(splatter: Any, scene: QueryScene, obj_rel: np.ndarray, keep: np.ndarray, size: int
+                    ) -> dict[str, Any]:
+    """Render DINO + object relevancy from the virtual view; PCA-1 mask with an automatic sign."""
+    view, K = virtual_view(scene.means[keep], size)
+    chans = np.concatenate([scene.dino, obj_rel[:, None]], axis=1).astype(np.float32)
+    img, depth, alpha = render_channels(splatter, scene, chans, view, K, size, size, keep=keep)
+    covered = alpha > 0.5
+    if covered.sum() < 4:
+        raise GautoaoError("query: the virtual view sees nothing of the scene (empty or degenerate model)")
+    feats = img[..., :-1][covered] / alpha[covered][:, None]
+    rel = img[..., -1] / np.maximum(alpha, 1e-6)
+    mu = feats.mean(0)
+    _, _, vt = np.linalg.svd(feats - mu, full_matrices=False)
+    proj = np.zeros(alpha.shape, np.float32)
+    proj[covered] = (feats - mu) @ vt[0]
+    pos = covered & (proj > 0)
+    neg = covered & (proj <= 0)
+    mean_rel = lambda m: float(rel[m].mean()) if m.any() else -1.0  # noqa: E731
+    sign = 1 if mean_rel(pos) >= mean_rel(neg) else -1
+    mask = pos if sign > 0 else neg
+    return {"view": view, "K": K, "mask": mask, "relevancy": rel, "depth": depth,
+            "alpha": alpha, "sign": sign, "coverage": float(mask.sum() / covered.sum())}
+
+
+def text_embeddings(clip: Any, phrases: list[str], negatives: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    emb = clip.embed_text(list(phrases) + list(negatives))
+    return emb[: len(phrases)], emb[len(phrases):]
+
+
+def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part: np.ndarray, negatives: np.ndarray,
+                  opts: TwoStageOptions) -> QueryResult:
+    """The two-stage query (see the module docstring)."""
+    for lv in (opts.object_level, opts.part_level):
+        if lv not in scene.clip:
+            raise GautoaoError(f"query: the scene has no CLIP features at level '{lv}' (has {sorted(scene.clip)})")
+    keep = np.flatnonzero(scene.opacities >= opts.min_opacity)
+    if len(keep) < 3:
+        raise GautoaoError("query: fewer than 3 Gaussians pass min_opacity; the scene is empty")
+    obj_rel = relevancy(scene.clip[opts.object_level], q_object, negatives).astype(np.float32)
+    fg = dino_foreground(splatter, scene, obj_rel, keep, opts.view_size)
+    score = np.where(fg["mask"], fg["relevancy"], -np.inf)
+    v, u = np.unravel_index(int(np.argmax(score)), score.shape)
+    z = float(fg["depth"][v, u])
+    K = fg["K"]
+    p_cam = np.array([(u + 0.5 - K[0, 2]) / K[0, 0] * z, (v + 0.5 - K[1, 2]) / K[1, 1] * z, z])
+    T_E_V = np.linalg.inv(fg["view"])
+    p_E = T_E_V[:3, :3] @ p_cam + T_E_V[:3, 3]
+    d = np.linalg.norm(scene.means[keep] - p_E, axis=1)
+    near = keep[d <= max(opts.fill_radius_m, float(d.min()) + 1e-6)]
+    seed = int(near[np.argmax(obj_rel[near])])
+    allowed = np.zeros(len(scene), bool)
+    allowed[keep] = True
+    graph = knn_graph(scene.means, opts.knn, opts.fill_radius_m)
+    obj = flood_fill(seed, graph, scene.dino, opts.fill_similarity, allowed)
+    part_rel = relevancy(scene.clip[opts.part_level], q_part, negatives).astype(np.float32)
+    norm = _normalise(part_rel[obj])
+    cand = obj[norm > opts.part_threshold]
+    part = largest_component(cand, graph) if len(cand) else cand
+    info = {"seed_E": scene.means[seed].tolist(), "dino_mask_coverage": fg["coverage"], "dino_sign": fg["sign"],
+            "n_candidates": int(len(cand))}
+    return QueryResult("gautoao", obj, part, part_rel, obj_rel, opts.part_level, seed, info)
+
+
+def query_langsplat(scene: QueryScene, q_part: np.ndarray, negatives: np.ndarray, opts: TwoStageOptions) -> QueryResult:
+    """LangSplat baseline: one query at the level with the highest peak relevancy, no grouping."""
+    keep = np.flatnonzero(scene.opacities >= opts.min_opacity)
+    rels = {lv: relevancy(scene.clip[lv], q_part, negatives).astype(np.float32) for lv in LEVELS if lv in scene.clip}
+    level = max(rels, key=lambda lv: float(rels[lv][keep].max()))
+    r = rels[level]
+    norm = _normalise(r[keep])
+    part = keep[norm > opts.part_threshold]
+    return QueryResult("langsplat", keep, part, r, np.zeros(len(scene), np.float32), level,
+                       info={"level_peaks": {lv: float(x[keep].max()) for lv, x in rels.items()}})

@@ -1,0 +1,109 @@
+"""The query stage: answers every configured task on the built scene, writes results and report.html."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..capture import read_capture
+from ..errors import GautoaoError
+from .answer import SceneContext, answer_task, slug
+from .config import QueryConfig
+from .engine import QueryScene
+from .report import write_report
+
+
+def load_query_scene(scene_dir: Path) -> tuple[QueryScene, dict[str, Any]]:
+    """The reconstruct stage's scene files as a QueryScene (+ their metadata)."""
+    from ..reconstruct.scene import load_scene
+
+    s = load_scene(scene_dir)
+    m = s.model
+    feats = s.features
+    clip = {lv: np.asarray(feats[f"clip_{lv}"], np.float32) for lv in ("subpart", "part", "whole") if f"clip_{lv}" in feats}
+    if not clip or "dino" not in feats:
+        raise GautoaoError(f"{scene_dir}: the scene has no lifted features (clip_*, dino); rebuild it with "
+                           "reconstruct.lift.mode: learning-free (or langsplat)")
+    q = QueryScene(means=m.means, quats=m.quats, scales=np.exp(m.log_scales).astype(np.float32),
+                   opacities=(1 / (1 + np.exp(-m.logit_opacities))).astype(np.float32),
+                   rgb=np.clip(0.5 + 0.28209479177387814 * m.sh0, 0, 1).astype(np.float32),
+                   clip=clip, dino=np.asarray(feats["dino"], np.float32))
+    return q, dict(s.meta)
+
+
+def scene_context(scene_dir: Path, capture_dir: Path | None, registry: Any, clip_ref: Any, splatter_ref: Any,
+                  cfg: QueryConfig) -> SceneContext:
+    from .. import __version__
+
+    scene, meta = load_query_scene(scene_dir)
+    cap = read_capture(capture_dir, verify="none") if capture_dir is not None and capture_dir.exists() else None
+    T_E_C = np.stack([f.T_E_C for f in cap.frames]) if cap is not None else np.asarray(meta.get("T_E_C", np.eye(4)[None]))
+    if cap is not None:
+        intr = cap.intrinsics
+    else:
+        from ..types import Intrinsics
+
+        intr = Intrinsics(**meta["intrinsics"])
+    width = min(cfg.heatmap_width, intr.width)
+    height = int(round(intr.height * width / intr.width))
+    K = intr.scaled(width, height).K
+    info = (cap.labels_info if cap is not None else None) or meta.get("labels_info") or {}
+    parts = info.get("parts") or {}
+    vocab = [str(v) for k, v in sorted(parts.items(), key=lambda kv: int(kv[0])) if int(k) >= 10]
+    syn = {str(k): [str(x) for x in v] for k, v in (info.get("synonyms") or {}).items()}
+    T_W_E = cap.frames[-1].T_W_E if cap is not None else None
+    grasp = {"capture": str(capture_dir) if capture_dir else None, "frames": len(T_E_C)}
+    if "grasp" in info:
+        grasp["T_E_object"] = info["grasp"]
+    return SceneContext(scene=scene, splatter=splatter_ref.create(registry), clip=clip_ref.create(registry),
+                        T_E_C=T_E_C, K=K, width=width, height=height, T_W_E=T_W_E, grasp=grasp,
+                        vocabulary=vocab, synonyms=syn, description=info.get("description") or info.get("object"),
+                        versions={"gautoao": __version__, "scene": str(meta.get("versions", {}).get("gautoao", ""))})
+
+
+def answer_all(sc: SceneContext, cfg: QueryConfig, registry: Any, out: Path, *, object_phrase: str | None = None,
+               tasks: list[tuple[str, str | None]] | None = None, log: Any = print) -> list[dict[str, Any]]:
+    """Answer each task; write results/<slug>/ and report.html under ``out``. Returns the results."""
+    phrase = object_phrase or cfg.object or sc.description
+    if not phrase:
+        raise GautoaoError("query: no object phrase; set query.object (or --object), or use a capture whose "
+                           "labels.json has a description")
+    selectors = [(f"{r.plugin}", r.create(registry)) for r in cfg.part_selectors]
+    todo = tasks if tasks is not None else [(t.task, t.part) for t in cfg.tasks]
+    results, dirs = [], []
+    log_path = out / "results" / "selection_log.jsonl"
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    for task, forced in todo:
+        d = out / "results" / slug(task)
+        res = answer_task(sc, phrase, task, cfg, selectors, d, forced_part=forced, log_path=log_path)
+        results.append(res)
+        dirs.append(d)
+        o = np.asarray(res["T_E_O"])[:3, 3] * 100
+        log(f"task '{task}': part '{res['part']}' ({res['counts']['part']} Gaussians, confidence "
+            f"{res['confidence']:.2f}), origin in E [{o[0]:+.1f}, {o[1]:+.1f}, {o[2]:+.1f}] cm")
+    return results
+
+
+def run(ctx: Any) -> list[dict[str, Any]]:
+    """Pipeline entry point."""
+    cfg: QueryConfig = ctx.cfg.query
+    sc = scene_context(ctx.scene_dir, ctx.capture_dir, ctx.registry, ctx.cfg.preprocess.clip,
+                       ctx.cfg.reconstruct.splatter, cfg)
+    results = answer_all(sc, cfg, ctx.registry, ctx.run_dir, log=ctx.log)
+    views = []
+    cap_dir = ctx.capture_dir
+    if cap_dir.exists():
+        imgs = sorted((cap_dir / "images").glob("*.png"))
+        views = [imgs[i] for i in np.unique(np.linspace(0, len(imgs) - 1, min(4, len(imgs))).round().astype(int))] if imgs else []
+    pre = ""
+    idx = ctx.preprocess_dir / "frames.json"
+    if idx.exists():
+        fr = json.loads(idx.read_text())["frames"]
+        pre = f"{sum(f['used'] for f in fr)} of {len(fr)} frames used after the depth-coverage filter."
+    path = write_report(ctx.run_dir, results, [ctx.results_dir / slug(r["task"]) for r in results],
+                        capture_views=views, preprocess_summary=pre)
+    ctx.log(f"report: {path}")
+    return results
