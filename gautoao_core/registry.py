@@ -51,11 +51,13 @@ class ComponentSpec:
     #: Filled by the registry: the distribution (or "<name>" for plugins registered by hand).
     distribution: str = ""
 
-    def availability(self) -> tuple[bool, str]:
+    def availability(self, options: Any = None) -> tuple[bool, str]:
+        """(usable, reason). ``options`` (validated) go to a check that takes one argument, so a
+        check can test the files those options name; without them it judges the defaults."""
         if self.check is None:
             return True, ""
         try:
-            reason = self.check()
+            reason = self.check(options) if options is not None and _takes_argument(self.check) else self.check()
         except Exception as exc:  # a broken check must not hide the other plugins
             return False, f"availability check failed: {type(exc).__name__}: {exc}"
         return (reason is None), (reason or "")
@@ -136,10 +138,10 @@ class Registry:
     def create(self, kind: str, name: str, options: Any = None) -> Any:
         """Validate ``options`` (a mapping or model instance) and build the component."""
         spec = self.get(kind, name)
-        ok, reason = spec.availability()
+        opts = options if isinstance(options, spec.options) else spec.options.model_validate(options or {})
+        ok, reason = spec.availability(opts)
         if not ok:
             raise PluginError(f"{kind} plugin '{name}' is not usable here: {reason}")
-        opts = options if isinstance(options, spec.options) else spec.options.model_validate(options or {})
         return spec.factory(opts)
 
     @staticmethod
@@ -154,6 +156,16 @@ class Registry:
             raise PluginError(f"{spec.kind} plugin '{spec.name}' from '{distribution}': options must be a pydantic model class")
         if not callable(spec.factory):
             raise PluginError(f"{spec.kind} plugin '{spec.name}' from '{distribution}': factory is not callable")
+
+
+def _takes_argument(fn: Callable[..., Any]) -> bool:
+    import inspect
+
+    try:
+        params = inspect.signature(fn).parameters.values()
+    except (TypeError, ValueError):
+        return False
+    return any(p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD, p.VAR_POSITIONAL) for p in params)
 
 
 def _with_distribution(spec: ComponentSpec, distribution: str) -> ComponentSpec:
