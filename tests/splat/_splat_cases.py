@@ -66,7 +66,7 @@ def render_and_grads(splatter, sc: dict, weights_seed: int = 123):
                              backgrounds=sc["backgrounds"])
     out.meta["means2d"].retain_grad()
     g = torch.Generator().manual_seed(weights_seed)
-    loss = sum((o * torch.randn(o.shape, generator=g)).sum() for o in (out.colors, out.depths, out.alphas))
+    loss = sum((o * torch.randn(o.shape, generator=g).to(o.device)).sum() for o in (out.colors, out.depths, out.alphas))
     loss.backward()
     grads = {k: p[k].grad for k in PARAMS}
     grads["means2d"] = out.meta["means2d"].grad
