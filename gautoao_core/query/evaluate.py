@@ -1,0 +1,231 @@
+"""Evaluation of part queries against ground-truth labels (LangSplat's 2D protocol + 3D IoU).
+
+Protocol (docs/evaluation.md):
+
+* Held-out views: every ``holdout_every``-th frame of the capture is withheld from reconstruction
+  (marked unused in ``preprocess/frames.json`` before fitting) and used only for evaluation.
+* Ground truth per (task, view): the pixels of ``labels/<frame>.png`` whose id is the task's part
+  (``labels.json`` tasks give the part; synonyms resolve to the same id); boxes are its connected
+  components.
+* Relevancy maps are computed on renders, as LangSplat does: lifted CLIP features are rendered at
+  the view and the relevancy of the part phrase is computed per pixel (canonical negatives).
+  ``langsplat`` mode: one map per level, the level is chosen by peak relevancy; ``gautoao`` mode:
+  the finest level rendered from the Gaussians of the two-stage object set only, weighted by their
+  rendered share of each pixel.
+* mIoU and localisation accuracy follow :func:`gautoao_core.query.relevancy.evaluate_view`
+  (smoothing, min-max normalisation, threshold 0.7, argmax inside a GT box); both in percent.
+* 3D IoU over Gaussians: each Gaussian gets the GT label its centre projects onto, by majority over
+  the training views where it is visible (depth within ``visible_tol_m`` of the rendered depth);
+  IoU between the predicted part set and the Gaussians labelled with the part.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..capture import Capture, atomic_write_json
+from ..errors import GautoaoError
+from .answer import SceneContext, run_query
+from .config import QueryConfig
+from .engine import render_channels
+from .relevancy import CANONICAL_NEGATIVES, evaluate_view, relevancy, scaled_kernel, summarise
+
+#: Corruption strengths of the simulated models: name -> multiplier.
+STRENGTHS = {"ideal": 0.0, "default": 1.0, "doubled": 2.0}
+
+
+def held_out(n_frames: int, every: int) -> list[int]:
+    """Indices withheld from fitting: one frame in every ``every``, starting at every // 2."""
+    return list(range(every // 2, n_frames, every)) if every > 0 else []
+
+
+def mark_held_out(preprocess_dir: Path, indices: list[int]) -> None:
+    """Mark frames unused in frames.json so the reconstruct stage does not fit on them."""
+    path = preprocess_dir / "frames.json"
+    meta = json.loads(path.read_text())
+    for f in meta["frames"]:
+        if int(f["index"]) in indices:
+            f["used"] = False
+            f["reason"] = "held out for evaluation"
+    atomic_write_json(path, meta)
+
+
+def part_ids(labels_info: dict[str, Any], part: str) -> list[int]:
+    """Label ids of ``part`` (name or synonym, plural-aware)."""
+    from ..selection import Vocabulary
+
+    parts = {int(k): str(v) for k, v in (labels_info.get("parts") or {}).items() if int(k) >= 10}
+    vocab = Vocabulary.build(list(parts.values()), labels_info.get("synonyms") or {})
+    canonical, _ = vocab.match(part)
+    if canonical is None:
+        raise GautoaoError(f"eval: part '{part}' is not one of the labelled parts {sorted(parts.values())}")
+    return [k for k, v in parts.items() if v == canonical]
+
+
+def _resize_labels(labels: np.ndarray, width: int, height: int) -> np.ndarray:
+    import cv2
+
+    return cv2.resize(labels, (width, height), interpolation=cv2.INTER_NEAREST)
+
+
+def gaussian_labels(sc: SceneContext, cap: Capture, views: list[int], tol_m: float = 0.01) -> np.ndarray:
+    """GT label per Gaussian (-1 = never seen): majority over ``views`` of the label under its centre."""
+    n = len(sc.scene)
+    votes: dict[int, np.ndarray] = {}
+    ones = np.ones((n, 1), np.float32)
+    for i in views:
+        lab = cap.load_labels(i)
+        if lab is None:
+            continue
+        lab = _resize_labels(lab, sc.width, sc.height)
+        view = np.linalg.inv(cap.frames[i].T_E_C)
+        _, depth, alpha = render_channels(sc.splatter, sc.scene, ones, view, sc.K, sc.width, sc.height)
+        pc = sc.scene.means @ view[:3, :3].T + view[:3, 3]
+        z = pc[:, 2]
+        ok = z > 1e-3
+        uv = np.zeros((n, 2))
+        uv[ok] = pc[ok, :2] / z[ok, None] * np.diag(sc.K)[:2] + sc.K[:2, 2]
+        u, v = np.floor(uv[:, 0]).astype(int), np.floor(uv[:, 1]).astype(int)
+        ok &= (u >= 0) & (u < sc.width) & (v >= 0) & (v < sc.height)
+        idx = np.flatnonzero(ok)
+        vis = idx[(alpha[v[idx], u[idx]] > 0.5) & (np.abs(depth[v[idx], u[idx]] - z[idx]) < tol_m)]
+        for g, lbl in zip(vis, lab[v[vis], u[vis]], strict=True):
+            votes.setdefault(int(lbl), np.zeros(n, np.int32))[g] += 1
+    if not votes:
+        return np.full(n, -1)
+    keys = sorted(votes)
+    counts = np.stack([votes[k] for k in keys])
+    out = np.array(keys)[counts.argmax(0)]
+    out[counts.sum(0) == 0] = -1
+    return out
+
+
+@dataclass
+class TaskEval:
+    task: str
+    part: str
+    mode: str
+    views: list[dict[str, Any]] = field(default_factory=list)
+    iou3d: float = float("nan")
+
+
+def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phrase: str, task: str, part: str,
+                  cfg: QueryConfig, mode: str, g_labels: np.ndarray | None) -> TaskEval:
+    """Scores of one (task, mode) over the held-out ``views``."""
+    info = cap.labels_info or {}
+    ids = part_ids(info, part)
+    res = run_query(sc, object_phrase, part, cfg, mode=mode)
+    (q,), neg = sc.clip.embed_text([part]), sc.clip.embed_text(list(CANONICAL_NEGATIVES))
+    kernel = scaled_kernel(sc.width)
+    out = TaskEval(task, part, mode)
+    levels = ["subpart", "part", "whole"] if mode == "langsplat" else [res.level]
+    for i in views:
+        lab = cap.load_labels(i)
+        if lab is None:
+            continue
+        gt = np.isin(_resize_labels(lab, sc.width, sc.height), ids)
+        if not gt.any():
+            continue  # the part is not visible in this view
+        view = np.linalg.inv(cap.frames[i].T_E_C)
+        maps = []
+        for lv in levels:
+            feats = sc.scene.clip[lv]
+            if mode == "gautoao":
+                ind = np.zeros((len(sc.scene), 1), np.float32)
+                ind[res.object_set] = 1
+                f = np.zeros_like(feats)
+                f[res.object_set] = feats[res.object_set]
+                img, _, alpha = render_channels(sc.splatter, sc.scene, np.concatenate([f, ind], 1), view, sc.K,
+                                                sc.width, sc.height)
+                share = img[..., -1] / np.maximum(alpha, 1e-6)
+                maps.append(relevancy(img[..., :-1], q, neg) * share)
+            else:
+                img, _, _ = render_channels(sc.splatter, sc.scene, feats, view, sc.K, sc.width, sc.height)
+                maps.append(relevancy(img, q, neg))
+        score = evaluate_view(np.stack(maps), gt, kernel=kernel)
+        out.views.append({"frame": cap.frames[i].name, "iou": score.iou, "hit": bool(score.hit),
+                          "level": levels[score.iou_level]})
+    if g_labels is not None:
+        gt3 = np.isin(g_labels, ids)
+        known = g_labels >= 0
+        pred = np.zeros(len(sc.scene), bool)
+        pred[res.part_set] = True
+        pred &= known
+        union = (pred | gt3).sum()
+        out.iou3d = float((pred & gt3).sum() / union) if union else float("nan")
+    return out
+
+
+def summarise_tasks(evals: list[TaskEval]) -> dict[str, float]:
+    """mIoU / accuracy in percent over every view of every task, and mean 3D IoU (percent)."""
+    from .relevancy import ViewScore
+
+    scores = [ViewScore(v["iou"], v["hit"], 0, 0, [], 0.0, np.zeros(0), np.zeros(0)) for e in evals for v in e.views]
+    s = summarise(scores)
+    iou3 = [e.iou3d for e in evals if np.isfinite(e.iou3d)]
+    s["iou3d"] = float(np.mean(iou3)) * 100 if iou3 else float("nan")
+    return s
+
+
+# ----------------------------------------------------------------------------- drivers
+def evaluate_run(run_dir: Path, cfg: Any, registry: Any, views: list[int], modes: tuple[str, ...] = ("gautoao", "langsplat"),
+                 label_views: int = 8) -> dict[str, list[TaskEval]]:
+    """Evaluate a built run folder (scene + capture with labels) on its labels.json tasks."""
+    from ..capture import read_capture
+    from .stage import scene_context
+
+    cap_dir = Path(cfg.capture.input) if cfg.capture.input is not None else run_dir / "capture"
+    cap = read_capture(cap_dir, verify="none")
+    info = cap.labels_info
+    if not info or not info.get("tasks"):
+        raise GautoaoError(f"{cap_dir}: no labels.json with tasks; eval needs ground-truth labels (see docs/capture-format.md)")
+    sc = scene_context(run_dir / "scene", cap_dir, registry, cfg.preprocess.clip, cfg.reconstruct.splatter, cfg.query)
+    phrase = cfg.query.object or info.get("description") or info.get("object")
+    train = [i for i in range(len(cap)) if i not in set(views)]
+    pick = [train[k] for k in np.unique(np.linspace(0, len(train) - 1, min(label_views, len(train))).round().astype(int))]
+    g_labels = gaussian_labels(sc, cap, pick)
+    out: dict[str, list[TaskEval]] = {m: [] for m in modes}
+    for t in info["tasks"]:
+        for m in modes:
+            out[m].append(evaluate_task(sc, cap, views, phrase, t["task"], t["part"], cfg.query, m, g_labels))
+    return out
+
+
+def build_and_evaluate(cfg_data: dict[str, Any], registry: Any, run_dir: Path, *, holdout_every: int,
+                       log: Any = print) -> dict[str, list[TaskEval]]:
+    """Preprocess + reconstruct a capture (``cfg_data['capture']['input']``) with held-out views, then evaluate."""
+    from ..capture import read_capture
+    from ..config import load_config
+    from ..pipeline import run_pipeline
+
+    cfg = load_config(data={**cfg_data, "stages": ["preprocess"]})
+    run_pipeline(cfg, registry, run_dir, log=log)
+    n = len(read_capture(Path(cfg.capture.input), verify="none"))
+    views = held_out(n, holdout_every)
+    mark_held_out(run_dir / "preprocess", views)
+    cfg = load_config(data={**cfg_data, "stages": ["reconstruct"]})
+    run_pipeline(cfg, registry, run_dir, log=log)
+    from ..config import resolve
+
+    resolve(cfg, registry, stages=["preprocess", "reconstruct", "query"])
+    return evaluate_run(run_dir, cfg, registry, views)
+
+
+def table_markdown(summary: dict[str, dict[str, dict[str, float]]]) -> str:
+    """summary[mode][strength] = {miou, accuracy, iou3d, n} -> a Markdown table."""
+    strengths = sorted({s for m in summary.values() for s in m}, key=lambda s: list(STRENGTHS).index(s) if s in STRENGTHS else 9)
+    lines = ["| mode | " + " | ".join(f"{s} mIoU | {s} acc. | {s} 3D IoU" for s in strengths) + " |",
+             "|---|" + "---|" * (3 * len(strengths))]
+    for mode, per in summary.items():
+        cells = []
+        for s in strengths:
+            v = per.get(s, {})
+            cells += [f"{v.get('miou', float('nan')):.1f}", f"{v.get('accuracy', float('nan')):.1f}",
+                      f"{v.get('iou3d', float('nan')):.1f}"]
+        lines.append(f"| {mode} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
