@@ -5,11 +5,20 @@ have unknown offsets. Both device timestamps are stored, but frames are matched 
 clock (``time.monotonic`` when each sample arrived): after a motion ends, the arm is polled until
 it is steady; the steady instant on the host clock is the pose time, and among the frames grabbed
 afterwards the one that arrived nearest to it is kept. Frames that arrived before the steady
-instant (possibly exposed during motion) are never used.
+instant (possibly exposed during motion) are never used: a camera that buffers frames reports the
+host arrival time of each frame in ``frame.meta["t_host"]`` (``time.monotonic`` seconds), and
+frames stamped before the pose time are skipped; without it, the return time of ``read()`` is the
+arrival time.
+
+Faults: an arm fault (protective/emergency stop, lost connection, not settling) stops the capture
+at once; the arm is told to stop, every complete frame stays on disk and ``--resume`` continues
+after it. Any other interruption (camera fault, Ctrl-C, a full disk) also stops the arm before the
+error propagates. The exception carries the summary so far as ``exc.summary``.
 """
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -121,15 +130,68 @@ def _wait_steady(arm: Arm, opts: CaptureLoopOptions) -> tuple[Any, float]:
                                 "(still moving, or joint readings are noisy: raise steady_tol_rad)")
 
 
-def _grab(camera: Camera, t_pose: float, opts: CaptureLoopOptions) -> Any:
-    """Grab frames_per_pose frames after t_pose; keep the one that arrived nearest t_pose."""
-    best, best_dt = None, float("inf")
-    for _ in range(opts.frames_per_pose):
-        frame = camera.read(opts.frame_timeout_s)
-        dt = abs(time.monotonic() - t_pose)
+#: Most stale frames (arrived before the pose time) skipped per grab before giving up on freshness.
+MAX_STALE_FRAMES = 60
+
+
+def _arrival(frame: Any) -> float:
+    """Host arrival time of a frame: the camera's ``meta["t_host"]`` if given, else now."""
+    t = (getattr(frame, "meta", None) or {}).get("t_host")
+    return float(t) if t is not None else time.monotonic()
+
+
+def _grab(camera: Camera, t_pose: float, opts: CaptureLoopOptions) -> tuple[Any, float]:
+    """Grab frames_per_pose fresh frames after t_pose; keep the one that arrived nearest t_pose.
+
+    Frames that arrived before t_pose (buffered during the motion) are skipped. A timeout after at
+    least one fresh frame keeps the best frame so far; with none it propagates. Returns
+    (frame, host arrival time).
+    """
+    best, best_t, best_dt = None, 0.0, float("inf")
+    fresh = stale = 0
+    while fresh < opts.frames_per_pose:
+        try:
+            frame = camera.read(opts.frame_timeout_s)
+        except FrameTimeoutError:
+            if best is None:
+                raise
+            break
+        t = _arrival(frame)
+        if t < t_pose and stale < MAX_STALE_FRAMES:
+            stale += 1
+            continue
+        fresh += 1
+        dt = abs(t - t_pose)
         if dt < best_dt:
-            best, best_dt = frame, dt
-    return best
+            best, best_t, best_dt = frame, t, dt
+    return best, best_t
+
+
+def _safe_stop(arm: Arm) -> None:
+    """Stop the arm; a second fault while stopping (lost connection) must not hide the first."""
+    try:
+        arm.stop()
+    except Exception:  # noqa: BLE001 - the original error is what the user needs to see
+        pass
+
+
+def _existing_records(out: Path) -> list[dict[str, Any]]:
+    """Sidecar frame records of a capture being resumed ([] if none)."""
+    from .capture import SIDECAR, TRANSFORMS
+
+    side = out / SIDECAR
+    if not side.exists():
+        return []
+    try:
+        data = json.loads(side.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise CaptureError(f"{side}: cannot resume, the sidecar is unreadable ({exc})") from None
+    frames = data.get("frames") or []
+    if not frames:
+        # Interrupted before its first frame: nothing to keep, start it afresh.
+        side.unlink()
+        (out / TRANSFORMS).unlink(missing_ok=True)
+    return list(frames)
 
 
 def run_capture(camera: Camera, arm: Arm, out: str | Path, T_W_C: np.ndarray, *,
@@ -139,18 +201,19 @@ def run_capture(camera: Camera, arm: Arm, out: str | Path, T_W_C: np.ndarray, *,
     """Run the capture loop with connected devices and write the capture folder ``out``.
 
     Every target is checked against the arm's limits before the first motion. A camera timeout is
-    retried ``loop.retries`` times, then the pose is dropped (and reported). An arm fault stops the
-    capture at once: the arm is told to stop, every complete frame stays on disk, and an
-    ArmFaultError says how to resume. Returns the summary.
+    retried ``loop.retries`` times, then the pose is dropped (and reported); ``--resume`` retries
+    dropped poses. An arm fault stops the capture at once: the arm is told to stop, every complete
+    frame stays on disk, and an ArmFaultError says how to resume. Any other error also stops the
+    arm first. Errors carry the summary so far as ``exc.summary``. Returns the summary.
     """
     camera.require_connected()
     arm.require_connected()
+    out = Path(out)
     start = arm.state()
     q0 = np.asarray(start.joints, dtype=np.float64)
-    writer = CaptureWriter(out, camera.intrinsics(), T_W_C, depth_scale=camera.depth_scale(),
-                           camera_serial=camera.serial(), sources=sources, labels_info=labels_info, resume=resume)
-    if resume and writer.n_frames:  # plan from the original start pose, not where the arm is now
-        q0 = np.asarray(writer.frame_records()[0].get("q0", q0), dtype=np.float64)
+    previous = _existing_records(out) if resume else []
+    if previous:  # plan from the original start pose, not where the arm is now
+        q0 = np.asarray(previous[0].get("q0", q0), dtype=np.float64)
     targets = plan_targets(q0, trajectory, arm.wrist_joint)
     for k, q in enumerate(targets):  # all targets checked before anything moves
         try:
@@ -158,11 +221,23 @@ def run_capture(camera: Camera, arm: Arm, out: str | Path, T_W_C: np.ndarray, *,
         except JointLimitError as exc:
             raise JointLimitError(f"trajectory pose {k} is not reachable: {exc}. Narrow the trajectory "
                                   "(wrist_start_deg / wrist_stop_deg / tilt_deg)") from None
+    for rec in previous:  # a resumed capture must follow the plan it was started with
+        k = rec.get("target")
+        q_rec = rec.get("q_target")
+        if k is None or q_rec is None:
+            continue
+        if k >= len(targets) or np.abs(np.asarray(q_rec) - targets[k]).max() > 1e-6:
+            raise CaptureError(f"{out}: cannot resume, the trajectory differs from the one this capture was "
+                               f"started with (pose {k}); use the same capture.trajectory or a new folder")
+    fresh_folder = not previous
+    writer = CaptureWriter(out, camera.intrinsics(), T_W_C, depth_scale=camera.depth_scale(),
+                           camera_serial=camera.serial(), sources=sources, labels_info=labels_info, resume=resume)
     done = writer.completed_targets()
-    summary = CaptureSummary(Path(out), writer.n_frames, 0, len(targets),
+    summary = CaptureSummary(out, writer.n_frames, 0, len(targets),
                              wrist_deg=[float(f.get("wrist_deg", 0.0)) for f in writer.frame_records()])
     todo = [k for k in range(len(targets)) if k not in done]
     bar = progress(todo, desc="capture", unit="pose", disable=not show_progress)
+    k = -1
     try:
         for k in bar:
             q = targets[k]
@@ -170,14 +245,14 @@ def run_capture(camera: Camera, arm: Arm, out: str | Path, T_W_C: np.ndarray, *,
                 arm.move_joints(q, loop.speed, loop.acceleration)
                 state, t_pose = _wait_steady(arm, loop)
             except ArmFaultError as exc:
-                arm.stop()
+                _safe_stop(arm)
                 summary.stopped = f"arm fault at pose {k}: {exc}"
                 raise ArmFaultError(f"capture stopped at pose {k}/{len(targets)}: {exc}. {writer.n_frames} complete "
                                     f"frames are kept in {out}; fix the arm and re-run with --resume") from exc
-            frame = None
-            for attempt in range(loop.retries + 1):
+            frame, t_frame, last = None, 0.0, ""
+            for _attempt in range(loop.retries + 1):
                 try:
-                    frame = _grab(camera, t_pose, loop)
+                    frame, t_frame = _grab(camera, t_pose, loop)
                     break
                 except FrameTimeoutError as exc:
                     last = str(exc)
@@ -186,24 +261,49 @@ def run_capture(camera: Camera, arm: Arm, out: str | Path, T_W_C: np.ndarray, *,
                 continue
             wrist_deg = float(np.degrees(q[arm.wrist_joint] - q0[arm.wrist_joint]))
             writer.write_frame(frame, state, extra={"target": k, "wrist_deg": wrist_deg, "q0": q0.tolist(),
-                                                    "t_host_pose": t_pose})
+                                                    "q_target": q.tolist(), "t_host_pose": t_pose,
+                                                    "t_host_frame": t_frame})
             summary.frames_new += 1
             summary.wrist_deg.append(wrist_deg)
             if hasattr(bar, "set_postfix"):
                 bar.set_postfix(frames=writer.n_frames, dropped=len(summary.dropped))
     except HardwareError as exc:
+        summary.frames_total = writer.n_frames
         if summary.stopped is None:
-            try:
-                arm.stop()
-            except HardwareError:
-                pass
-            summary.stopped = str(exc)
-            summary.frames_total = writer.n_frames
-            raise type(exc)(f"capture stopped: {exc}. {writer.n_frames} complete frames are kept in {out}; "
-                            "re-run with --resume") from exc
+            _safe_stop(arm)
+            summary.stopped = f"hardware fault at pose {k}: {exc}"
+            new = _rewrap(exc, f"capture stopped at pose {k}/{len(targets)}: {exc}. {writer.n_frames} complete "
+                               f"frames are kept in {out}; fix the cause and re-run with --resume")
+            new.summary = summary  # type: ignore[attr-defined]
+            raise new from exc
+        exc.summary = summary  # type: ignore[attr-defined]
+        raise
+    except BaseException as exc:  # Ctrl-C, disk full, a bug: never leave the arm moving
+        _safe_stop(arm)
+        summary.frames_total = writer.n_frames
+        summary.stopped = f"interrupted at pose {k}: {type(exc).__name__}: {exc}"
+        exc.summary = summary  # type: ignore[attr-defined]
         raise
     finally:
         summary.frames_total = writer.n_frames
+        if writer.n_frames == 0 and fresh_folder:
+            _remove_empty(out)
     if writer.n_frames == 0:
         raise CaptureError(f"no frame could be captured into {out}: {summary.dropped[:1]}")
     return summary
+
+
+def _rewrap(exc: HardwareError, message: str) -> HardwareError:
+    """The same error type with a new message (falls back to HardwareError for odd constructors)."""
+    try:
+        return type(exc)(message)
+    except TypeError:
+        return HardwareError(message)
+
+
+def _remove_empty(out: Path) -> None:
+    """Remove the JSON files of a capture that got no frame, so a plain re-run can start again."""
+    from .capture import SIDECAR, TRANSFORMS
+
+    for name in (SIDECAR, TRANSFORMS):
+        (out / name).unlink(missing_ok=True)
