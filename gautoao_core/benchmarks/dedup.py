@@ -8,7 +8,6 @@ kept indices must be identical (otherwise the benchmark fails).
 
 from __future__ import annotations
 
-import json as _json
 import os
 import time
 
@@ -47,10 +46,15 @@ def synthetic_masks(n: int = 200, height: int = 480, width: int = 640, seed: int
     return masks, scores
 
 
-def run(json: bool = False, n: int = 200, repeats: int = 5) -> list[dict]:
-    """Time both implementations on ``n`` masks of 640x480; print a table (or JSON); return the rows."""
+def run(json: bool = False, quick: bool = False, n: int = 200, repeats: int = 5) -> list[dict]:
+    """Time both implementations on ``n`` masks of 640x480 (40 and one repeat if ``quick``).
+
+    Prints a table unless ``json`` (then ``gautoao bench`` prints the returned rows as JSON).
+    """
     from gautoao_core.masks import dedup_masks, dedup_masks_reference
 
+    if quick:
+        n, repeats = min(n, 40), 1
     masks, scores = synthetic_masks(n)
     dedup_masks(masks[:4], scores[:4])  # compile / load the kernel outside the timing
     t0 = time.perf_counter()
@@ -71,9 +75,7 @@ def run(json: bool = False, n: int = 200, repeats: int = 5) -> list[dict]:
                      "size": "640x480", "seconds": t, "kept": int(len(got)), "speedup": t_loop / t})
     for row in rows:
         row["cpus"] = os.cpu_count()
-    if json:
-        print(_json.dumps(rows, indent=2))
-    else:
+    if not json:
         print(f"{'implementation':<36} {'seconds':>9} {'kept':>5} {'speed-up':>9}")
         for row in rows:
             print(f"{row['impl']:<36} {row['seconds']:>9.4f} {row['kept']:>5} {row['speedup']:>8.1f}x")

@@ -56,6 +56,7 @@ class SamTorchOptions(PluginOptions):
 class SamOnnxOptions(PluginOptions):
     encoder: str = Field("sam_encoder.onnx", description="image encoder ONNX file (a bare name is looked up in $GAUTOAO_MODELS)")
     decoder: str = Field("sam_decoder.onnx", description="mask decoder ONNX file with segment-anything's ONNX signature")
+    encoder_size: int | None = Field(None, ge=16, description="encoder input size S; default: the encoder's fixed input size, else 1024 (SAM)")
     providers: list[str] = Field(default_factory=lambda: ["CPUExecutionProvider"], description="onnxruntime execution providers, in order of preference")
     amg: AmgOptions = Field(default_factory=AmgOptions, description="automatic mask generation (used when no prompts are given)")
 
@@ -222,8 +223,10 @@ class OnnxSamSegmenter(_SamSegmenter):
         self._enc_name = enc_in.name
         if len(enc_in.shape) == 4 and isinstance(enc_in.shape[2], int):
             self._enc_pad, self.img_size = True, int(enc_in.shape[2])
+            if options.encoder_size not in (None, self.img_size):
+                raise PluginError(f"encoder_size {options.encoder_size} differs from the encoder's fixed input size {self.img_size}; leave it unset")
         elif len(enc_in.shape) == 3:
-            self._enc_pad, self.img_size = False, 1024
+            self._enc_pad, self.img_size = False, options.encoder_size or 1024
         else:
             raise PluginError(f"SAM encoder '{self.encoder_path}': expected input (1, 3, S, S) or (h, w, 3), got {enc_in.shape}")
         names = {i.name: i for i in self.dec.get_inputs()}

@@ -168,5 +168,16 @@ def test_bench_dedup_rows_small():
     from gautoao_core.benchmarks import dedup
 
     rows = dedup.run(json=True, n=25, repeats=1)
+    assert dedup.run(json=True, quick=True)[0]["masks"] == 40
     assert [r["impl"].split(" ")[0] for r in rows] == ["per-pair", "vectorised", "vectorised"]
     assert len({r["kept"] for r in rows}) == 1 and all(r["seconds"] > 0 for r in rows)
+
+
+def test_bench_dedup_cli_json(capsys):
+    import json
+
+    from gautoao_core.cli import main
+
+    assert main(["bench", "dedup", "--quick", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert rows[0]["masks"] == 40 and rows[1]["speedup"] > 0

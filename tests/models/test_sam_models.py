@@ -139,3 +139,51 @@ def test_sam_torch_reports_missing_package(models_registry):
     with pytest.raises(MissingDependencyError) as info:
         make_sam_torch(SamTorchOptions())
     assert info.value.extra == "sam"
+
+
+def test_segment_anything_style_onnx_layout(tiny_sam, rgb, tmp_path):
+    """The layout of segment-anything's own export: HWC 0-255 encoder input with in-graph
+    preprocessing, a decoder with a fixed batch of 1 and all four mask tokens (first = single-mask)."""
+    import torch
+    import torch.nn.functional as F
+    from gautoao_plugins.models.export import _export, sam_decoder_module
+
+    sam, _ = tiny_sam
+    s = sam.image_encoder.img_size
+
+    class HwcEncoder(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.sam = sam
+
+        def forward(self, x):  # (h, w, 3) float 0-255, already resized
+            x = ((x - self.sam.pixel_mean.view(1, 1, 3)) / self.sam.pixel_std.view(1, 1, 3)).permute(2, 0, 1)
+            x = F.pad(x, (0, s - x.shape[2], 0, s - x.shape[1]))
+            return self.sam.image_encoder(x.unsqueeze(0))
+
+    class FourMasks(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.dec = sam_decoder_module(sam)
+
+        def forward(self, *args):
+            up, iou, low = self.dec(*args)
+            return torch.cat([up[:, :1] * 0 - 5, up], 1), torch.cat([iou[:, :1] * 0, iou], 1), low
+
+    _export(HwcEncoder(), (torch.zeros(48, 64, 3),), tmp_path / "enc.onnx", ["input_image"], ["image_embeddings"],
+            {"input_image": {0: "h", 1: "w"}})
+    args = (torch.randn(1, 16, 8, 8), torch.rand(1, 2, 2) * s, torch.tensor([[1.0, -1.0]]), torch.zeros(1, 1, 32, 32),
+            torch.tensor([0.0]), torch.tensor([48.0, 64.0]))
+    names = ["image_embeddings", "point_coords", "point_labels", "mask_input", "has_mask_input", "orig_im_size"]
+    _export(FourMasks(), args, tmp_path / "dec.onnx", names, ["masks", "iou_predictions", "low_res_masks"],
+            {"point_coords": {1: "num_points"}, "point_labels": {1: "num_points"}})
+    seg = OnnxSamSegmenter(SamOnnxOptions(encoder=str(tmp_path / "enc.onnx"), decoder=str(tmp_path / "dec.onnx"),
+                                          encoder_size=s, amg=LOOSE))
+    assert seg._batch1 and not seg._enc_pad and seg.img_size == s
+    ref = TorchSamSegmenter(sam, LOOSE)
+    np.testing.assert_allclose(seg.embedding(rgb), ref.embedding(rgb).numpy(), atol=1e-4)
+    pts = np.array([[5.0, 7.0], [30.0, 22.5]], np.float32)
+    lo, io = seg.mask_decoder(rgb)(pts)
+    lt, it = ref.mask_decoder(rgb)(pts)
+    np.testing.assert_allclose(lo, lt, atol=1e-3)
+    np.testing.assert_allclose(io, it, atol=1e-5)
