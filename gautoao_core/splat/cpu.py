@@ -82,6 +82,7 @@ def _make_function():
             ol = np.zeros((C, height, width), np.int32)
             k.raster_fwd(*arrs, offsets, ids, width, height, tx, ty, oc, od, ot, ol)
             ctx.saved = (arrs, offsets, ids, ot, ol, width, height, tx, ty)
+            ctx.threads = _threads()  # the backward runs with the same thread count
             ctx.dtypes = (means2d.dtype, conics.dtype, opac.dtype, colors.dtype, depths.dtype)
             return torch.from_numpy(oc), torch.from_numpy(od), torch.from_numpy(ot)
 
@@ -98,15 +99,18 @@ def _make_function():
             gc = _np(g_col) if g_col is not None else np.zeros(shape + (D,), np.float32)
             gd = _np(g_dep) if g_dep is not None else np.zeros(shape, np.float32)
             gt = _np(g_T) if g_T is not None else np.zeros(shape, np.float32)
-            P = _threads()
+            P = ctx.threads
             bufs = (np.zeros((P, C, N, 2), np.float32), np.zeros((P, C, N, 3), np.float32),
                     np.zeros((P, C, N), np.float32), np.zeros((P, N, D), np.float32),
                     np.zeros((P, C, N), np.float32))
+            old_threads = numba.get_num_threads()
+            numba.set_num_threads(P)
             old = numba.set_parallel_chunksize(1)  # tiles differ a lot in cost: hand them out one by one
             try:
                 k.raster_bwd(*arrs, offsets, ids, width, height, tx, ty, ot, ol, gc, gd, gt, *bufs)
             finally:
                 numba.set_parallel_chunksize(old)
+                numba.set_num_threads(old_threads)
             outs = [torch.from_numpy(b.sum(axis=0) if P > 1 else b[0]).to(dt) for b, dt in
                     zip(bufs, (ctx.dtypes[0], ctx.dtypes[1], ctx.dtypes[2], ctx.dtypes[3], ctx.dtypes[4]), strict=True)]
             return outs[0], outs[1], outs[2], outs[3], outs[4], None, None, None, None

@@ -135,7 +135,9 @@ def project(
     C = viewmats.shape[0]
     R = viewmats[:, :3, :3]  # (C, 3, 3)
     t = viewmats[:, :3, 3]  # (C, 3)
-    pc = torch.einsum("cij,nj->cni", R, means) + t[:, None, :]  # (C, N, 3)
+    # Small matrix products as broadcast multiply + sum: much faster than batched matmul on
+    # millions of 3x3 matrices on the CPU, in the forward and in autograd's backward.
+    pc = (R[:, None, :, :] * means[None, :, None, :]).sum(-1) + t[:, None, :]  # (C, N, 3)
     x, y, z = pc.unbind(-1)
     in_range = (z >= near_plane) & (z <= far_plane)
     # Culled entries get a harmless z so that no inf/NaN reaches the backward pass.
@@ -146,20 +148,23 @@ def project(
     tan_x, tan_y = 0.5 * width / fx, 0.5 * height / fy
     lim_xp, lim_xn = (width - cx) / fx + 0.3 * tan_x, cx / fx + 0.3 * tan_x
     lim_yp, lim_yn = (height - cy) / fy + 0.3 * tan_y, cy / fy + 0.3 * tan_y
-    u, v = x / zs, y / zs
-    tx = zs * torch.maximum(torch.minimum(u, lim_xp), -lim_xn)
-    ty = zs * torch.maximum(torch.minimum(v, lim_yp), -lim_yn)
-    zero = torch.zeros_like(zs)
-    J = torch.stack([
-        fx / zs, zero, -fx * tx / (zs * zs),
-        zero, fy / zs, -fy * ty / (zs * zs),
-    ], dim=-1).reshape(C, -1, 2, 3)
-    cov_w = covariance3d(quats, scales)  # (N, 3, 3)
-    cov_c = R[:, None] @ cov_w[None] @ R[:, None].transpose(-1, -2)  # (C, N, 3, 3)
-    cov2 = J @ cov_c @ J.transpose(-1, -2)  # (C, N, 2, 2)
-    a = cov2[..., 0, 0] + eps2d
-    b = 0.5 * (cov2[..., 0, 1] + cov2[..., 1, 0])
-    c = cov2[..., 1, 1] + eps2d
+    rz = 1.0 / zs
+    u, v = x * rz, y * rz
+    # Jacobian of the projection at the mean, x/z and y/z clamped (gsplat's persp_proj).
+    uc = torch.maximum(torch.minimum(u, lim_xp), -lim_xn)
+    vc = torch.maximum(torch.minimum(v, lim_yp), -lim_yn)
+    j00, j02 = fx * rz, -fx * uc * rz  # row 0: (fx/z, 0, -fx tx/z^2) with tx = z * uc
+    j11, j12 = fy * rz, -fy * vc * rz
+    # T = J @ R_view, rows (C, N, 3)
+    Rc = R[:, None]  # (C, 1, 3, 3)
+    T0 = j00[..., None] * Rc[..., 0, :] + j02[..., None] * Rc[..., 2, :]
+    T1 = j11[..., None] * Rc[..., 1, :] + j12[..., None] * Rc[..., 2, :]
+    M = quat_to_rotmat(quats) * scales[:, None, :]  # (N, 3, 3) = R_q diag(s)
+    A0 = (T0[..., :, None] * M[None]).sum(-2)  # (C, N, 3) = row 0 of T @ M
+    A1 = (T1[..., :, None] * M[None]).sum(-2)
+    a = (A0 * A0).sum(-1) + eps2d
+    b = (A0 * A1).sum(-1)
+    c = (A1 * A1).sum(-1) + eps2d
     det = a * c - b * b
     good = in_range & (det > 0)
     det_s = torch.where(good, det, torch.ones_like(det))

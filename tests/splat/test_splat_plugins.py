@@ -110,3 +110,36 @@ def test_lift_features_equals_weighted_sums(reg):
     # weights are the blending weights: their sum over Gaussians is the total alpha of the views
     out = ref.rasterize(sc["means"], sc["quats"], sc["scales"], sc["opacities"], torch.ones(200, 1), V, K, 20, 20)
     assert abs(float(w_ref.sum()) - float(out.alphas.sum())) < 1e-3 * float(out.alphas.sum())
+
+
+def test_numba_cache_fallback_when_no_cache_location(monkeypatch):
+    """When numba finds no writable cache location, the kernels compile without caching."""
+    from gautoao_core.splat import _numba_kernels as k
+
+    calls = []
+
+    def fake_njit(cache=False, **kw):
+        calls.append(cache)
+        if cache:
+            raise RuntimeError("cannot cache function 'f': no locator available for file 'x'")
+        return lambda fn: fn
+
+    monkeypatch.setattr(k, "njit", fake_njit)
+
+    @k._jit()
+    def f(x):
+        return x + 1
+
+    assert f(1) == 2 and calls == [True, False]
+
+
+def test_threads_option_forward_and_backward():
+    import numba
+
+    s = load_registry().create("splatter", "cpu", {"threads": 1})
+    sc = {k: v.requires_grad_(True) for k, v in random_scene(300, 3).items()}
+    V, K = ring_cameras(1, 24, 24)
+    before = numba.get_num_threads()
+    out = s.rasterize(sc["means"], sc["quats"], sc["scales"], sc["opacities"], sc["colors"], V, K, 24, 24)
+    out.colors.sum().backward()
+    assert numba.get_num_threads() == before and sc["means"].grad.abs().sum() > 0
