@@ -1,0 +1,135 @@
+"""The simulated arm (plugin ``arm: sim``): a UR3-like kinematic chain holding the sim object.
+
+Kinematics: standard DH with the UR3 parameters (:mod:`.kinematics`) and a 2F-85-like gripper
+whose TCP is ``tcp_offset_m`` beyond the flange. Wrist 3 (joint 5) spins the object about the
+tool z axis; wrist 2 (joint 4) tilts that axis, so both really turn the object in front of the
+camera.
+
+Truth versus report: the world renders the object at the *true* pose, the true chain being the
+nominal one with seeded calibration errors (link lengths: std ``kinematic_error_mm``; joint
+zeros: std ``kinematic_error_deg``). ``state().T_W_E`` reports what a real controller would: the
+*nominal* chain's pose, composed with a fixed hand-eye calibration error (a world-frame offset of
+exactly ``hand_eye_error_mm`` and ``hand_eye_error_deg`` in seeded directions; it acts on
+``inv(T_W_E) @ T_W_C`` like an error in the eye-to-hand calibration), plus optional per-reading
+jitter. Every error is scaled by ``noise_strength`` (0 = reported pose is the true pose).
+
+Motion: instantaneous for the host, but the world's simulated clock advances by the time a
+trapezoidal joint profile at the given speed and acceleration would take, and the arm's clock
+(world clock + ``clock_offset_s``) stamps every state. Joint limits are checked by
+:meth:`gautoao_core.interfaces.Arm.move_joints` before anything moves.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import Field, field_validator
+
+from gautoao_core.geometry import make_T, rotvec_to_matrix
+from gautoao_core.interfaces import Arm
+from gautoao_core.registry import PluginOptions
+from gautoao_core.types import ArmState
+
+from .kinematics import DHChain
+from .scene import HOME_DEG, TCP_OFFSET, get_world
+
+
+class SimArmOptions(PluginOptions):
+    world: str = Field("default", description="Name of the sim world shared with the sim camera.")
+    home_deg: list[float] = Field(list(HOME_DEG), description=(
+        "Joint angles at connect, degrees (default: tool axis horizontal, object in front of the default camera)."))
+    lower_deg: list[float] = Field([-360.0] * 6, description="Lower joint limits, degrees (UR3: -360 each).")
+    upper_deg: list[float] = Field([360.0] * 6, description="Upper joint limits, degrees (UR3: +360 each).")
+    tcp_offset_m: float = Field(TCP_OFFSET, gt=0, description="Flange to TCP distance along the tool z axis, metres.")
+    seed: int = Field(0, description="Seed of the calibration errors (fixed per seed) and of the jitter.")
+    noise_strength: float = Field(1.0, ge=0.0, description="Multiplier of every error below (0 = reported pose is the true pose).")
+    kinematic_error_mm: float = Field(0.5, ge=0, description="Std of the DH link-length errors, millimetres.")
+    kinematic_error_deg: float = Field(0.05, ge=0, description="Std of the joint zero-offset errors, degrees.")
+    hand_eye_error_mm: float = Field(2.0, ge=0, description="Translation of the fixed calibration error on the reported pose, mm.")
+    hand_eye_error_deg: float = Field(0.3, ge=0, description="Rotation of the fixed calibration error on the reported pose, degrees.")
+    jitter_mm: float = Field(0.0, ge=0, description="Std of per-reading position jitter of the reported pose, mm.")
+    jitter_deg: float = Field(0.0, ge=0, description="Std of per-reading rotation jitter of the reported pose, degrees.")
+    clock_offset_s: float = Field(50.0, description="Offset of the arm clock from the world clock, seconds.")
+    serial: str = Field("SIM-UR3-0001", description="Reported serial number.")
+
+    @field_validator("home_deg", "lower_deg", "upper_deg")
+    @classmethod
+    def _six(cls, v: list[float]) -> list[float]:
+        if len(v) != 6:
+            raise ValueError("expected six joint values (degrees)")
+        return v
+
+
+def _random_rotation(rng: np.random.Generator, angle_rad: float) -> np.ndarray:
+    axis = rng.normal(size=3)
+    return rotvec_to_matrix(axis / np.linalg.norm(axis) * angle_rad)
+
+
+def motion_time(dq: float, speed: float, acceleration: float) -> float:
+    """Duration (s) of a trapezoidal (or triangular) profile over ``dq`` radians."""
+    dq = abs(dq)
+    if dq == 0:
+        return 0.0
+    t_acc = speed / acceleration
+    if dq < speed * t_acc:  # never reaches full speed
+        return 2.0 * np.sqrt(dq / acceleration)
+    return dq / speed + t_acc
+
+
+class SimArm(Arm):
+    """Simulated UR3-like arm (a simulation, not a device)."""
+
+    wrist_joint = 5
+
+    def __init__(self, options: SimArmOptions) -> None:
+        self.options = o = options
+        self.world = get_world(o.world)
+        self.nominal = DHChain(tcp_offset=o.tcp_offset_m)
+        rng = np.random.default_rng([o.seed, 7])
+        s = o.noise_strength
+        self.true_chain = self.nominal.perturbed(rng, o.kinematic_error_mm * 1e-3 * s,
+                                                 np.radians(o.kinematic_error_deg) * s)
+        R = _random_rotation(rng, np.radians(o.hand_eye_error_deg) * s)
+        t = rng.normal(size=3)
+        t = t / np.linalg.norm(t) * o.hand_eye_error_mm * 1e-3 * s
+        #: Fixed world-frame error of the reported pose: reported = delta @ nominal FK.
+        self.delta_W = make_T(R, t)
+        self._jitter_rng = np.random.default_rng([o.seed, 11])
+        self._q = np.radians(np.asarray(o.home_deg, np.float64))
+        self._lower = np.radians(np.asarray(o.lower_deg, np.float64))
+        self._upper = np.radians(np.asarray(o.upper_deg, np.float64))
+
+    # ------------------------------------------------------------------ lifecycle
+    def _connect(self) -> None:
+        # The latest connected arm of a world is the one the camera sees.
+        self.world.arm = self
+
+    def _disconnect(self) -> None:
+        if self.world.arm is self:
+            self.world.arm = None
+
+    # ------------------------------------------------------------------ Arm API
+    def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._lower.copy(), self._upper.copy()
+
+    def true_T_W_E(self) -> np.ndarray:
+        """Where the TCP really is (what the camera renders)."""
+        return self.true_chain.fk(self._q)
+
+    def state(self) -> ArmState:
+        self.require_connected()
+        o = self.options
+        T = self.delta_W @ self.nominal.fk(self._q)
+        if o.jitter_mm > 0 or o.jitter_deg > 0:
+            s = o.noise_strength
+            J = make_T(_random_rotation(self._jitter_rng, abs(self._jitter_rng.normal(0, np.radians(o.jitter_deg) * s))),
+                       self._jitter_rng.normal(0, o.jitter_mm * 1e-3 * s, 3))
+            T = T @ J
+        return ArmState(T_W_E=T, joints=self._q.copy(), timestamp=self.world.clock + o.clock_offset_s)
+
+    def _move_joints(self, q: np.ndarray, speed: float, acceleration: float) -> None:
+        dq = float(np.abs(q - self._q).max())
+        self.world.advance(motion_time(dq, speed, acceleration))
+        self._q = q.copy()
+
+    def stop(self) -> None:
+        pass  # motions complete instantly on the host; nothing is ever in flight

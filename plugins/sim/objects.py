@@ -1,0 +1,263 @@
+"""The object library: procedurally built, textured objects of realistic size with named parts.
+
+Every object is built in its own frame O: the origin is the grasp point (the point between the
+gripper's finger pads), +z runs along the object away from the gripper and the fingers close
+along x, so ``grasp_width`` is the object's width along x at the origin. Part k of an object
+renders with label ``10 + k`` (:data:`PART_LABEL_BASE`). Sizes are in metres and follow real
+objects (a 33 cm bouquet, a 9.5 cm mug, a 33 cm claw hammer, ...).
+
+Appearance is deliberately not a give-away: stems and leaves share one green, a mug's handle has
+the body's glaze, a screwdriver's shaft and tip are the same steel, the spray bottle's trigger and
+nozzle the same white plastic; and every part carries a procedural texture (noise, stripes, wood
+grain, speckle) so colour varies within a part.
+
+Add an object by writing a builder ``def _build_x() -> SimObject`` and listing it in
+:data:`BUILDERS`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import mesh as M
+from .mesh import Material, Mesh
+
+#: Label id of the background (anything static in the world) and of the gripper.
+BACKGROUND_LABEL = 0
+GRIPPER_LABEL = 1
+#: Part k of the held object renders as label PART_LABEL_BASE + k.
+PART_LABEL_BASE = 10
+
+
+@dataclass
+class SimObject:
+    """One object: its mesh in frame O, part names, synonyms and tasks (the labels.json content)."""
+
+    name: str
+    description: str
+    parts: list[str]
+    synonyms: dict[str, list[str]]
+    tasks: list[dict[str, str]]
+    mesh: Mesh
+    materials: list[Material]
+    grasp_width: float
+    extra: dict[str, object] = field(default_factory=dict)
+
+    def label_of(self, part: str) -> int:
+        return PART_LABEL_BASE + self.parts.index(part)
+
+    def labels_info(self) -> dict[str, object]:
+        """The ``labels.json`` content (see docs/capture-format.md)."""
+        return {
+            "object": self.name,
+            "description": self.description,
+            "parts": {str(PART_LABEL_BASE + k): p for k, p in enumerate(self.parts)},
+            "synonyms": {p: list(self.synonyms.get(p, [])) for p in self.parts},
+            "tasks": [dict(t) for t in self.tasks],
+            "labels": {str(BACKGROUND_LABEL): "background", str(GRIPPER_LABEL): "gripper"},
+            "source": "simulation (gautoao_plugins.sim)",
+        }
+
+
+class _Mats:
+    """Collects materials and hands out their indices."""
+
+    def __init__(self) -> None:
+        self.items: list[Material] = []
+
+    def add(self, m: Material) -> int:
+        self.items.append(m)
+        return len(self.items) - 1
+
+
+# ----------------------------------------------------------------------------- builders
+def _build_sunflowers() -> SimObject:
+    rng = np.random.default_rng(7)  # fixed: the object's shape is part of its definition
+    mats = _Mats()
+    green = mats.add(Material((0.22, 0.42, 0.12), (0.30, 0.52, 0.16), "stripes", 120.0, (0, 0, 1)))
+    leaf_green = mats.add(Material((0.22, 0.42, 0.12), (0.16, 0.33, 0.09), "grain", 90.0, (1, 0, 0)))
+    petal = mats.add(Material((0.98, 0.78, 0.10), (0.92, 0.55, 0.05), "noise", 60.0))
+    centre = mats.add(Material((0.30, 0.17, 0.06), (0.12, 0.07, 0.03), "speckle", 400.0))
+    B, S, L = PART_LABEL_BASE + 0, PART_LABEL_BASE + 1, PART_LABEL_BASE + 2
+    parts: list[Mesh] = []
+    n = 5
+    tops = []
+    for i in range(n):
+        phi = 2 * np.pi * i / n + rng.uniform(-0.3, 0.3)
+        base = np.array([0.008 * np.cos(phi), 0.008 * np.sin(phi), -0.06])
+        spread = rng.uniform(0.035, 0.06)
+        top = np.array([spread * np.cos(phi), spread * np.sin(phi), rng.uniform(0.26, 0.31)])
+        parts.append(M.tube(base, top, 0.0042, 8, S, green))
+        tops.append((top, top - base))
+    for top, d in tops:
+        d = d / np.linalg.norm(d)
+        # Blossoms face outwards and forwards, so the wrist rotation shows faces and backs.
+        outward = np.array([d[0], d[1], 0.0])
+        face = d + 1.6 * outward / (np.linalg.norm(outward) + 1e-9)
+        R = M.align_z(face)
+        T = M.pose(R, top + 0.012 * R[:, 2])
+        parts.append(M.ellipsoid((0.022, 0.022, 0.008), B, centre, T, segments=16, rings=6))
+        for k in range(14):
+            a = 2 * np.pi * k / 14 + rng.uniform(-0.05, 0.05)
+            Rp = R @ M.rot_z(a)
+            cp = top + 0.012 * R[:, 2] + Rp[:, 0] * 0.036
+            parts.append(M.ellipsoid((0.017, 0.0065, 0.0015), B, petal, M.pose(Rp @ M.rot_y(-0.15), cp),
+                                     segments=8, rings=4))
+    for j in range(4):
+        s = j % n
+        top, d = tops[s]
+        t = 0.35 + 0.12 * j
+        base = np.array([0.008, 0.0, -0.06]) * 0 + (top - d) + t * d
+        phi = np.arctan2(top[1], top[0]) + (0.9 if j % 2 else -0.9)
+        R = M.rot_z(phi) @ M.rot_y(-0.5)
+        parts.append(M.leaf(0.085, 0.036, L, leaf_green, M.pose(R, base)))
+    return SimObject(
+        name="sunflowers", description="a bouquet of sunflowers",
+        parts=["blossoms", "stems", "leaves"],
+        synonyms={"blossoms": ["blossom", "flowers", "flower heads", "sunflower heads", "petals"],
+                  "stems": ["stem", "stalks", "stalk"], "leaves": ["leaf", "foliage"]},
+        tasks=[{"task": "enjoy it", "part": "blossoms"}, {"task": "put it into the vase", "part": "stems"},
+               {"task": "smell the flowers", "part": "blossoms"}],
+        mesh=M.merge(parts), materials=mats.items, grasp_width=0.03)
+
+
+def _build_mug() -> SimObject:
+    mats = _Mats()
+    glaze = mats.add(Material((0.93, 0.92, 0.88), (0.62, 0.70, 0.86), "stripes", 30.0, (0, 0, 1), specular=0.5))
+    handle_glaze = mats.add(Material((0.93, 0.92, 0.88), (0.85, 0.84, 0.80), "noise", 80.0, specular=0.5))
+    inside = mats.add(Material((0.42, 0.26, 0.14), (0.30, 0.18, 0.10), "noise", 150.0))
+    Bd, H = PART_LABEL_BASE + 0, PART_LABEL_BASE + 1
+    z0 = -0.02  # fingers pinch the body near its bottom
+    outer = M.lathe(np.array([[0.041, z0], [0.041, z0 + 0.095], [0.0375, z0 + 0.095]]), 32, Bd, glaze,
+                    cap_end=False)
+    inner = M.lathe(np.array([[0.0375, z0 + 0.095], [0.0375, z0 + 0.008], [0.0, z0 + 0.008]]), 32, Bd, inside,
+                    cap_start=False)
+    handle = M.torus_arc(0.028, 0.0065, -1.35, 1.35, H, handle_glaze,
+                         M.pose(M.rot_z(np.pi / 2), (0.0, 0.030, z0 + 0.05)), segments=18, sides=10)
+    return SimObject(
+        name="mug", description="a ceramic coffee mug", parts=["body", "handle"],
+        synonyms={"body": ["cup", "opening", "container", "rim"], "handle": ["grip", "ear"]},
+        tasks=[{"task": "pour coffee into it", "part": "body"}, {"task": "hand it to a person", "part": "handle"}],
+        mesh=M.merge([outer, inner, handle]), materials=mats.items, grasp_width=0.082)
+
+
+def _build_hammer() -> SimObject:
+    mats = _Mats()
+    wood = mats.add(Material((0.62, 0.42, 0.22), (0.45, 0.28, 0.13), "grain", 60.0, (0, 0, 1)))
+    rubber = mats.add(Material((0.07, 0.07, 0.07), (0.14, 0.14, 0.15), "speckle", 300.0))
+    steel = mats.add(Material((0.55, 0.56, 0.58), (0.40, 0.41, 0.44), "noise", 120.0, specular=0.9, shininess=60))
+    Hd, Hn = PART_LABEL_BASE + 0, PART_LABEL_BASE + 1
+    grip = M.cylinder(0.016, 0.14, 20, Hn, rubber, M.pose(t=(0, 0, -0.06)), rings=5)
+    grip.vertices[:, 1] *= 0.75
+    shaft = M.cylinder(0.014, 0.20, 20, Hn, wood, M.pose(t=(0, 0, 0.08)), rings=4, radius_end=0.012)
+    shaft.vertices[:, 1] *= 0.75
+    head = M.box((0.026, 0.032, 0.03), Hd, steel, M.pose(t=(0, 0, 0.29)), subdiv=2)
+    face = M.cylinder(0.014, 0.045, 20, Hd, steel, M.pose(M.rot_x(-np.pi / 2), (0, 0.016, 0.29)))
+    claw = M.box((0.022, 0.07, 0.012), Hd, steel, M.pose(M.rot_x(0.35), (0, -0.045, 0.285)), subdiv=2)
+    return SimObject(
+        name="hammer", description="a claw hammer", parts=["head", "handle"],
+        synonyms={"head": ["hammer head", "striking face", "claw"], "handle": ["grip", "shaft", "haft"]},
+        tasks=[{"task": "drive a nail", "part": "head"}, {"task": "hand it over", "part": "handle"}],
+        mesh=M.merge([grip, shaft, head, face, claw]), materials=mats.items, grasp_width=0.032)
+
+
+def _build_knife() -> SimObject:
+    mats = _Mats()
+    plastic = mats.add(Material((0.08, 0.08, 0.09), (0.18, 0.17, 0.16), "grain", 200.0, (0, 0, 1), specular=0.2))
+    steel = mats.add(Material((0.72, 0.73, 0.75), (0.55, 0.56, 0.60), "stripes", 300.0, (0, 1, 0), specular=0.9,
+                              shininess=80))
+    Bl, Hn = PART_LABEL_BASE + 0, PART_LABEL_BASE + 1
+    handle = M.box((0.014, 0.024, 0.115), Hn, plastic, M.pose(t=(0, 0, 0.0)), subdiv=3)
+    # Blade: a thin wedge-shaped slab, 20 cm long, 3.2 cm high at the heel, pointed at the tip.
+    L, Hh, th = 0.20, 0.032, 0.0018
+    s = np.linspace(0, 1, 9)
+    top = np.stack([np.zeros_like(s), np.full_like(s, 0.012) - 0.004 * s, 0.0575 + s * L], 1)
+    bot = np.stack([np.zeros_like(s), 0.012 - Hh * (1 - s ** 2.2), 0.0575 + s * L], 1)
+    faces_v = []
+    for xoff in (-th / 2, th / 2):
+        faces_v += [top + [xoff, 0, 0], bot + [xoff, 0, 0]]
+    v = np.concatenate(faces_v)
+    n = len(s)
+    f = []
+    for side, (t0, b0) in enumerate(((0, n), (2 * n, 3 * n))):
+        for i in range(n - 1):
+            tri = [(t0 + i, b0 + i, b0 + i + 1), (t0 + i, b0 + i + 1, t0 + i + 1)]
+            f += tri if side else [t[::-1] for t in tri]
+    for i in range(n - 1):  # spine and edge strips
+        f += [(i, i + 1, 2 * n + i + 1), (i, 2 * n + i + 1, 2 * n + i)]
+        f += [(n + i, 3 * n + i + 1, n + i + 1), (n + i, 3 * n + i, 3 * n + i + 1)]
+    blade = Mesh(v, np.array(f, np.int32), np.full(len(f), Bl, np.uint8), np.full(len(f), steel, np.int32))
+    bolster = M.box((0.016, 0.026, 0.008), Bl, steel, M.pose(t=(0, 0, 0.061)))
+    return SimObject(
+        name="knife", description="a kitchen knife", parts=["blade", "handle"],
+        synonyms={"blade": ["edge", "cutting edge", "knife blade"], "handle": ["grip", "hilt"]},
+        tasks=[{"task": "cut the bread", "part": "blade"}, {"task": "hand it over safely", "part": "handle"}],
+        mesh=M.merge([handle, blade, bolster]), materials=mats.items, grasp_width=0.014)
+
+
+def _build_screwdriver() -> SimObject:
+    mats = _Mats()
+    plastic = mats.add(Material((0.80, 0.10, 0.08), (0.95, 0.78, 0.10), "stripes", 35.0, (0, 0, 1), specular=0.3))
+    steel = mats.add(Material((0.62, 0.63, 0.66), (0.50, 0.51, 0.55), "noise", 400.0, specular=0.9, shininess=70))
+    Hn, Sh, Tp = PART_LABEL_BASE + 0, PART_LABEL_BASE + 1, PART_LABEL_BASE + 2
+    z = np.linspace(-0.04, 0.07, 23)
+    r = 0.0135 + 0.0012 * np.cos(z * 2 * np.pi / 0.012)  # finger ridges
+    r[-3:] = [0.011, 0.008, 0.005]
+    handle = M.lathe(np.stack([r, z], 1), 24, Hn, plastic)
+    shaft = M.cylinder(0.003, 0.10, 10, Sh, steel, M.pose(t=(0, 0, 0.07)), rings=3)
+    tip = M.cylinder(0.003, 0.016, 10, Tp, steel, M.pose(t=(0, 0, 0.17)), rings=4, radius_end=0.0012)
+    tip.vertices[:, 1] *= np.where(tip.vertices[:, 2] > 0.175, 0.35, 1.0)  # flat-blade tip
+    return SimObject(
+        name="screwdriver", description="a flat-head screwdriver", parts=["handle", "shaft", "tip"],
+        synonyms={"handle": ["grip"], "shaft": ["rod", "shank"], "tip": ["blade", "head", "bit", "point"]},
+        tasks=[{"task": "tighten a screw", "part": "tip"}, {"task": "hand it over", "part": "handle"}],
+        mesh=M.merge([handle, shaft, tip]), materials=mats.items, grasp_width=0.028)
+
+
+def _build_spray_bottle() -> SimObject:
+    mats = _Mats()
+    blue = mats.add(Material((0.25, 0.50, 0.80), (0.40, 0.65, 0.90), "noise", 50.0, specular=0.6, shininess=40))
+    white = mats.add(Material((0.90, 0.90, 0.88), (0.78, 0.78, 0.76), "speckle", 250.0, specular=0.2))
+    cap = mats.add(Material((0.90, 0.90, 0.88), (0.20, 0.55, 0.30), "stripes", 150.0, (0, 0, 1)))
+    Bd, Tr, Nz = PART_LABEL_BASE + 0, PART_LABEL_BASE + 1, PART_LABEL_BASE + 2
+    prof = np.array([[0.036, -0.07], [0.040, -0.06], [0.040, 0.10], [0.030, 0.125], [0.015, 0.14], [0.015, 0.15]])
+    body = M.lathe(prof, 28, Bd, blue)
+    collar = M.cylinder(0.018, 0.015, 20, Bd, cap, M.pose(t=(0, 0, 0.148)))
+    shroud = M.box((0.030, 0.075, 0.035), Bd, white, M.pose(t=(0, 0.018, 0.18)), subdiv=2)
+    nozzle = M.cylinder(0.0075, 0.02, 14, Nz, white, M.pose(M.rot_x(-np.pi / 2), (0, 0.055, 0.185)), rings=3,
+                        radius_end=0.006)
+    trigger = M.box((0.014, 0.012, 0.045), Tr, white, M.pose(M.rot_x(0.35), (0, 0.043, 0.145)), subdiv=2)
+    return SimObject(
+        name="spray_bottle", description="a spray bottle", parts=["body", "trigger", "nozzle"],
+        synonyms={"body": ["bottle", "container", "tank"], "trigger": ["lever", "handle"],
+                  "nozzle": ["spout", "sprayer", "tip"]},
+        tasks=[{"task": "refill it", "part": "body"}, {"task": "spray the plants", "part": "trigger"},
+               {"task": "aim it at the window", "part": "nozzle"}],
+        mesh=M.merge([body, collar, shroud, nozzle, trigger]), materials=mats.items, grasp_width=0.08)
+
+
+BUILDERS: dict[str, Callable[[], SimObject]] = {
+    "sunflowers": _build_sunflowers,
+    "mug": _build_mug,
+    "hammer": _build_hammer,
+    "knife": _build_knife,
+    "screwdriver": _build_screwdriver,
+    "spray_bottle": _build_spray_bottle,
+}
+OBJECT_NAMES = tuple(BUILDERS)
+
+_CACHE: dict[str, SimObject] = {}
+
+
+def build_object(name: str) -> SimObject:
+    """The named object (built once per process; treat it as read-only)."""
+    from gautoao_core.errors import ConfigError
+
+    if name not in BUILDERS:
+        raise ConfigError(f"unknown simulated object '{name}'; choose one of: {', '.join(OBJECT_NAMES)}")
+    if name not in _CACHE:
+        _CACHE[name] = BUILDERS[name]()
+    return _CACHE[name]

@@ -1,0 +1,247 @@
+"""Headless CPU ray casting of a :class:`~.scene.Scene` with open3d's ``RaycastingScene``.
+
+One ray per pixel through the pixel's integer coordinates, direction
+``R @ ((u - cx) / fx, (v - cy) / fy, 1)``: with that un-normalised direction the hit parameter
+``t_hit`` is exactly the camera z-depth (open3d measures ``t`` in units of the direction's length;
+a rigid change of frame keeps it), the same convention as
+:func:`gautoao_core.geometry.backproject`. Distortion is not modelled (the camera reports zeros).
+
+Two scenes are kept: the background in W, cast once per camera and cached (the camera is
+static), and object + gripper in E, cast every frame with the rays moved into E by
+``T_E_C = inv(T_W_E) @ T_W_C`` and only inside the image box the E-frame bounds project to.
+A pixel shows whichever surface is nearer.
+
+Shading: procedural solid textures evaluated at the hit point in the surface's own frame (O for
+the object, E for the gripper, W for the background) so texture sticks to the surface; Lambertian
+diffuse light from a fixed direction in W plus ambient light, and a Blinn-Phong highlight on
+specular materials. The sensor model (noise, missing depth) is applied by the camera on top.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gautoao_core.geometry import invert
+from gautoao_core.types import Intrinsics
+
+from .mesh import PATTERNS, Material, Mesh
+from .scene import Scene
+
+AMBIENT = 0.38
+DIFFUSE = 0.72
+
+# Fixed wave vectors of the solid noise: a sum of six sinusoids in random directions, two per octave.
+_rng = np.random.default_rng(20240611)
+_WAVES = _rng.normal(size=(6, 3))
+_WAVES /= np.linalg.norm(_WAVES, axis=1, keepdims=True)
+_WAVES *= np.array([1.0, 1.0, 2.13, 2.13, 4.37, 4.37])[:, None]
+_PHASES = _rng.uniform(0, 2 * np.pi, 6)
+_AMPS = np.array([1.0, 1.0, 0.5, 0.5, 0.25, 0.25])
+del _rng
+
+
+def solid_noise(p: np.ndarray) -> np.ndarray:
+    """Smooth band-limited noise in about [-1, 1] at points ``p`` (N, 3) (unit = one cycle)."""
+    ph = (p @ _WAVES.T) * (2 * np.pi) + _PHASES
+    return (np.sin(ph) @ _AMPS) / 2.0
+
+
+@dataclass
+class MaterialTable:
+    """Materials as arrays (for vectorised shading)."""
+
+    c1: np.ndarray      # (M, 3)
+    c2: np.ndarray      # (M, 3)
+    pattern: np.ndarray  # (M,) index into PATTERNS
+    scale: np.ndarray   # (M,)
+    axis: np.ndarray    # (M, 3) unit
+    specular: np.ndarray  # (M,)
+    shininess: np.ndarray  # (M,)
+
+    @classmethod
+    def from_materials(cls, mats: list[Material]) -> MaterialTable:
+        c1 = np.array([m.colour for m in mats], np.float64)
+        c2 = np.array([m.colour2 if m.colour2 is not None else tuple(0.7 * np.array(m.colour)) for m in mats])
+        ax = np.array([m.axis for m in mats], np.float64)
+        ax /= np.linalg.norm(ax, axis=1, keepdims=True)
+        return cls(c1, c2, np.array([PATTERNS.index(m.pattern) for m in mats]), np.array([m.scale for m in mats]),
+                   ax, np.array([m.specular for m in mats]), np.array([m.shininess for m in mats]))
+
+    def albedo(self, mat: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """RGB albedo (N, 3) in [0, 1] of materials ``mat`` (N,) at local points ``p`` (N, 3) metres."""
+        sc = self.scale[mat][:, None]
+        ps = p * sc
+        n = solid_noise(ps)
+        pat = self.pattern[mat]
+        ax = self.axis[mat]
+        along = np.einsum("ij,ij->i", p, ax)
+        mix = np.full(len(mat), 0.5)
+        sel = pat == PATTERNS.index("noise")
+        mix[sel] = 0.5 + 0.6 * n[sel]
+        sel = pat == PATTERNS.index("stripes")
+        mix[sel] = 0.5 + 0.5 * np.sin(2 * np.pi * along[sel] * sc[sel, 0] + 1.5 * solid_noise(ps[sel] * 0.3))
+        sel = pat == PATTERNS.index("speckle")
+        mix[sel] = 0.5 + 1.3 * n[sel]
+        sel = pat == PATTERNS.index("grain")
+        if sel.any():
+            radial = np.linalg.norm(p[sel] - along[sel, None] * ax[sel], axis=1)
+            warp = 2.5 * solid_noise(ps[sel] * np.array([0.15, 0.15, 0.05]))
+            mix[sel] = 0.5 + 0.5 * np.sin(2 * np.pi * radial * sc[sel, 0] * 3 + warp)
+        mix = np.clip(mix, 0.0, 1.0)[:, None]
+        return self.c1[mat] * (1 - mix) + self.c2[mat] * mix
+
+
+@dataclass
+class Render:
+    """A noise-free render (H x W).
+
+    depth: float32 z-depth metres (inf = nothing hit); labels: uint8 ids; rgb: float32 (H, W, 3)
+    shaded colour in [0, 1]; cos_incidence: float32 |cos| of the angle between ray and normal;
+    albedo_lum: float32 albedo luminance; highlight: float32 specular term; T_E_C: the camera pose
+    in E the object was rendered with (4x4).
+    """
+
+    depth: np.ndarray
+    labels: np.ndarray
+    rgb: np.ndarray
+    cos_incidence: np.ndarray
+    albedo_lum: np.ndarray
+    highlight: np.ndarray
+    T_E_C: np.ndarray
+    T_W_E: np.ndarray
+
+
+def _tensor_mesh(m: Mesh):  # noqa: ANN202 (open3d type)
+    import open3d as o3d
+
+    tm = o3d.t.geometry.TriangleMesh()
+    tm.vertex.positions = o3d.core.Tensor(m.vertices.astype(np.float32))
+    tm.triangle.indices = o3d.core.Tensor(m.triangles.astype(np.int32))
+    return tm
+
+
+class Renderer:
+    """Ray-casts a scene for a static pinhole camera at ``T_W_C`` (OpenCV axes)."""
+
+    def __init__(self, scene: Scene, intr: Intrinsics, T_W_C: np.ndarray) -> None:
+        import open3d as o3d
+
+        self.scene = scene
+        self.intr = intr
+        self.T_W_C = np.asarray(T_W_C, np.float64)
+        self.mats = MaterialTable.from_materials(scene.materials)
+        self._o3d = o3d
+        self._rs_static = o3d.t.geometry.RaycastingScene()
+        self._rs_static.add_triangles(_tensor_mesh(scene.static))
+        self._rs_dynamic = o3d.t.geometry.RaycastingScene()
+        self._rs_dynamic.add_triangles(_tensor_mesh(scene.dynamic))
+        self._T_O_E = invert(scene.T_E_O)
+        u, v = np.meshgrid(np.arange(intr.width, dtype=np.float64), np.arange(intr.height, dtype=np.float64))
+        self.dirs_C = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], -1).astype(np.float32)
+        used = scene.dynamic.vertices[np.unique(scene.dynamic.triangles)]
+        lo, hi = used.min(0), used.max(0)
+        self._corners_E = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        self._bg: dict[str, np.ndarray] | None = None
+
+    # ------------------------------------------------------------------ casting
+    def _cast(self, rs, T_S_C: np.ndarray, box: tuple[int, int, int, int]) -> dict[str, np.ndarray]:  # noqa: ANN001
+        """Cast the rays of pixel box (v0, v1, u0, u1) into scene ``rs`` whose frame S sees the camera at T_S_C."""
+        v0, v1, u0, u1 = box
+        d = self.dirs_C[v0:v1, u0:u1].reshape(-1, 3) @ T_S_C[:3, :3].T.astype(np.float32)
+        rays = np.empty((len(d), 6), np.float32)
+        rays[:, :3] = T_S_C[:3, 3]
+        rays[:, 3:] = d
+        rays = self._o3d.core.Tensor(rays)
+        ans = rs.cast_rays(rays)
+        t = ans["t_hit"].numpy()
+        prim = ans["primitive_ids"].numpy()
+        nrm = ans["primitive_normals"].numpy()
+        hit = np.isfinite(t)
+        return {"t": t, "prim": prim, "normal": nrm, "hit": hit, "dir": d, "origin": T_S_C[:3, 3]}
+
+    def _box(self, T_E_C: np.ndarray) -> tuple[int, int, int, int]:
+        pc = (self._corners_E - T_E_C[:3, 3]) @ T_E_C[:3, :3]  # E corners in camera coordinates
+        W, H = self.intr.width, self.intr.height
+        if np.any(pc[:, 2] < 0.02):
+            return (0, H, 0, W)
+        uv = pc[:, :2] / pc[:, 2:3] * [self.intr.fx, self.intr.fy] + [self.intr.cx, self.intr.cy]
+        u0, v0 = np.floor(uv.min(0)).astype(int) - 1
+        u1, v1 = np.ceil(uv.max(0)).astype(int) + 2
+        return (int(np.clip(v0, 0, H)), int(np.clip(v1, 0, H)), int(np.clip(u0, 0, W)), int(np.clip(u1, 0, W)))
+
+    # ------------------------------------------------------------------ rendering
+    def _shade(self, mat: np.ndarray, p_local: np.ndarray, n: np.ndarray, view: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Shading of N surface points: (rgb (N,3), cos_incidence, albedo luminance, highlight).
+
+        mat: (N,) material ids; p_local: (N, 3) texture points; n: (N, 3) normals in W (any sign);
+        view: (N, 3) unit directions towards the camera in W.
+        """
+        nn = np.linalg.norm(n, axis=1, keepdims=True)
+        n = n / np.maximum(nn, 1e-12)
+        cosv = np.einsum("ij,ij->i", n, view)
+        n = np.where((cosv < 0)[:, None], -n, n)  # two-sided surfaces: normal faces the camera
+        alb = self.mats.albedo(mat, p_local)
+        L = self.scene.light_dir_W
+        ndl = np.clip(n @ L, 0.0, None)
+        half = view + L
+        half /= np.linalg.norm(half, axis=1, keepdims=True)
+        ndh = np.clip(np.einsum("ij,ij->i", n, half), 0.0, 1.0)
+        spec = self.mats.specular[mat] * ndh ** self.mats.shininess[mat] * (ndl > 0)
+        rgb = alb * (AMBIENT + DIFFUSE * ndl)[:, None] + spec[:, None]
+        return rgb, np.abs(cosv), alb @ np.array([0.299, 0.587, 0.114]), spec
+
+    def _render_background(self) -> dict[str, np.ndarray]:
+        H, W = self.intr.height, self.intr.width
+        bg = self._cast(self._rs_static, self.T_W_C, (0, H, 0, W))
+        hit = bg["hit"]
+        out = {"depth": np.where(hit, bg["t"], np.inf).astype(np.float32).reshape(H, W),
+               "rgb": np.zeros((H * W, 3), np.float32), "cos": np.zeros(H * W, np.float32),
+               "lum": np.zeros(H * W, np.float32), "spec": np.zeros(H * W, np.float32)}
+        if hit.any():
+            p_W = self.T_W_C[:3, 3] + bg["dir"][hit] * bg["t"][hit, None].astype(np.float64)
+            view = -bg["dir"][hit] / np.linalg.norm(bg["dir"][hit], axis=1, keepdims=True)
+            rgb, cos, lum, spec = self._shade(self.scene.static.material[bg["prim"][hit]], p_W, bg["normal"][hit], view)
+            out["rgb"][hit], out["cos"][hit], out["lum"][hit], out["spec"][hit] = rgb, cos, lum, spec
+        out["rgb"] = out["rgb"].reshape(H, W, 3)
+        for k in ("cos", "lum", "spec"):
+            out[k] = out[k].reshape(H, W)
+        return out
+
+    def render(self, T_W_E: np.ndarray) -> Render:
+        """Noise-free render with the end-effector (really) at ``T_W_E``."""
+        T_W_E = np.asarray(T_W_E, np.float64)
+        T_E_C = invert(T_W_E) @ self.T_W_C
+        if self._bg is None:
+            self._bg = self._render_background()  # static camera, static background: cast once
+        bg = self._bg
+        depth, rgb = bg["depth"].copy(), bg["rgb"].copy()
+        cos, lum, spec = bg["cos"].copy(), bg["lum"].copy(), bg["spec"].copy()
+        labels = np.zeros(depth.shape, np.uint8)
+        v0, v1, u0, u1 = self._box(T_E_C)
+        if v1 > v0 and u1 > u0:
+            fg = self._cast(self._rs_dynamic, T_E_C, (v0, v1, u0, u1))
+            t = np.where(fg["hit"], fg["t"], np.inf)
+            nearer = t < depth[v0:v1, u0:u1].ravel()
+            if nearer.any():
+                mesh = self.scene.dynamic
+                prim = fg["prim"][nearer]
+                lab = mesh.label[prim]
+                d_E = fg["dir"][nearer]
+                p_E = T_E_C[:3, 3] + d_E * t[nearer, None].astype(np.float64)
+                p_O = p_E @ self._T_O_E[:3, :3].T + self._T_O_E[:3, 3]
+                p_local = np.where((lab >= 10)[:, None], p_O, p_E)  # object texture sticks to O
+                R = T_W_E[:3, :3]
+                view = -(d_E @ R.T)
+                view /= np.linalg.norm(view, axis=1, keepdims=True)
+                c, cs, lm, sp = self._shade(mesh.material[prim], p_local, fg["normal"][nearer] @ R.T, view)
+                vv, uu = np.divmod(np.flatnonzero(nearer), u1 - u0)
+                vv += v0
+                uu += u0
+                depth[vv, uu] = t[nearer]
+                labels[vv, uu] = lab
+                rgb[vv, uu] = c
+                cos[vv, uu], lum[vv, uu], spec[vv, uu] = cs, lm, sp
+        return Render(depth=depth, labels=labels, rgb=np.clip(rgb, 0, 1), cos_incidence=cos, albedo_lum=lum,
+                      highlight=spec, T_E_C=T_E_C, T_W_E=T_W_E)
