@@ -41,6 +41,9 @@ class FakeRtde:
             except (OSError, subprocess.TimeoutExpired):
                 self.proc.kill()
                 self.proc.wait(timeout=3)
+        for pipe in (self.proc.stdin, self.proc.stdout):
+            if pipe is not None and not pipe.closed:
+                pipe.close()
 
 
 @pytest.fixture
@@ -62,5 +65,7 @@ def fake_rtde():
             return
         proc.kill()
         proc.wait(timeout=3)
+        proc.stdin.close()
+        proc.stdout.close()
         time.sleep(0.1)
     pytest.skip("could not bind a fake RTDE server on a loopback address")
