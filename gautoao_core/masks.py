@@ -106,7 +106,7 @@ def generate_masks(decoder: MaskDecoder, height: int, width: int, options: AmgOp
             if sel.any():
                 kept[level].append(masks[sel, k])
                 kept_scores[level].append(score[sel, k])
-    levels = {}
+    levels: dict[str, LevelMasks] = {}
     for level in LEVELS:
         if kept[level]:
             m = np.concatenate(kept[level])
@@ -220,8 +220,8 @@ def pairwise_intersections(masks: np.ndarray, method: Literal["packed", "matmul"
     if pad:
         packed = np.pad(packed, ((0, 0), (0, 0), (0, pad)))
     words = np.ascontiguousarray(packed).view(np.uint64)  # (M, H, ceil(W/64))
-    rows = masks.any(axis=2)
-    cols = words.any(axis=1)
+    rows = np.asarray(masks.any(axis=2))
+    cols = np.asarray(words.any(axis=1))
     r0 = rows.argmax(axis=1).astype(np.int64)
     r1 = (h - rows[:, ::-1].argmax(axis=1)).astype(np.int64)
     w0 = cols.argmax(axis=1).astype(np.int64)

@@ -57,7 +57,8 @@ class ComponentSpec:
         if self.check is None:
             return True, ""
         try:
-            reason = self.check(options) if options is not None and _takes_argument(self.check) else self.check()
+            check: Any = self.check  # declared without arguments; option-aware checks take one
+            reason = check(options) if options is not None and _takes_argument(check) else check()
         except Exception as exc:  # a broken check must not hide the other plugins
             return False, f"availability check failed: {type(exc).__name__}: {exc}"
         return (reason is None), (reason or "")

@@ -21,7 +21,7 @@ def synthetic_masks(n: int = 200, height: int = 480, width: int = 640, seed: int
     rng = np.random.default_rng(seed)
     yy, xx = np.mgrid[:height, :width].astype(np.float32)
     masks = np.zeros((n, height, width), bool)
-    params = []
+    params: list[tuple[float, float, float, float, float]] = []
     for i in range(n):
         kind = rng.uniform()
         if i > 10 and kind < 0.2:  # near-duplicate of an earlier mask
