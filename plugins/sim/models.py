@@ -76,7 +76,7 @@ class SimSamOptions(PluginOptions):
     strength: float = Field(1.0, ge=0.0, description="Multiplier of every corruption below (0 = ideal masks).")
     boundary_px: float = Field(1.5, ge=0, description="Amplitude of smooth boundary noise, pixels (masks grow or shrink locally).")
     miss_prob: float = Field(0.08, ge=0, le=1, description="Probability that a segment is missed (dropped).")
-    merge_prob: float = Field(0.06, ge=0, le=1, description="Probability that a segment is merged with a touching one.")
+    merge_prob: float = Field(0.06, ge=0, le=1, description="Probability that a segment is merged with a touching one of similar size (1/4 to 4 times its area).")
     whole_split_prob: float = Field(0.25, ge=0, le=1, description=(
         "Share of views whose whole-level object mask stops at a part boundary (split in two): LangSplat's coarse failure."))
     min_area_px: int = Field(24, ge=1, description="Segments smaller than this many pixels are not reported (not a corruption).")
@@ -208,7 +208,10 @@ class SimSam(Segmenter):
             while i < len(kept):
                 if rng.random() < min(1.0, o.merge_prob * s):
                     grown = cv2.dilate(kept[i].astype(np.uint8), kernel) > 0
-                    touching = [j for j in range(len(kept)) if j != i and (grown & kept[j]).any()]
+                    area = kept[i].sum()
+                    # SAM merges neighbours of similar size (two leaves), not an object with the wall.
+                    touching = [j for j in range(len(kept)) if j != i and (grown & kept[j]).any()
+                                and 0.25 <= kept[j].sum() / area <= 4.0]
                     if touching:
                         j = touching[int(rng.integers(len(touching)))]
                         kept[i] = kept[i] | kept[j]
