@@ -191,3 +191,33 @@ def test_open_clip_reports_missing_package(models_registry):
     with pytest.raises(MissingDependencyError) as info:
         make_open_clip(OpenClipOptions())
     assert info.value.extra == "clip"
+
+
+def test_clip_onnx_fixed_batch_model_is_padded(tiny_clip, bpe_file, rgb, tmp_path):
+    """An image encoder exported with a fixed batch of 2 still embeds 3 masks (last chunk padded)."""
+    import shutil
+
+    import torch
+    from gautoao_plugins.models.export import _export
+
+    model, tok, folder = tiny_clip
+
+    class Image(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.m = model
+
+        def forward(self, x):
+            return self.m.encode_image(x)
+
+    _export(Image(), (torch.zeros(2, 3, 32, 32),), tmp_path / "img2.onnx", ["pixel_values"], ["image_embeds"])
+    shutil.copy(folder / "clip_text.onnx", tmp_path / "clip_text.onnx")
+    ext = OnnxClipExtractor(ClipOnnxOptions(image_encoder=str(tmp_path / "img2.onnx"),
+                                            text_encoder=str(tmp_path / "clip_text.onnx"), bpe_vocab=str(bpe_file)))
+    assert ext._img_batch == 2
+    masks = _masks(*rgb.shape[:2])
+    np.testing.assert_allclose(ext.embed_masks(ImageInput(rgb), masks),
+                               _torch_extractor(tiny_clip).embed_masks(ImageInput(rgb), masks), atol=1e-5)
+    with pytest.raises(PluginError, match="fixed input size 32"):
+        OnnxClipExtractor(ClipOnnxOptions(image_encoder=str(tmp_path / "img2.onnx"), image_size=64,
+                                          text_encoder=str(tmp_path / "clip_text.onnx"), bpe_vocab=str(bpe_file)))
