@@ -34,7 +34,8 @@ def cfg_file(tmp_path):
 
 @pytest.fixture
 def mock_cli(monkeypatch, mock_registry):
-    monkeypatch.setattr("gautoao_core.commands._common.registry", lambda: mock_registry)
+    # patched where _common.registry() looks it up at call time, so every command sees it
+    monkeypatch.setattr("gautoao_core.registry.load_registry", lambda autoload=None: mock_registry)
     return main
 
 
