@@ -207,16 +207,23 @@ def apply_sensor(r: Any, rng: np.random.Generator, o: SimCameraOptions) -> tuple
     rgb8 = np.clip(rgb + np.float32(0.5), 0, 255).astype(np.uint8)
     hit = np.isfinite(r.depth)
     z = np.where(hit, r.depth, np.float32(0.0))
-    keep = hit.copy()
+    keep = hit.reshape(-1).copy()
     if s > 0:
         z = z + rng.standard_normal(z.shape, dtype=np.float32) * np.float32(o.depth_noise_at_1m * s) * z * z
-        u = rng.random((5, H, W), dtype=np.float32)
-        # Grazing: drop probability ramps from 0 to 1 over grazing_deg -/+ 5 deg (scaled by strength).
-        ang = np.degrees(np.arccos(np.clip(r.cos_incidence, 0.0, 1.0)))
-        p_graze = np.clip((ang - (o.grazing_deg - 5.0)) / 10.0, 0.0, 1.0)
-        keep &= u[0] >= np.clip(p_graze * s, 0, 1)
-        keep &= ~((r.albedo_lum < o.dark_albedo) & (u[1] < min(1.0, o.dark_dropout * s)))
-        keep &= ~((r.highlight > o.specular_threshold) & (u[2] < min(1.0, o.specular_dropout * s)))
+
+        def drop(candidates: np.ndarray, prob: np.ndarray | float) -> None:
+            # Random draws only at the candidate pixels: the sensor model stays cheap at 640x480.
+            idx = np.flatnonzero(candidates)
+            p = np.clip(np.asarray(prob, np.float32) * s, 0.0, 1.0)
+            keep[idx[rng.random(idx.size, dtype=np.float32) < p]] = False
+
+        # Grazing: drop probability ramps from 0 to 1 over grazing_deg -/+ 5 deg.
+        cos_lo = np.float32(np.cos(np.radians(min(90.0, o.grazing_deg - 5.0))))
+        graze = (r.cos_incidence < cos_lo).reshape(-1)
+        ang = np.degrees(np.arccos(np.clip(r.cos_incidence.reshape(-1)[graze], 0.0, 1.0)))
+        drop(graze, (ang - (o.grazing_deg - 5.0)) / 10.0)
+        drop((r.albedo_lum < o.dark_albedo).reshape(-1), o.dark_dropout)
+        drop((r.highlight > o.specular_threshold).reshape(-1), o.specular_dropout)
         zc = np.where(hit, r.depth, np.float32(0.0))
         jump = np.zeros((H, W), bool)
         dx = np.abs(np.diff(zc, axis=1)) > o.edge_jump_m
@@ -225,7 +232,9 @@ def apply_sensor(r: Any, rng: np.random.Generator, o: SimCameraOptions) -> tuple
         jump[:, :-1] |= dx
         jump[1:, :] |= dy
         jump[:-1, :] |= dy
-        keep &= ~(jump & (u[3] < min(1.0, o.edge_dropout * s)))
-        keep &= u[4] >= min(1.0, o.speckle_dropout * s)
+        drop(jump.reshape(-1), o.edge_dropout)
+        n_speckle = rng.binomial(H * W, min(1.0, o.speckle_dropout * s))
+        keep[rng.integers(0, H * W, n_speckle)] = False
+    keep = keep.reshape(H, W)
     keep &= (z >= o.depth_min) & (z <= o.depth_max)
     return rgb8, np.where(keep, z, np.float32(0.0)).astype(np.float32)

@@ -39,13 +39,22 @@ _WAVES /= np.linalg.norm(_WAVES, axis=1, keepdims=True)
 _WAVES *= np.array([1.0, 1.0, 2.13, 2.13, 4.37, 4.37])[:, None]
 _PHASES = _rng.uniform(0, 2 * np.pi, 6)
 _AMPS = np.array([1.0, 1.0, 0.5, 0.5, 0.25, 0.25])
+_WAVES_2PI = (_WAVES.T * 2 * np.pi).astype(np.float32)
+_PHASES32 = _PHASES.astype(np.float32)
+_AMPS32 = (_AMPS / 2.0).astype(np.float32)
 del _rng
+
+
+def lin(a: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """``a @ M`` for (N, 3) x (3, k): einsum, because BLAS gemm is slow for tiny inner sizes (and threads)."""
+    return np.einsum("ij,jk->ik", a, M.astype(a.dtype, copy=False))
 
 
 def solid_noise(p: np.ndarray) -> np.ndarray:
     """Smooth band-limited noise in about [-1, 1] at points ``p`` (N, 3) (unit = one cycle)."""
-    ph = (p @ _WAVES.T) * (2 * np.pi) + _PHASES
-    return (np.sin(ph) @ _AMPS) / 2.0
+    ph = lin(p.astype(np.float32), _WAVES_2PI) + _PHASES32
+    np.sin(ph, out=ph)
+    return ph @ _AMPS32
 
 
 @dataclass
@@ -62,12 +71,13 @@ class MaterialTable:
 
     @classmethod
     def from_materials(cls, mats: list[Material]) -> MaterialTable:
-        c1 = np.array([m.colour for m in mats], np.float64)
-        c2 = np.array([m.colour2 if m.colour2 is not None else tuple(0.7 * np.array(m.colour)) for m in mats])
-        ax = np.array([m.axis for m in mats], np.float64)
+        c1 = np.array([m.colour for m in mats], np.float32)
+        c2 = np.array([m.colour2 if m.colour2 is not None else tuple(0.7 * np.array(m.colour)) for m in mats], np.float32)
+        ax = np.array([m.axis for m in mats], np.float32)
         ax /= np.linalg.norm(ax, axis=1, keepdims=True)
-        return cls(c1, c2, np.array([PATTERNS.index(m.pattern) for m in mats]), np.array([m.scale for m in mats]),
-                   ax, np.array([m.specular for m in mats]), np.array([m.shininess for m in mats]))
+        f32 = np.float32
+        return cls(c1, c2, np.array([PATTERNS.index(m.pattern) for m in mats]), np.array([m.scale for m in mats], f32),
+                   ax, np.array([m.specular for m in mats], f32), np.array([m.shininess for m in mats], f32))
 
     def albedo(self, mat: np.ndarray, p: np.ndarray) -> np.ndarray:
         """RGB albedo (N, 3) in [0, 1] of materials ``mat`` (N,) at local points ``p`` (N, 3) metres."""
@@ -77,18 +87,17 @@ class MaterialTable:
         pat = self.pattern[mat]
         ax = self.axis[mat]
         along = np.einsum("ij,ij->i", p, ax)
-        mix = np.full(len(mat), 0.5)
+        mix = np.full(len(mat), 0.5, np.float32)
         sel = pat == PATTERNS.index("noise")
         mix[sel] = 0.5 + 0.6 * n[sel]
         sel = pat == PATTERNS.index("stripes")
-        mix[sel] = 0.5 + 0.5 * np.sin(2 * np.pi * along[sel] * sc[sel, 0] + 1.5 * solid_noise(ps[sel] * 0.3))
+        mix[sel] = 0.5 + 0.5 * np.sin(2 * np.pi * along[sel] * sc[sel, 0] + 1.5 * n[sel])
         sel = pat == PATTERNS.index("speckle")
         mix[sel] = 0.5 + 1.3 * n[sel]
         sel = pat == PATTERNS.index("grain")
         if sel.any():
             radial = np.linalg.norm(p[sel] - along[sel, None] * ax[sel], axis=1)
-            warp = 2.5 * solid_noise(ps[sel] * np.array([0.15, 0.15, 0.05]))
-            mix[sel] = 0.5 + 0.5 * np.sin(2 * np.pi * radial * sc[sel, 0] * 3 + warp)
+            mix[sel] = 0.5 + 0.5 * np.sin(2 * np.pi * radial * sc[sel, 0] * 3 + 2.5 * n[sel])
         mix = np.clip(mix, 0.0, 1.0)[:, None]
         return self.c1[mat] * (1 - mix) + self.c2[mat] * mix
 
@@ -149,7 +158,7 @@ class Renderer:
     def _cast(self, rs, T_S_C: np.ndarray, box: tuple[int, int, int, int]) -> dict[str, np.ndarray]:  # noqa: ANN001
         """Cast the rays of pixel box (v0, v1, u0, u1) into scene ``rs`` whose frame S sees the camera at T_S_C."""
         v0, v1, u0, u1 = box
-        d = self.dirs_C[v0:v1, u0:u1].reshape(-1, 3) @ T_S_C[:3, :3].T.astype(np.float32)
+        d = lin(self.dirs_C[v0:v1, u0:u1].reshape(-1, 3), T_S_C[:3, :3].T)
         rays = np.empty((len(d), 6), np.float32)
         rays[:, :3] = T_S_C[:3, 3]
         rays[:, 3:] = d
@@ -183,14 +192,14 @@ class Renderer:
         cosv = np.einsum("ij,ij->i", n, view)
         n = np.where((cosv < 0)[:, None], -n, n)  # two-sided surfaces: normal faces the camera
         alb = self.mats.albedo(mat, p_local)
-        L = self.scene.light_dir_W
+        L = self.scene.light_dir_W.astype(np.float32)
         ndl = np.clip(n @ L, 0.0, None)
         half = view + L
         half /= np.linalg.norm(half, axis=1, keepdims=True)
         ndh = np.clip(np.einsum("ij,ij->i", n, half), 0.0, 1.0)
         spec = self.mats.specular[mat] * ndh ** self.mats.shininess[mat] * (ndl > 0)
         rgb = alb * (AMBIENT + DIFFUSE * ndl)[:, None] + spec[:, None]
-        return rgb, np.abs(cosv), alb @ np.array([0.299, 0.587, 0.114]), spec
+        return rgb, np.abs(cosv), alb @ np.array([0.299, 0.587, 0.114], np.float32), spec
 
     def _render_background(self) -> dict[str, np.ndarray]:
         H, W = self.intr.height, self.intr.width
@@ -200,7 +209,7 @@ class Renderer:
                "rgb": np.zeros((H * W, 3), np.float32), "cos": np.zeros(H * W, np.float32),
                "lum": np.zeros(H * W, np.float32), "spec": np.zeros(H * W, np.float32)}
         if hit.any():
-            p_W = self.T_W_C[:3, 3] + bg["dir"][hit] * bg["t"][hit, None].astype(np.float64)
+            p_W = self.T_W_C[:3, 3].astype(np.float32) + bg["dir"][hit] * bg["t"][hit, None]
             view = -bg["dir"][hit] / np.linalg.norm(bg["dir"][hit], axis=1, keepdims=True)
             rgb, cos, lum, spec = self._shade(self.scene.static.material[bg["prim"][hit]], p_W, bg["normal"][hit], view)
             out["rgb"][hit], out["cos"][hit], out["lum"][hit], out["spec"][hit] = rgb, cos, lum, spec
@@ -229,13 +238,13 @@ class Renderer:
                 prim = fg["prim"][nearer]
                 lab = mesh.label[prim]
                 d_E = fg["dir"][nearer]
-                p_E = T_E_C[:3, 3] + d_E * t[nearer, None].astype(np.float64)
-                p_O = p_E @ self._T_O_E[:3, :3].T + self._T_O_E[:3, 3]
+                p_E = T_E_C[:3, 3].astype(np.float32) + d_E * t[nearer, None]
+                p_O = lin(p_E, self._T_O_E[:3, :3].T) + self._T_O_E[:3, 3].astype(np.float32)
                 p_local = np.where((lab >= 10)[:, None], p_O, p_E)  # object texture sticks to O
-                R = T_W_E[:3, :3]
-                view = -(d_E @ R.T)
+                R = T_W_E[:3, :3].astype(np.float32)
+                view = -lin(d_E, R.T)
                 view /= np.linalg.norm(view, axis=1, keepdims=True)
-                c, cs, lm, sp = self._shade(mesh.material[prim], p_local, fg["normal"][nearer] @ R.T, view)
+                c, cs, lm, sp = self._shade(mesh.material[prim], p_local, lin(fg["normal"][nearer], R.T), view)
                 vv, uu = np.divmod(np.flatnonzero(nearer), u1 - u0)
                 vv += v0
                 uu += u0
