@@ -76,7 +76,8 @@ class ReplayCamera(Camera):
             i = arm.current
             if i is None or i < 0:
                 raise FrameTimeoutError(f"replay: {cap.root} has no frame recorded at the arm's current pose "
-                                        "(the pose was dropped when the capture was made)")
+                                        "(the pose was dropped when the capture was made, or capture.trajectory "
+                                        "differs from the one it was made with)")
         else:
             if self._next >= len(cap):
                 if not self.o.loop:

@@ -193,3 +193,52 @@ def test_replay_arm_needs_a_sidecar(tmp_path, _registry):
     with pytest.raises(HardwareError, match="cannot open capture folder"):
         arm.connect()
     assert issubclass(ArmFaultError, HardwareError)
+
+
+def test_frames_buffered_during_motion_are_never_kept(tmp_path):
+    """A camera that hands out queued frames (host arrival before the arm was steady) first."""
+    import time
+
+    class Buffering(hw_plugins.FlakyCamera):
+        fresh: list[int] = []
+
+        def read(self, timeout_s: float = 5.0):
+            n = self.reads
+            f = super().read(timeout_s)
+            stale = n % 3 != 2  # two queued frames, then a new one
+            f.meta["t_host"] = time.monotonic() - (1.0 if stale else 0.0)
+            if not stale:
+                self.fresh.append(n)
+            return f
+
+    cam = Buffering(hw_plugins.FlakyCameraOptions())
+    arm = hw_plugins.ToyArm(hw_plugins.ToyArmOptions())
+    traj = TrajectoryOptions(wrist_start_deg=-20, wrist_stop_deg=20, steps=3, tilt_joint=None)
+    loop = CaptureLoopOptions(settle_s=0.01, poll_s=0.001, frames_per_pose=1, retries=0)
+    with cam, arm:
+        run_capture(cam, arm, tmp_path / "c", cam.T_W_C(), trajectory=traj, loop=loop, show_progress=False)
+    cap = read_capture(tmp_path / "c")
+    assert len(cap) == 3 and cam.reads == 9
+    for i, n in enumerate(cam.fresh):  # each kept image is the fresh read, never a queued one
+        want = np.random.default_rng(n).integers(0, 256, (30, 40, 3), dtype=np.uint8)
+        assert np.array_equal(cap.load_rgb(i), want)
+        assert cap.frames[i].extra["t_host_frame"] >= cap.frames[i].extra["t_host_pose"]
+
+
+def test_ctrl_c_stops_the_arm_and_keeps_frames(tmp_path):
+    class Interrupting(hw_plugins.FlakyCamera):
+        def read(self, timeout_s: float = 5.0):
+            if self.reads == 2:
+                raise KeyboardInterrupt
+            return super().read(timeout_s)
+
+    cam = Interrupting(hw_plugins.FlakyCameraOptions())
+    arm = hw_plugins.ToyArm(hw_plugins.ToyArmOptions())
+    traj = TrajectoryOptions(wrist_start_deg=-20, wrist_stop_deg=20, steps=3, tilt_joint=None)
+    loop = CaptureLoopOptions(settle_s=0, poll_s=0, frames_per_pose=1, retries=0)
+    with cam, arm:
+        with pytest.raises(KeyboardInterrupt) as info:
+            run_capture(cam, arm, tmp_path / "c", cam.T_W_C(), trajectory=traj, loop=loop, show_progress=False)
+        assert arm.stops == 1
+    assert info.value.summary.frames_total == 2 and "interrupted at pose 2" in info.value.summary.stopped
+    assert len(read_capture(tmp_path / "c")) == 2
