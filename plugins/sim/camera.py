@@ -197,19 +197,39 @@ class SimCamera(Camera):
         return frame.validate()
 
 
+_BANK: dict[int, np.ndarray] = {}
+
+
+def _gaussian(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    """Standard normal float32 noise of ``shape``: a window at a random offset into a fixed bank.
+
+    Drawing 0.9 M fresh normals per 640x480 RGB frame costs more than the rest of the sensor
+    model; a window of a 2x larger fixed bank, at an offset and sign drawn from ``rng``, is as
+    good for image noise and keeps frames deterministic per seed.
+    """
+    n = int(np.prod(shape))
+    size = 1 << max(16, int(np.ceil(np.log2(2 * n))))
+    if size not in _BANK:
+        _BANK[size] = np.random.default_rng(12345).standard_normal(size, dtype=np.float32)
+    bank = _BANK[size]
+    start = int(rng.integers(0, size - n + 1))
+    out = bank[start:start + n].reshape(shape)
+    return -out if rng.random() < 0.5 else out.copy()
+
+
 def apply_sensor(r: Any, rng: np.random.Generator, o: SimCameraOptions) -> tuple[np.ndarray, np.ndarray]:
     """RGB uint8 (H, W, 3) and depth float32 (H, W) (0 = no reading) from a clean render."""
     s = o.noise_strength
     H, W = r.depth.shape
     rgb = r.rgb * np.float32(255.0)
     if s > 0 and o.rgb_noise > 0:
-        rgb += rng.standard_normal(rgb.shape, dtype=np.float32) * np.float32(o.rgb_noise * s)
+        rgb += _gaussian(rng, rgb.shape) * np.float32(o.rgb_noise * s)
     rgb8 = np.clip(rgb + np.float32(0.5), 0, 255).astype(np.uint8)
     hit = np.isfinite(r.depth)
     z = np.where(hit, r.depth, np.float32(0.0))
     keep = hit.reshape(-1).copy()
     if s > 0:
-        z = z + rng.standard_normal(z.shape, dtype=np.float32) * np.float32(o.depth_noise_at_1m * s) * z * z
+        z = z + _gaussian(rng, z.shape) * np.float32(o.depth_noise_at_1m * s) * z * z
 
         def drop(candidates: np.ndarray, prob: np.ndarray | float) -> None:
             # Random draws only at the candidate pixels: the sensor model stays cheap at 640x480.

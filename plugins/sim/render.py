@@ -149,6 +149,8 @@ class Renderer:
         self._T_O_E = invert(scene.T_E_O)
         u, v = np.meshgrid(np.arange(intr.width, dtype=np.float64), np.arange(intr.height, dtype=np.float64))
         self.dirs_C = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], -1).astype(np.float32)
+        #: 1 / |ray direction| per pixel (the same in every frame: a rigid motion keeps lengths).
+        self.inv_len = (1.0 / np.linalg.norm(self.dirs_C, axis=-1)).astype(np.float32)
         used = scene.dynamic.vertices[np.unique(scene.dynamic.triangles)]
         lo, hi = used.min(0), used.max(0)
         self._corners_E = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
@@ -187,8 +189,7 @@ class Renderer:
         mat: (N,) material ids; p_local: (N, 3) texture points; n: (N, 3) normals in W (any sign);
         view: (N, 3) unit directions towards the camera in W.
         """
-        nn = np.linalg.norm(n, axis=1, keepdims=True)
-        n = n / np.maximum(nn, 1e-12)
+        # open3d's primitive normals are unit vectors already
         cosv = np.einsum("ij,ij->i", n, view)
         n = np.where((cosv < 0)[:, None], -n, n)  # two-sided surfaces: normal faces the camera
         alb = self.mats.albedo(mat, p_local)
@@ -242,8 +243,7 @@ class Renderer:
                 p_O = lin(p_E, self._T_O_E[:3, :3].T) + self._T_O_E[:3, 3].astype(np.float32)
                 p_local = np.where((lab >= 10)[:, None], p_O, p_E)  # object texture sticks to O
                 R = T_W_E[:3, :3].astype(np.float32)
-                view = -lin(d_E, R.T)
-                view /= np.linalg.norm(view, axis=1, keepdims=True)
+                view = -lin(d_E, R.T) * self.inv_len[v0:v1, u0:u1].reshape(-1)[nearer][:, None]
                 c, cs, lm, sp = self._shade(mesh.material[prim], p_local, lin(fg["normal"][nearer], R.T), view)
                 vv, uu = np.divmod(np.flatnonzero(nearer), u1 - u0)
                 vv += v0
