@@ -222,13 +222,12 @@ def run_capture(camera: Camera, arm: Arm, out: str | Path, T_W_C: np.ndarray, *,
             raise JointLimitError(f"trajectory pose {k} is not reachable: {exc}. Narrow the trajectory "
                                   "(wrist_start_deg / wrist_stop_deg / tilt_deg)") from None
     for rec in previous:  # a resumed capture must follow the plan it was started with
-        k = rec.get("target")
-        q_rec = rec.get("q_target")
-        if k is None or q_rec is None:
+        t_idx, q_rec = rec.get("target"), rec.get("q_target")
+        if t_idx is None or q_rec is None:
             continue
-        if k >= len(targets) or np.abs(np.asarray(q_rec) - targets[k]).max() > 1e-6:
+        if int(t_idx) >= len(targets) or np.abs(np.asarray(q_rec) - targets[int(t_idx)]).max() > 1e-6:
             raise CaptureError(f"{out}: cannot resume, the trajectory differs from the one this capture was "
-                               f"started with (pose {k}); use the same capture.trajectory or a new folder")
+                               f"started with (pose {t_idx}); use the same capture.trajectory or a new folder")
     fresh_folder = not previous
     writer = CaptureWriter(out, camera.intrinsics(), T_W_C, depth_scale=camera.depth_scale(),
                            camera_serial=camera.serial(), sources=sources, labels_info=labels_info, resume=resume)

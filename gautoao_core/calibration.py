@@ -58,9 +58,9 @@ class CalibrationOptions(BaseModel):
     board: BoardOptions = Field(default_factory=BoardOptions, description="The ChArUco board.")
     joints: list[int] = Field([3, 4, 5], description="Joints varied around the start pose (UR wrist 1, 2, 3).")
     offsets_deg: list[list[float]] = Field(
-        default_factory=lambda: [[0, 0, 0], [12, 0, 0], [-12, 0, 0], [0, 15, 0], [0, -15, 0], [0, 0, 35],
-                                 [0, 0, -35], [10, 10, 20], [-10, 10, -20], [10, -10, -30], [-10, -10, 30],
-                                 [6, -14, 50], [-6, 14, -50]],
+        default_factory=lambda: [[float(v) for v in o] for o in (
+            (0, 0, 0), (12, 0, 0), (-12, 0, 0), (0, 15, 0), (0, -15, 0), (0, 0, 35), (0, 0, -35), (10, 10, 20),
+            (-10, 10, -20), (10, -10, -30), (-10, -10, 30), (6, -14, 50), (-6, 14, -50))],
         description="Poses to visit: one offset per joint in `joints`, degrees, from the start pose.")
     method: HandEyeMethod = Field("park", description="cv2.calibrateHandEye method.")
     min_views: int = Field(6, ge=3, description="Fewest views with a detected board needed to solve.")
