@@ -1,7 +1,7 @@
 # The paper's rig: a UR3 holding the object in its two-finger gripper, in front of a RealSense
 # D435i on a fixed mount. See docs/hardware.md for wiring, safety and calibration.
 #
-#   1. gautoao calibrate configs/ur3_d435i.yaml --out calibration.json   (once per camera mount)
+#   1. gautoao calibrate configs/ur3_d435i.yaml --out configs/calibration.json   (once per camera mount)
 #   2. gautoao capture configs/ur3_d435i.yaml --out scans/sunflowers -o capture.arm.dry_run=true
 #      (prints every planned motion, moves nothing), then the same without dry_run
 #   3. gautoao run configs/ur3_d435i.yaml -o capture.input=scans/sunflowers -o "stages=[preprocess,reconstruct,query]"

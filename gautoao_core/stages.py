@@ -21,7 +21,8 @@ SUMMARY_FILE = "capture_summary.json"
 
 
 def resolve_T_W_C(capture_cfg: Any, base_cfg: Any, camera: Any) -> tuple[np.ndarray, str]:
-    """(T_W_C 4x4 float64, where it came from): config matrix, calibration file, or the camera."""
+    """(T_W_C 4x4 float64, where it came from): config matrix, calibration file, or the (connected)
+    camera's own pose; ``camera=None`` only checks the first two (before any device is touched)."""
     if capture_cfg.T_W_C is not None:
         T = np.asarray(capture_cfg.T_W_C, dtype=np.float64)
         if T.shape != (4, 4):
@@ -33,7 +34,7 @@ def resolve_T_W_C(capture_cfg: Any, base_cfg: Any, camera: Any) -> tuple[np.ndar
         path = resolve_path(base_cfg, capture_cfg.T_W_C_file)
         assert path is not None
         return load_T_W_C(path), str(path)
-    T = camera.T_W_C()
+    T = camera.T_W_C() if camera is not None else None
     if T is None:
         raise ConfigError("capture: the camera pose in the robot base frame is unknown; set capture.T_W_C_file to "
                           "the calibration.json written by `gautoao calibrate` (or capture.T_W_C to a 4x4 matrix)")
@@ -50,6 +51,8 @@ def capture_stage(ctx: Any) -> Any:
         cap = read_capture(out)
         ctx.log(f"capture: using the existing capture {out} ({len(cap)} frames); no device is used")
         return cap
+    if cc.T_W_C is not None or cc.T_W_C_file is not None:  # a bad calibration file fails before any motion
+        resolve_T_W_C(cc, ctx.cfg, None)
     camera = cc.camera.create(ctx.registry)
     arm = cc.arm.create(ctx.registry)
     sources = {"camera": cc.camera.describe(), "arm": cc.arm.describe()}

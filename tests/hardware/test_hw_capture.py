@@ -242,3 +242,14 @@ def test_ctrl_c_stops_the_arm_and_keeps_frames(tmp_path):
         assert arm.stops == 1
     assert info.value.summary.frames_total == 2 and "interrupted at pose 2" in info.value.summary.stopped
     assert len(read_capture(tmp_path / "c")) == 2
+
+
+def test_missing_calibration_file_fails_before_any_device(tmp_path, capsys, monkeypatch):
+    made = []
+    monkeypatch.setattr(hw_plugins.ToyArm, "_connect", lambda self: made.append(self))
+    cfg = yaml.safe_load(_config(tmp_path).read_text())
+    cfg["capture"]["T_W_C_file"] = "calibration.json"
+    path = tmp_path / "nocal.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    assert main(["capture", str(path), "--out", str(tmp_path / "cap")]) == 2
+    assert "run `gautoao calibrate` first" in capsys.readouterr().err and made == []
