@@ -12,11 +12,12 @@ class IsolationOptions(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    center_E: list[float] = Field([0.0, 0.0, 0.08], min_length=3, max_length=3, description=(
+    center_E: list[float] = Field([0.0, 0.0, 0.1], min_length=3, max_length=3, description=(
         "Centre of the held object in the end-effector frame E (m); projected into each image as the segmenter's "
         "point prompt and used as the centre of the depth window."))
-    radius_m: float = Field(0.35, gt=0, description=(
-        "Depth window: pixels whose back-projected point lies farther than this from center_E (in E) are background."))
+    radius_m: float = Field(0.3, gt=0, description=(
+        "Depth window: pixels whose back-projected point lies farther than this from center_E (in E) are background. "
+        "With center_E this fits objects up to about 50 cm long held at the TCP; set both for your objects."))
     min_inside: float = Field(0.6, ge=0, le=1, description=(
         "A 'whole'-level mask belongs to the held object when at least this fraction of its valid-depth pixels "
         "lies inside the depth window."))
@@ -43,4 +44,8 @@ class PreprocessConfig(BaseModel):
     min_mask_pixels: int = Field(20, ge=1, description="Masks smaller than this (pixels) are dropped as noise.")
     feature_stride: int = Field(2, ge=1, le=16, description=(
         "Feature maps are stored at the image size divided by this integer (2: 320x240 -> 160x120)."))
+    dino_pca_dim: int | None = Field(64, ge=1, description=(
+        "Store DINO features projected on this many principal components (fitted once per capture on a few "
+        "frames); null = keep the model's full dimension (384 for ViT-S: ~6x the disk and lifting cost)."))
+    pca_frames: int = Field(8, ge=1, description="Frames (evenly spaced) the DINO principal components are fitted on.")
     isolation: IsolationOptions = Field(default_factory=IsolationOptions, description="Object isolation.")

@@ -39,8 +39,8 @@ def upsample_dense(feat: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     if feat.shape[:2] == (h, w):
         return feat.astype(np.float32)
     d = feat.shape[2]
-    chunks = [cv2.resize(np.ascontiguousarray(feat[:, :, i:i + 256], np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
-              for i in range(0, d, 256)]
+    chunks = [cv2.resize(np.ascontiguousarray(feat[:, :, i:i + 128], np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
+              for i in range(0, d, 128)]  # OpenCV resizes at most 128 channels at once
     chunks = [c[:, :, None] if c.ndim == 2 else c for c in chunks]
     return np.concatenate(chunks, axis=2)
 

@@ -10,7 +10,9 @@ Layout of ``RUN/preprocess/``::
     features/<name>.npz      per frame, at image size / feature_stride:
                                seg_<level>  int16 (h, w): index of the mask covering the pixel, -1 none
                                emb_<level>  float16 (M, clip_dim): L2-normalised CLIP embedding per mask
-                               dino         float16 (h, w, dino_dim): DINO features (bilinear upsampled)
+                               dino         float16 (h, w, dino_dim): DINO features (bilinear upsampled;
+                                            projected on the capture's top ``dino_pca_dim`` principal
+                                            components when that option is set, basis in dino_pca.npz)
                                key          the cache key (frame content + model identities + options)
 
 Per-pixel CLIP features are stored as index maps plus one embedding per mask (what LangSplat's
@@ -61,7 +63,7 @@ def save_frame_features(path: Path, seg: dict[str, np.ndarray], emb: dict[str, n
         arrays[f"emb_{lv}"] = emb[lv].astype(np.float16)
     buf = io.BytesIO()
     np.savez(buf, **arrays)
-    atomic_write_bytes(path, buf.getvalue())
+    atomic_write_bytes(path, buf.getvalue(), durable=False)
 
 
 def cached_key(path: Path) -> str | None:

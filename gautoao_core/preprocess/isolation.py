@@ -89,15 +89,16 @@ class Isolation:
 
     @property
     def usable(self) -> bool:
-        return bool(self.object_mask.any())
+        return len(self.kept.get("whole", ())) > 0
 
 
 def isolate(masks: dict[str, np.ndarray], depth: np.ndarray, window: np.ndarray, *, theta_d: float,
             min_pixels: int, opts: IsolationOptions, box: tuple[float, float, float, float] | None = None) -> Isolation:
     """Decide which masks belong to the held object (and gripper) and pass the coverage filter.
 
-    masks: level -> bool (M, H, W). The object mask is the union of kept 'whole' masks; finer
-    masks are kept when they pass the filter and mostly lie inside it.
+    masks: level -> bool (M, H, W). The object mask is the union of the kept 'whole' masks and
+    the depth window (empty when no whole mask is kept: the frame is then unusable); finer masks
+    are kept when they pass the filter and mostly lie inside it.
     """
     valid = valid_depth(depth)
     decisions: list[MaskDecision] = []
@@ -132,6 +133,11 @@ def isolate(masks: dict[str, np.ndarray], depth: np.ndarray, window: np.ndarray,
             obj |= m
             idx.append(i)
     kept["whole"] = np.array(idx, int)
+    if idx:
+        # The segmenter misses or merges segments; pixels the depth window places on the held
+        # object belong to it even when no kept mask covers them (measured on the simulated
+        # default: mask IoU with the true object+gripper 0.75 from masks alone, 0.88 with the window).
+        obj |= window & roi
     for level in ("part", "subpart"):
         idx = []
         for i, m in enumerate(masks.get(level, [])):

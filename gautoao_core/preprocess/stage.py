@@ -65,6 +65,7 @@ class Preprocessor:
         (out / "features").mkdir(parents=True, exist_ok=True)
         (out / "frames").mkdir(parents=True, exist_ok=True)
         names, description = _label_names(cap)
+        self.dino_basis = self._dino_basis(cap, out, names, description)
         w, h = cap.intrinsics.width, cap.intrinsics.height
         s = self.cfg.feature_stride
         fsize = [w // s, h // s]
@@ -74,7 +75,9 @@ class Preprocessor:
             entries.append(entry)
             reused += hit
         index = {"frames": [{k: e[k] for k in ("index", "name", "used", "reason", "n_masks")} for e in entries],
-                 "levels": list(LEVELS), "clip_dim": int(self.clip.dim), "dino_dim": int(self.dino.dim),
+                 "levels": list(LEVELS), "clip_dim": int(self.clip.dim),
+                 "dino_dim": int(self.dino.dim if self.dino_basis is None else self.dino_basis.shape[0]),
+                 "dino_model_dim": int(self.dino.dim),
                  "feature_stride": s, "feature_size": fsize, "theta_d": self.cfg.theta_d,
                  "models": self.identities, "reused_from_cache": reused}
         atomic_write_json(out / FRAMES_JSON, index)
@@ -82,11 +85,53 @@ class Preprocessor:
         atomic_write_bytes(out / "report.md", _report_md(entries, self.cfg.theta_d).encode())
         return index
 
+    def _dino_basis(self, cap: Capture, out: Path, names: dict[int, str] | None,
+                    description: str | None) -> np.ndarray | None:
+        """(k, D) orthonormal rows: top right-singular vectors of DINO features of a few frames.
+
+        Uncentred on purpose: the projection then keeps dot products (and so the cosine
+        similarities the flood fill uses) as well as any rank-k map can. Cached in dino_pca.npz.
+        """
+        k = self.cfg.dino_pca_dim
+        if k is None or k >= self.dino.dim:
+            return None
+        picks = np.unique(np.linspace(0, len(cap) - 1, min(self.cfg.pca_frames, len(cap))).round().astype(int))
+        h = hashlib.sha256(json.dumps([self.dino.identity(), k], sort_keys=True).encode())
+        for i in picks:
+            h.update(cap.load_rgb(int(i)).tobytes())
+        key = h.hexdigest()[:32]
+        path = out / "dino_pca.npz"
+        if path.exists():
+            try:
+                with np.load(path) as z:
+                    if str(z["key"]) == key:
+                        return z["components"].astype(np.float32)
+            except (OSError, KeyError, ValueError):
+                pass
+        rng = np.random.default_rng(0)
+        samples = []
+        for i in picks:
+            i = int(i)
+            image = ImageInput(rgb=cap.load_rgb(i), labels=cap.load_labels(i), view_id=i, label_names=names,
+                               object_description=description)
+            f = self.dino.dense(image).reshape(-1, self.dino.dim)
+            samples.append(f[rng.choice(len(f), min(len(f), 4000), replace=False)])
+        x = np.concatenate(samples).astype(np.float64)
+        _, _, vt = np.linalg.svd(x, full_matrices=False)
+        comps = vt[:k].astype(np.float32)
+        import io
+
+        buf = io.BytesIO()
+        np.savez(buf, key=np.array(key), components=comps)
+        atomic_write_bytes(path, buf.getvalue(), durable=False)
+        return comps
+
     def _frame(self, cap: Capture, i: int, out: Path, names: dict[int, str] | None, description: str | None,
                fsize: list[int]) -> tuple[dict[str, Any], bool]:
         f = cap.frames[i]
         rgb, depth, labels = cap.load_rgb(i), cap.load_depth(i), cap.load_labels(i)
-        key = frame_key(rgb, depth, labels, f.T_E_C, self.identities, self.options)
+        basis_id = "" if self.dino_basis is None else hashlib.sha256(self.dino_basis.tobytes()).hexdigest()[:16]
+        key = frame_key(rgb, depth, labels, f.T_E_C, self.identities + [basis_id], self.options)
         entry_path = out / "frames" / f"{f.name}.json"
         feat_path = out / "features" / f"{f.name}.npz"
         if entry_path.exists():
@@ -118,7 +163,10 @@ class Preprocessor:
             emb = {lv: self.clip.embed_masks(image, kept[lv]) for lv in LEVELS}
             seg = level_maps(kept, self.cfg.feature_stride)
             seg = {lv: m[: fsize[1], : fsize[0]] for lv, m in seg.items()}
-            dino = upsample_dense(self.dino.dense(image), (fsize[0], fsize[1]))
+            dense = self.dino.dense(image)
+            if self.dino_basis is not None:  # linear, so projecting before the bilinear upsampling is exact
+                dense = dense @ self.dino_basis.T
+            dino = upsample_dense(dense, (fsize[0], fsize[1]))
             save_frame_features(feat_path, seg, emb, dino, key)
             entry.update(used=True, reason="ok")
         atomic_write_png(out / "masks" / f"{f.name}.png", iso.object_mask.astype(np.uint8) * 255)

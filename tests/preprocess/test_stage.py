@@ -72,3 +72,25 @@ def test_wrong_family_is_a_config_error(mock_registry, tmp_path):
 
     with pytest.raises(ConfigError, match="preprocess.clip.plugin"):
         _run(mock_registry, tmp_path / "run", clip={"plugin": "mock-dino"})
+
+
+def test_dino_pca_projection(mock_registry, tmp_path):
+    out = tmp_path / "run"
+    _run(mock_registry, out, dino_pca_dim=2)
+    pre = out / "preprocess"
+    idx = load_frames_index(pre)
+    assert idx["dino_dim"] == 2 and idx["dino_model_dim"] == 4
+    with np.load(pre / "dino_pca.npz") as z:
+        comps = z["components"]
+    assert np.allclose(comps @ comps.T, np.eye(2), atol=1e-5)
+    ff = load_frame_features(pre, "frame_00001")
+    assert ff.dino.shape == (12, 16, 2)
+    # the stored features are the model's features projected on the basis
+    from gautoao_core.capture import read_capture
+    from gautoao_core.preprocess.features import upsample_dense
+    from gautoao_core.types import ImageInput
+
+    cap = read_capture(out / "capture")
+    full = mock_registry.create("feature_extractor", "mock-dino").dense(ImageInput(cap.load_rgb(1)))
+    expect = upsample_dense(full, (16, 12)) @ comps.T
+    assert np.allclose(ff.dino, expect, atol=2e-3)
