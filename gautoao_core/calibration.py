@@ -222,8 +222,12 @@ class CalibrationRun:
 
 
 def run_calibration(camera: Any, arm: Any, opts: CalibrationOptions, loop: Any, *,
-                    images_dir: Path | None = None, log: Any = print) -> CalibrationRun:
-    """Visit the poses with connected devices, detect the board, solve. Returns to the start pose."""
+                    images_dir: Path | None = None, log: Any = print, dry_run: bool = False) -> CalibrationRun:
+    """Visit the poses with connected devices, detect the board, solve. Returns to the start pose.
+
+    ``dry_run`` (the arm only prints its motions): the poses are checked and visited, nothing is
+    solved (``result`` is None).
+    """
     from .acquisition import _grab, _safe_stop, _wait_steady
 
     board = make_board(opts.board)
@@ -269,6 +273,9 @@ def run_calibration(camera: Any, arm: Any, opts: CalibrationOptions, loop: Any, 
         _safe_stop(arm)
         raise
     msgs: list[str] = []
+    if dry_run:
+        return CalibrationRun(None, views, False, [f"dry run: {len(targets)} poses planned and checked, "
+                                                   "no calibration computed"])
     if len(T_W_E) < opts.min_views:
         raise CalibrationError(f"the board was found in {len(T_W_E)} of {len(targets)} views, need {opts.min_views}; "
                                "check that it is in view and lit at the start pose, and the board options "

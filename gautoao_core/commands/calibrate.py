@@ -81,11 +81,15 @@ def _run(args: argparse.Namespace) -> int:
     resolve(cfg, reg, stages=["capture"])
     camera = cfg.capture.camera.create(reg)
     arm = cfg.capture.arm.create(reg)
+    dry_run = bool(cfg.capture.arm.describe().get("dry_run", False))
     with camera, arm:
-        run = run_calibration(camera, arm, opts, cfg.capture.loop, images_dir=args.images)
+        run = run_calibration(camera, arm, opts, cfg.capture.loop, images_dir=args.images, dry_run=dry_run)
         serial = camera.serial()
     res = run.result
-    assert res is not None
+    if res is None:  # dry run: the motions were printed, nothing to solve
+        for m in run.messages:
+            print(m)
+        return 0
     report = args.out.with_suffix(".report.json")
     atomic_write_json(report, {
         "accepted": run.accepted, "method": res.method, "candidate_T_W_C": res.T_W_C.tolist(),

@@ -152,3 +152,22 @@ def test_load_T_W_C_errors(tmp_path):
     (tmp_path / "bad.json").write_text(json.dumps({"T_W_C": np.eye(4).tolist()[:3]}))
     with pytest.raises(ConfigError, match="not a rigid 4x4"):
         load_T_W_C(tmp_path / "bad.json")
+
+
+def test_calibrate_dry_run_with_the_ur_arm_solves_nothing(calib_config, tmp_path, capsys, fake_rtde):
+    """The real ur_rtde plugin in dry run (receive side on the fake controller): motions printed only."""
+    from gautoao_core.geometry import T_to_ur_pose
+
+    q = hw_plugins.Q_HOME
+    fake_rtde.send("q " + " ".join(map(repr, q.tolist())))
+    fake_rtde.send("pose " + " ".join(map(repr, T_to_ur_pose(flange_pose("ur3", q) @ hw_plugins.TCP).tolist())))
+    cfg = yaml.safe_load(calib_config.read_text())
+    cfg["capture"]["camera"] = {"plugin": "flaky"}
+    cfg["capture"]["arm"] = {"plugin": "ur_rtde", "host": fake_rtde.host, "dry_run": True}
+    path = tmp_path / "dry.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    out = tmp_path / "calibration.json"
+    assert main(["calibrate", str(path), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert text.count("[dry run] moveJ") == 14  # 13 poses and the return to the start
+    assert "no calibration computed" in text and not out.exists()
