@@ -191,6 +191,10 @@ class RealSenseCamera(Camera):
             try:
                 fs = self._pipe.wait_for_frames(max(1, int(1000 * (deadline - time.monotonic()))))
             except RuntimeError as exc:
+                if self._serial and self._serial not in attached_serials(self.rs):
+                    # Unplugged: retrying cannot help, so this is a fault that stops the capture.
+                    raise HardwareError(f"realsense: camera {self._serial} was disconnected; reconnect it "
+                                        "(USB 3) and resume") from None
                 raise FrameTimeoutError(f"realsense: no frame within {timeout_s:.1f} s ({exc}); check the USB 3 "
                                         "connection and that no other program uses the camera") from None
             t_host = time.monotonic()
