@@ -5,13 +5,14 @@ whose TCP is ``tcp_offset_m`` beyond the flange. Wrist 3 (joint 5) spins the obj
 tool z axis; wrist 2 (joint 4) tilts that axis, so both really turn the object in front of the
 camera.
 
-Truth versus report: the world renders the object at the *true* pose, the true chain being the
-nominal one with seeded calibration errors (link lengths: std ``kinematic_error_mm``; joint
-zeros: std ``kinematic_error_deg``). ``state().T_W_E`` reports what a real controller would: the
-*nominal* chain's pose, composed with a fixed hand-eye calibration error (a world-frame offset of
-exactly ``hand_eye_error_mm`` and ``hand_eye_error_deg`` in seeded directions; it acts on
-``inv(T_W_E) @ T_W_C`` like an error in the eye-to-hand calibration), plus optional per-reading
-jitter. Every error is scaled by ``noise_strength`` (0 = reported pose is the true pose).
+Truth versus report: the world renders the object at the *true* pose, the FK of the nominal
+UR3 chain, whatever the noise options. ``state().T_W_E`` reports what a real, imperfectly
+calibrated setup would: the FK of a chain with seeded calibration errors (link lengths: std
+``kinematic_error_mm``; joint zeros: std ``kinematic_error_deg``), composed with a fixed
+hand-eye calibration error (a world-frame offset of exactly ``hand_eye_error_mm`` and
+``hand_eye_error_deg`` in seeded directions; it acts on ``inv(T_W_E) @ T_W_C`` like an error in
+the eye-to-hand calibration), plus optional per-reading jitter. Every error is scaled by
+``noise_strength`` (0 = the reported pose is the true pose).
 
 Motion: instantaneous for the host, but the world's simulated clock advances by the time a
 trapezoidal joint profile at the given speed and acceleration would take, and the arm's clock
@@ -42,8 +43,8 @@ class SimArmOptions(PluginOptions):
     tcp_offset_m: float = Field(TCP_OFFSET, gt=0, description="Flange to TCP distance along the tool z axis, metres.")
     seed: int = Field(0, description="Seed of the calibration errors (fixed per seed) and of the jitter.")
     noise_strength: float = Field(1.0, ge=0.0, description="Multiplier of every error below (0 = reported pose is the true pose).")
-    kinematic_error_mm: float = Field(0.5, ge=0, description="Std of the DH link-length errors, millimetres.")
-    kinematic_error_deg: float = Field(0.05, ge=0, description="Std of the joint zero-offset errors, degrees.")
+    kinematic_error_mm: float = Field(0.5, ge=0, description="Std of the DH link-length errors of the reported pose, millimetres.")
+    kinematic_error_deg: float = Field(0.05, ge=0, description="Std of the joint zero-offset errors of the reported pose, degrees.")
     hand_eye_error_mm: float = Field(2.0, ge=0, description="Translation of the fixed calibration error on the reported pose, mm.")
     hand_eye_error_deg: float = Field(0.3, ge=0, description="Rotation of the fixed calibration error on the reported pose, degrees.")
     jitter_mm: float = Field(0.0, ge=0, description="Std of per-reading position jitter of the reported pose, mm.")
@@ -83,15 +84,16 @@ class SimArm(Arm):
     def __init__(self, options: SimArmOptions) -> None:
         self.options = o = options
         self.world = get_world(o.world)
-        self.nominal = DHChain(tcp_offset=o.tcp_offset_m)
+        #: The arm as it is (rendered) and the arm as its controller models it (reported).
+        self.true_chain = DHChain(tcp_offset=o.tcp_offset_m)
         rng = np.random.default_rng([o.seed, 7])
         s = o.noise_strength
-        self.true_chain = self.nominal.perturbed(rng, o.kinematic_error_mm * 1e-3 * s,
-                                                 np.radians(o.kinematic_error_deg) * s)
+        self.reported_chain = self.true_chain.perturbed(rng, o.kinematic_error_mm * 1e-3 * s,
+                                                        np.radians(o.kinematic_error_deg) * s)
         R = _random_rotation(rng, np.radians(o.hand_eye_error_deg) * s)
         t = rng.normal(size=3)
         t = t / np.linalg.norm(t) * o.hand_eye_error_mm * 1e-3 * s
-        #: Fixed world-frame error of the reported pose: reported = delta @ nominal FK.
+        #: Fixed world-frame (hand-eye) error of the reported pose: reported = delta @ reported_chain FK.
         self.delta_W = make_T(R, t)
         self._jitter_rng = np.random.default_rng([o.seed, 11])
         self._q = np.radians(np.asarray(o.home_deg, np.float64))
@@ -118,7 +120,7 @@ class SimArm(Arm):
     def state(self) -> ArmState:
         self.require_connected()
         o = self.options
-        T = self.delta_W @ self.nominal.fk(self._q)
+        T = self.delta_W @ self.reported_chain.fk(self._q)
         if o.jitter_mm > 0 or o.jitter_deg > 0:
             s = o.noise_strength
             J = make_T(_random_rotation(self._jitter_rng, abs(self._jitter_rng.normal(0, np.radians(o.jitter_deg) * s))),

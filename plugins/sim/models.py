@@ -168,7 +168,9 @@ class SimSam(Segmenter):
             v, u = np.nonzero(p)
             pts = np.stack([u, v], 1).astype(np.float64)
             c = pts - pts.mean(0)
-            axis = np.linalg.svd(c, full_matrices=False)[2][0]
+            sxx, syy, sxy = (c[:, 0] ** 2).sum(), (c[:, 1] ** 2).sum(), (c[:, 0] * c[:, 1]).sum()
+            theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)  # long axis of the region (closed form, 2x2)
+            axis = np.array([np.cos(theta), np.sin(theta)])
             s = c @ axis
             edges = np.quantile(s, np.linspace(0, 1, k + 1))
             idx = np.clip(np.searchsorted(edges, s, side="right") - 1, 0, k - 1)
@@ -410,7 +412,7 @@ class SimDino(FeatureExtractor):
             px = px.reshape(h, o.stride, w, o.stride, 3)
             stats = np.concatenate([px.mean((1, 3)), px.std((1, 3))], -1).reshape(h * w, 6)
             P = np.random.default_rng(_seed("dino-texture")).standard_normal((6, o.dim)) / np.sqrt(o.dim)
-            F = F + o.texture_weight * s * (stats - stats.mean(0)) @ P
+            F = F + o.texture_weight * s * np.einsum("ij,jk->ik", stats - stats.mean(0), P)
         if o.noise > 0 and s > 0:
             F = F + rng.standard_normal(F.shape) * (o.noise * s / np.sqrt(o.dim))
         return F.reshape(h, w, o.dim).astype(np.float32)

@@ -147,3 +147,14 @@ def test_demo_object_option_selects_another_object(tmp_path):
     assert rc == 0
     assert read_capture(tmp_path / "r" / "capture").labels_info["object"] == "mug"
     assert main(["demo", "--out", str(tmp_path / "bad"), "--object", "teapot"]) == 2
+
+
+def test_noise_options_change_the_reported_pose_not_the_true_one(sim_registry):
+    ideal = sim_registry.create("arm", "sim", {"noise_strength": 0.0, "world": "a"})
+    noisy = sim_registry.create("arm", "sim", {"world": "b", "hand_eye_error_mm": 5.0, "hand_eye_error_deg": 0.0,
+                                               "kinematic_error_mm": 0.0, "kinematic_error_deg": 0.0})
+    with ideal, noisy:
+        np.testing.assert_array_equal(ideal.true_T_W_E(), noisy.true_T_W_E())
+        np.testing.assert_allclose(ideal.state().T_W_E, ideal.true_T_W_E(), atol=1e-12)
+        err = noisy.state().T_W_E[:3, 3] - noisy.true_T_W_E()[:3, 3]
+        assert np.linalg.norm(err) * 1000 == pytest.approx(5.0, abs=1e-6)  # exactly the documented mm

@@ -88,6 +88,7 @@ def test_sim_sam_ideal_levels_follow_the_labels_and_corruptions_change_them(view
 def test_sim_sam_splits_the_whole_object_in_some_views_only(views):
     # Only the split corruption on: the object is either whole or cut at a part boundary.
     sam = _create("segmenter", "sim-sam", boundary_px=0.0, miss_prob=0.0, merge_prob=0.0)
+    clip = _create("feature_extractor", "sim-clip", strength=0.0)
     whole_found = []
     for img in views:
         obj = img.labels >= 10
@@ -96,6 +97,12 @@ def test_sim_sam_splits_the_whole_object_in_some_views_only(views):
         if not whole_found[-1]:  # split: two pieces that tile the object along part borders
             pieces = [m for m in sam.segment(img).levels["whole"].masks if (img.labels[m] >= 10).all()]
             assert len(pieces) == 2 and np.array_equal(pieces[0] | pieces[1], obj) and not (pieces[0] & pieces[1]).any()
+            # ... and sim-clip encodes only the larger piece as the object: the coarse object query
+            # lights up part of the object in this view (the LangSplat failure).
+            e = clip.embed_masks(img, np.stack(pieces))
+            big = int(np.argmax([p.sum() for p in pieces]))
+            q = clip.embed_text([img.object_description])[0]
+            assert e[big] @ q > 0.8 and e[1 - big] @ q < 0.5
     assert 0 < sum(whole_found) < len(views)
 
 
@@ -139,12 +146,23 @@ def test_sim_clip_mask_embeddings_name_what_the_mask_shows(views):
     assert float(per_view[0] @ per_view[1]) < 0.999
 
 
+def _pc1_scores(X):
+    """Scores on the first principal component of centred rows X (power iteration on the Gram
+    matrix: LAPACK's eigh/svd thrash when the 2 cores are busy)."""
+    G = X.astype(np.float64) @ X.T.astype(np.float64)
+    v = np.random.default_rng(0).standard_normal(len(G))
+    for _ in range(200):
+        v = G @ v
+        v /= np.linalg.norm(v)
+    return v
+
+
 def test_sim_dino_first_component_separates_foreground_mostly(views):
     def separated(dino, img):
         F = dino.dense(img)
         h, w, d = F.shape
         X = F.reshape(-1, d) - F.reshape(-1, d).mean(0)
-        p = np.linalg.eigh(X.astype(np.float64) @ X.T.astype(np.float64))[1][:, -1]  # PC1 scores (up to scale)
+        p = _pc1_scores(X)
         s = dino.options.stride
         fg = (img.labels[: h * s, : w * s] >= 1).reshape(h, s, w, s).mean((1, 3)).ravel()
         return abs(np.corrcoef(p, fg)[0, 1]) > 0.8
