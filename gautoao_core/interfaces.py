@@ -72,7 +72,9 @@ class Camera(Device):
 
     ``read()`` returns a :class:`~gautoao_core.types.Frame`: rgb uint8 HxWx3, depth float32 HxW in
     metres aligned to rgb (0/NaN = no reading), K 3x3 equal to ``intrinsics().K``, ``timestamp`` in
-    seconds on the camera's clock, ``serial``. Raises FrameTimeoutError when no frame arrives in
+    seconds on the camera's clock, ``serial``. A camera that buffers frames should put the host
+    arrival time (``time.monotonic()``) in ``frame.meta["t_host"]`` so the capture loop can skip
+    frames exposed during a motion. Raises FrameTimeoutError when no frame arrives in
     ``timeout_s``, HardwareError on a device fault.
     """
 
