@@ -133,3 +133,18 @@ def test_every_object_renders_with_every_part_visible_in_some_frame(sim_registry
     for k, part in parts.items():
         assert seen.get(k, 0) >= 12, f"{name}: part {part} (label {k}) never visible (max {seen.get(k, 0)} px)"
     assert seen.get(1, 0) > 0 and seen.get(0, 0) > 0  # gripper and background in view
+
+
+def test_grasp_pose_moves_the_object_in_the_gripper(sim_registry):
+    view = {"noise_strength": 0.0, "position": [0.45, -0.75, 0.5], "look_at": [0.45, -0.11, 0.34]}
+    a, arm_a = make_devices(sim_registry, camera={**view, "world": "g0"}, arm={"world": "g0"})
+    b, arm_b = make_devices(sim_registry, camera={**view, "world": "g1", "grasp_offset_mm": [0, 0, 30],
+                                                  "grasp_rpy_deg": [0, 0, 90]}, arm={"world": "g1"})
+    np.testing.assert_allclose(b.scene.T_E_O[:3, 3], [0, 0, 0.03])
+    np.testing.assert_allclose(b.scene.T_E_O[:3, :3] @ [1, 0, 0], [0, 1, 0], atol=1e-12)
+    with a, arm_a, b, arm_b:
+        la, lb = a.read().labels, b.read().labels
+    np.testing.assert_array_equal(a.T_W_C(), b.T_W_C())  # same camera, object held differently
+    free = (la < 10) & (lb < 10)                          # where neither object hides it,
+    np.testing.assert_array_equal((la == 1)[free], (lb == 1)[free])  # the gripper did not move
+    assert (la >= 10).any() and (lb >= 10).any() and not np.array_equal(la >= 10, lb >= 10)
