@@ -11,7 +11,8 @@ static), and object + gripper in E, cast every frame with the rays moved into E 
 ``T_E_C = inv(T_W_E) @ T_W_C`` and only inside the image box the E-frame bounds project to.
 A pixel shows whichever surface is nearer.
 
-Shading: procedural solid textures evaluated at the hit point in the surface's own frame (O for
+Shading: smooth normals (vertex normals interpolated across each triangle, face normals across
+creases), procedural solid textures evaluated at the hit point in the surface's own frame (O for
 the object, E for the gripper, W for the background) so texture sticks to the surface; Lambertian
 diffuse light from a fixed direction in W plus ambient light, and a Blinn-Phong highlight on
 specular materials. The sensor model (noise, missing depth) is applied by the camera on top.
@@ -122,6 +123,22 @@ class Render:
     T_W_E: np.ndarray
 
 
+def corner_normals(m: Mesh, crease_deg: float = 35.0) -> np.ndarray:
+    """float32 (F, 3, 3): per triangle corner, the area-weighted vertex normal (smooth shading),
+    or the face normal where they differ by more than ``crease_deg`` (box edges, cap rims)."""
+    v = m.vertices[m.triangles]  # (F, 3, 3)
+    fn = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])  # length = 2 * area
+    vn = np.zeros_like(m.vertices)
+    for k in range(3):
+        np.add.at(vn, m.triangles[:, k], fn)
+    vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-20)
+    fn_u = fn / np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-20)
+    cn = vn[m.triangles]  # (F, 3, 3)
+    sharp = np.einsum("fkc,fc->fk", cn, fn_u) < np.cos(np.radians(crease_deg))
+    cn[sharp] = np.repeat(fn_u[:, None, :], 3, axis=1)[sharp]
+    return cn.astype(np.float32)
+
+
 def _tensor_mesh(m: Mesh):  # noqa: ANN202 (open3d type)
     import open3d as o3d
 
@@ -147,6 +164,8 @@ class Renderer:
         self._rs_dynamic = o3d.t.geometry.RaycastingScene()
         self._rs_dynamic.add_triangles(_tensor_mesh(scene.dynamic))
         self._T_O_E = invert(scene.T_E_O)
+        self._cn_static = corner_normals(scene.static)
+        self._cn_dynamic = corner_normals(scene.dynamic)
         u, v = np.meshgrid(np.arange(intr.width, dtype=np.float64), np.arange(intr.height, dtype=np.float64))
         self.dirs_C = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], -1).astype(np.float32)
         #: 1 / |ray direction| per pixel (the same in every frame: a rigid motion keeps lengths).
@@ -168,8 +187,14 @@ class Renderer:
         ans = rs.cast_rays(rays)
         t = ans["t_hit"].numpy()
         prim = ans["primitive_ids"].numpy()
-        nrm = ans["primitive_normals"].numpy()
         hit = np.isfinite(t)
+        cn = self._cn_static if rs is self._rs_static else self._cn_dynamic
+        nrm = np.zeros((len(t), 3), np.float32)
+        if hit.any():  # smooth normal: corner normals interpolated with the hit's barycentric uv
+            uv = ans["primitive_uvs"].numpy()[hit]
+            c = cn[prim[hit]]
+            n = (1 - uv[:, :1] - uv[:, 1:]) * c[:, 0] + uv[:, :1] * c[:, 1] + uv[:, 1:] * c[:, 2]
+            nrm[hit] = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
         return {"t": t, "prim": prim, "normal": nrm, "hit": hit, "dir": d, "origin": T_S_C[:3, 3]}
 
     def _box(self, T_E_C: np.ndarray) -> tuple[int, int, int, int]:
@@ -189,7 +214,7 @@ class Renderer:
         mat: (N,) material ids; p_local: (N, 3) texture points; n: (N, 3) normals in W (any sign);
         view: (N, 3) unit directions towards the camera in W.
         """
-        # open3d's primitive normals are unit vectors already
+        # the interpolated normals from _cast are unit vectors already
         cosv = np.einsum("ij,ij->i", n, view)
         n = np.where((cosv < 0)[:, None], -n, n)  # two-sided surfaces: normal faces the camera
         alb = self.mats.albedo(mat, p_local)

@@ -158,3 +158,12 @@ def test_noise_options_change_the_reported_pose_not_the_true_one(sim_registry):
         np.testing.assert_allclose(ideal.state().T_W_E, ideal.true_T_W_E(), atol=1e-12)
         err = noisy.state().T_W_E[:3, 3] - noisy.true_T_W_E()[:3, 3]
         assert np.linalg.norm(err) * 1000 == pytest.approx(5.0, abs=1e-6)  # exactly the documented mm
+
+
+def test_bench_sim_quick_runs(capsys):
+    from gautoao_core.cli import main
+
+    assert main(["bench", "sim", "--quick", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["what"].split()[0] for r in rows] == ["frame", "demo"]
+    assert all(r["seconds"] > 0 and "ok" in r for r in rows)
