@@ -27,14 +27,25 @@ def _kernels():
     from . import _numba_kernels as k
 
     if FIRST_USE_S is None:
-        _warm(k)
+        from . import _numba_projection as kp
+
+        _warm(k, kp)
         FIRST_USE_S = time.perf_counter() - t0
     return k
 
 
-def _warm(k) -> None:
+def _warm(k, kp) -> None:
     """Compile (or load from cache) every kernel on a tiny problem, so timings exclude it."""
     f = np.float32
+    d = np.float64
+    cam = np.eye(4)[None].copy()
+    cam[0, 2, 3] = 2.0
+    K = np.array([[[8.0, 0, 4], [0, 8.0, 4], [0, 0, 1]]])
+    pts, q, s, o = np.zeros((1, 3), d), np.array([[1.0, 0, 0, 0]]), np.full((1, 3), 0.1), np.full(1, 0.5)
+    kp.project_fwd(pts, q, s, o, cam, K, 8, 8, 0.01, 1e10, 0.3, TILE_SIZE, np.zeros((1, 1, 2), f),
+                   np.zeros((1, 1, 3), f), np.zeros((1, 1), f), np.zeros((1, 1, 2), np.int32), np.zeros((1, 1, 4), np.int32))
+    kp.project_bwd(pts, q, s, cam, K, 8, 8, 0.01, 1e10, 0.3, np.ones((1, 1, 2), f), np.ones((1, 1, 3), f),
+                   np.ones((1, 1), f), np.zeros((1, 3), f), np.zeros((1, 4), f), np.zeros((1, 3), f))
     rects = np.array([[[0, 0, 1, 1]]], np.int32)
     order = np.zeros((1, 1), np.int64)
     offsets, ids = k.bin_tiles(rects, order, 1, 1)
@@ -131,3 +142,68 @@ def rasterize_2d(proj: Projected, colors: torch.Tensor, width: int, height: int,
         _FN = _make_function()
     return _FN.apply(proj.means2d, proj.conics, proj.opacities, colors, proj.depths, proj.radii,
                      proj.tile_rects, int(width), int(height))
+
+
+def _make_projection():
+    import torch
+
+    class _Project(torch.autograd.Function):
+        @staticmethod
+        def forward(ctx, means, quats, scales, opacities, viewmats, Ks, width, height, near, far, eps2d):
+            from . import _numba_projection as kp
+
+            _kernels()
+            C, N = viewmats.shape[0], means.shape[0]
+            arrs = (np.ascontiguousarray(means.detach().numpy(), np.float64),
+                    np.ascontiguousarray(quats.detach().numpy(), np.float64),
+                    np.ascontiguousarray(scales.detach().numpy(), np.float64))
+            cams = (np.ascontiguousarray(viewmats.detach().numpy(), np.float64),
+                    np.ascontiguousarray(Ks.detach().numpy(), np.float64))
+            m2 = np.zeros((C, N, 2), np.float32)
+            con = np.zeros((C, N, 3), np.float32)
+            dep = np.zeros((C, N), np.float32)
+            rad = np.zeros((C, N, 2), np.int32)
+            rects = np.zeros((C, N, 4), np.int32)
+            kp.project_fwd(*arrs, np.ascontiguousarray(opacities.detach().numpy(), np.float64), *cams,
+                           width, height, float(near), float(far), float(eps2d), TILE_SIZE, m2, con, dep, rad, rects)
+            ctx.saved = (arrs, cams, width, height, float(near), float(far), float(eps2d))
+            ctx.dtypes = (means.dtype, quats.dtype, scales.dtype)
+            r, t = torch.from_numpy(rad), torch.from_numpy(rects)
+            ctx.mark_non_differentiable(r, t)
+            return torch.from_numpy(m2), torch.from_numpy(con), torch.from_numpy(dep), r, t
+
+        @staticmethod
+        def backward(ctx, g_m2, g_con, g_dep, _r, _t):
+            from . import _numba_projection as kp
+
+            arrs, cams, width, height, near, far, eps2d = ctx.saved
+            C, N = cams[0].shape[0], arrs[0].shape[0]
+            gm2 = _np(g_m2) if g_m2 is not None else np.zeros((C, N, 2), np.float32)
+            gcon = _np(g_con) if g_con is not None else np.zeros((C, N, 3), np.float32)
+            gdep = _np(g_dep) if g_dep is not None else np.zeros((C, N), np.float32)
+            out = (np.zeros((N, 3), np.float32), np.zeros((N, 4), np.float32), np.zeros((N, 3), np.float32))
+            kp.project_bwd(*arrs, *cams, width, height, near, far, eps2d, gm2, gcon, gdep, *out)
+            gm, gq, gs = (torch.from_numpy(o).to(dt) for o, dt in zip(out, ctx.dtypes, strict=True))
+            return gm, gq, gs, None, None, None, None, None, None, None, None
+
+    return _Project
+
+
+_PROJ = None
+
+
+def project(means, quats, scales, opacities, viewmats, Ks, width, height, near_plane=0.01, far_plane=1e10,
+            eps2d=0.3, tile_size=TILE_SIZE) -> Projected:
+    """Numba version of :func:`gautoao_core.splat.projection.project` (same contract), with an
+    analytic backward to means, quats and scales; ``means2d`` is the Function's output, so it is a
+    graph intermediate that receives gradients. No gradient reaches viewmats or Ks."""
+    global _PROJ
+    if tile_size != TILE_SIZE:
+        raise ValueError(f"the cpu kernels are built for {TILE_SIZE}x{TILE_SIZE} tiles")
+    if _PROJ is None:
+        _PROJ = _make_projection()
+    m2, con, dep, rad, rects = _PROJ.apply(means, quats, scales, opacities, viewmats, Ks, int(width), int(height),
+                                          near_plane, far_plane, eps2d)
+    C = viewmats.shape[0]
+    return Projected(means2d=m2, conics=con, depths=dep, radii=rad, opacities=opacities[None, :].expand(C, -1),
+                     tile_rects=rects)

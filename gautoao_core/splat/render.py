@@ -44,17 +44,22 @@ def rasterize(
     backend: str = "cpu",
     eps2d: float = 0.3,
     tile_size: int = 16,
+    projection: str = "auto",
 ) -> RasterOutput:
     """gsplat-like rasterisation on the CPU; shapes as in :class:`gautoao_core.interfaces.Splatter`.
 
     Returns :class:`RasterOutput` with colors (C,H,W,D) = blend + (1 - alpha) * background,
     depths (C,H,W,1) = sum(w z) / alpha (0 where alpha = 0), alphas (C,H,W,1) and meta
     (means2d (C,N,2) with grad, radii (C,N,2) int32, visible (C,N), depths (C,N), conics (C,N,3),
-    width, height, n_cameras, tile_size).
+    width, height, n_cameras, tile_size). ``projection``: "torch" (autograd), "numba" (analytic
+    backward, no gradient to viewmats/Ks) or "auto" (numba for the cpu backend, torch otherwise).
     """
     check_inputs(means, quats, scales, opacities, colors, viewmats, Ks, width, height, backgrounds)
     width, height = int(width), int(height)
-    proj = project(means, quats, scales, opacities, viewmats, Ks, width, height,
+    projector = project
+    if projection == "numba" or (projection == "auto" and backend == "cpu"):
+        from .cpu import project as projector
+    proj = projector(means, quats, scales, opacities, viewmats, Ks, width, height,
                    near_plane=near_plane, far_plane=far_plane, eps2d=eps2d, tile_size=tile_size)
     blend = BLENDERS.get(backend) or _blender(backend)
     raw, depth_sum, T = blend(proj, colors, width, height, tile_size=tile_size)

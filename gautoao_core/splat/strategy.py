@@ -3,7 +3,8 @@
 Our own implementation of the rules of 3DGS (Kerbl et al. 2023) with gsplat ``DefaultStrategy``'s
 default thresholds. It needs only the :class:`~gautoao_core.interfaces.RasterOutput` metadata
 contract (``means2d`` with its gradient, ``radii``, ``width``, ``height``, ``n_cameras``), so the
-``torch-ref``, ``cpu`` and ``gsplat`` backends all work with it.
+``torch-ref``, ``cpu`` and ``gsplat`` backends all work with it (gsplat with ``packed: false``, the
+default, so that ``radii`` is (C, N, 2)).
 
 Parameters are a dict of ``torch.nn.Parameter`` whose first dimension is N: ``means`` (N,3),
 ``quats`` (N,4), ``scales`` (N,3) **log** scales, ``opacities`` (N,) **logits**, plus any number
