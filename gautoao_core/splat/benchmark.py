@@ -9,7 +9,8 @@ Each (backend, configuration) runs in a fresh worker process so its peak memory 
 ``peak_mb`` is the rise of the worker's peak resident memory (``ru_maxrss``) over its resident
 memory after setup and kernel loading (CUDA: ``torch.cuda.max_memory_allocated``).
 ``fwd_ms`` is the forward pass with autograd recording (as in training), ``fwd_bwd_ms`` forward plus
-backward; both are medians over the repetitions after one warm-up. ``ratio_fwd_bwd`` is torch-ref's
+backward; both are the minimum over the repetitions after one warm-up (the least disturbed run;
+the load average is printed because other processes on a 2-core machine inflate every timing). ``ratio_fwd_bwd`` is torch-ref's
 forward+backward time divided by the backend's, for the same configuration in the same run.
 """
 
@@ -85,8 +86,9 @@ def _worker(backend: str, n: int, res: int, d: int, reps: int) -> dict[str, Any]
     _, out = once(True)  # warm-up
     alpha_mean = float(out.alphas.detach().mean())
     del out
-    fwd = sorted(once(False)[0] for _ in range(reps))[reps // 2]
-    fb = sorted(once(True)[0] for _ in range(reps))[reps // 2]
+    # minimum over repetitions: the run least disturbed by other processes on the machine
+    fwd = min(once(False)[0] for _ in range(reps))
+    fb = min(once(True)[0] for _ in range(reps))
     if dev == "cuda":
         peak = (torch.cuda.max_memory_allocated() - base_cuda) / 2**20
     else:
@@ -124,10 +126,11 @@ def run(quick: bool = False, backends: list[str] | None = None, progress=None) -
         names.insert(0, "torch-ref")  # the ratio needs it
     names.sort(key=lambda b: b != "torch-ref")
     configs = QUICK if quick else FULL
+    load0 = os.getloadavg()[0]
     rows = []
     for n, res, d in configs:
         for b in names:
-            reps = 1 if quick else (2 if b == "torch-ref" else 5)
+            reps = 1 if quick else (2 if b == "torch-ref" else 7)
             row = _spawn([b, str(n), str(res), str(d), str(reps)])
             rows.append(row)
             if progress:
@@ -135,7 +138,8 @@ def run(quick: bool = False, backends: list[str] | None = None, progress=None) -
     ref = {(r["n"], r["width"], r["channels"]): r["fwd_bwd_ms"] for r in rows if r["backend"] == "torch-ref"}
     for r in rows:
         r["ratio_fwd_bwd"] = round(ref[(r["n"], r["width"], r["channels"])] / max(r["fwd_bwd_ms"], 1e-6), 2)
-    info: dict[str, Any] = {"reference": REFERENCE_NOTE, "checks": []}
+    info: dict[str, Any] = {"reference": REFERENCE_NOTE, "checks": [], "cpus": os.cpu_count(),
+                            "load_average_start_end": [round(load0, 2), round(os.getloadavg()[0], 2)]}
     first = [r["first_use_s"] for r in rows if r["backend"] == "cpu" and r["first_use_s"] is not None]
     if first:
         info["cpu_first_use_cached_s"] = round(min(first), 2)
@@ -163,6 +167,9 @@ def format_table(rows: list[dict], info: dict) -> str:
         lines.append("  ".join(str(r[c]).rjust(w) for c, w in zip(COLUMNS, widths, strict=True)))
     lines.append("")
     lines.append(f"reference: {info['reference']}")
+    if "load_average_start_end" in info:
+        a, b = info["load_average_start_end"]
+        lines.append(f"machine: {info['cpus']} CPUs, 1-min load average {a} at start, {b} at end")
     if "cpu_first_use_cached_s" in info:
         lines.append(f"cpu numba kernels, first use per process (cache load): {info['cpu_first_use_cached_s']} s")
     if "cpu_first_use_cold_compile_s" in info:

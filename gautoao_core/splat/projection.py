@@ -1,7 +1,9 @@
 """EWA projection of 3D Gaussians to 2D, in plain torch ops (autograd differentiates it).
 
-Shared by every CPU backend so that ``means2d`` is a real intermediate of the graph (it receives
-gradients for densification) and so that the backends differ only in the 2D rasterisation.
+``torch-ref`` uses this function; the ``cpu`` backend uses a numba twin with an analytic backward
+(:func:`gautoao_core.splat.cpu.project`, same contract), and the parity tests hold the two together.
+Either way ``means2d`` is a real intermediate of the graph (it receives gradients for
+densification).
 
 Conventions follow gsplat 1.5 ("classic" mode):
 

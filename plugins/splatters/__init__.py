@@ -5,9 +5,10 @@ All three implement :class:`gautoao_core.interfaces.Splatter` (modelled on
 
 * ``torch-ref`` - plain PyTorch tile rasteriser, differentiated by autograd. Slow, obviously
   correct: the oracle the other backends are tested against.
-* ``cpu`` - numba tile rasteriser with an analytic backward pass; 15-20x faster than torch-ref on
-  2 cores (``gautoao bench splat``). First use compiles the kernels (about 10-20 s, cached on disk
-  afterwards; see :mod:`gautoao_core.splat._numba_kernels`).
+* ``cpu`` - numba projection and tile rasteriser, both with analytic backward passes; computes in
+  float32 (projection in float64). Much faster than torch-ref (``gautoao bench splat`` measures
+  it). First use compiles the kernels (about 10-20 s on 2 cores, cached on disk afterwards; see
+  :mod:`gautoao_core.splat._numba_kernels`). No gradient reaches viewmats or Ks.
 * ``gsplat`` - wraps ``gsplat.rasterization`` on a CUDA GPU (``pip install 'gautoao[cuda]'``);
   reports itself unusable, with the reason, when there is no GPU or gsplat is missing.
 
