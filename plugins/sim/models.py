@@ -91,7 +91,8 @@ class SimSam(Segmenter):
     subpart: parts split by colour (two clusters when clearly different) and along their long
     axis into pieces of about ``subpart_px``; whole: the object, the object with the gripper,
     the gripper, and the background regions. Then the corruptions (missed, merged, boundary
-    noise) and scores like SAM's predicted IoU.
+    noise) and scores like SAM's predicted IoU. Prompts are ignored: it simulates SAM's
+    automatic mask generation (a point grid), which is what the preprocess stage uses.
     """
 
     def __init__(self, options: SimSamOptions) -> None:
