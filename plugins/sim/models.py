@@ -74,7 +74,9 @@ def background_regions(rgb: np.ndarray, bg: np.ndarray, min_area: int) -> list[n
 class SimSamOptions(PluginOptions):
     seed: int = Field(0, description="Seed of the corruptions (view k uses (seed, k)).")
     strength: float = Field(1.0, ge=0.0, description="Multiplier of every corruption below (0 = ideal masks).")
-    boundary_px: float = Field(1.5, ge=0, description="Amplitude of smooth boundary noise, pixels (masks grow or shrink locally).")
+    boundary_px: float = Field(1.5, ge=0, description=(
+        "Amplitude of smooth boundary noise (masks grow or shrink locally), pixels of a 640-pixel-wide image; scaled "
+        "with the image width, since SAM segments at a fixed internal resolution."))
     miss_prob: float = Field(0.08, ge=0, le=1, description="Probability that a segment is missed (dropped).")
     merge_prob: float = Field(0.06, ge=0, le=1, description="Probability that a segment is merged with a touching one of similar size (1/4 to 4 times its area).")
     whole_split_prob: float = Field(0.25, ge=0, le=1, description=(
@@ -224,7 +226,7 @@ class SimSam(Segmenter):
                             i -= 1
                 i += 1
         out, scores = [], []
-        amp = o.boundary_px * s
+        amp = o.boundary_px * s * W / 640.0
         for m, merged in zip(kept, merged_flags, strict=True):
             if amp > 0:
                 m8 = m.astype(np.uint8)
