@@ -1,10 +1,70 @@
-"""Options of the reconstruct stage."""
+"""Options of the reconstruct stage (each default documented next to its field)."""
 
 from __future__ import annotations
+
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
 from ..components import SplatterRef
+
+
+class PoseConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    refine: Literal["none", "icp"] = Field("none", description=(
+        "Pose refinement after T_E_C = inv(T_W_E) @ T_W_C: 'icp' registers each frame's masked depth to the "
+        "fused model of the other frames (open3d point-to-plane) and reports the correction per frame."))
+    icp_max_distance_m: float = Field(0.01, gt=0, description="ICP correspondence distance (metres).")
+    icp_rounds: int = Field(2, ge=1, description="Refinement rounds (each re-fuses the model with the corrected poses).")
+    icp_max_correction_m: float = Field(0.03, gt=0, description=(
+        "A correction larger than this (metres) is treated as a failed registration and discarded."))
+
+
+class FitConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    downscale: int = Field(1, ge=1, description="Fit at image size / downscale (2 halves each side).")
+    init_max_points: int = Field(12000, ge=100, description=(
+        "Initial Gaussians: the fused depth cloud is voxel-downsampled with the smallest voxel that keeps at "
+        "most this many points."))
+    init_opacity: float = Field(0.5, gt=0, lt=1, description="Initial opacity of every Gaussian.")
+    lr_means: float = Field(1.6e-4, gt=0, description="Adam step of the means, times the object's extent (3DGS default); decays 100x over the fit.")
+    lr_scales: float = Field(5e-3, gt=0, description="Adam step of the log-scales (3DGS default).")
+    lr_quats: float = Field(1e-3, gt=0, description="Adam step of the quaternions (3DGS default).")
+    lr_opacities: float = Field(5e-2, gt=0, description="Adam step of the logit-opacities (3DGS default).")
+    lr_colors: float = Field(1e-2, gt=0, description="Adam step of the SH0 colours (4x the 3DGS default: short fits).")
+    crop: bool = Field(True, description=(
+        "Render only a box around each view's mask (grown by crop_margin): the held object covers a small part "
+        "of the image, so this saves most of the cost; pixels outside the box are far from the object."))
+    crop_margin: float = Field(0.25, ge=0, description="Growth of the crop box, as a fraction of the mask box size (+8 px).")
+    views_per_step: int = Field(1, ge=1, description="Views rendered per optimisation step (a mini-batch).")
+    ssim_weight: float = Field(0.2, ge=0, le=1, description="Loss = (1-w) L1 + w (1-SSIM) on masked pixels (3DGS: 0.2).")
+    depth_weight: float = Field(0.2, ge=0, description="Weight of the depth L1 on masked pixels with valid depth (depth in units of the object extent).")
+    alpha_weight: float = Field(0.2, ge=0, description="Weight of |alpha - mask|: pushes pixels outside the mask to transparency.")
+    densify_from: int = Field(100, ge=0, description="First step of densification.")
+    densify_until_frac: float = Field(0.75, ge=0, le=1, description="Densification stops at this fraction of the iterations.")
+    densify_every: int = Field(100, ge=1, description="Steps between densification rounds.")
+    densify_grad: float = Field(2e-4, gt=0, description="Mean view-space gradient (NDC units, as 3DGS) above which a Gaussian is cloned or split.")
+    dense_frac: float = Field(0.01, gt=0, description="A Gaussian larger than this fraction of the extent is split, smaller ones are cloned.")
+    prune_opacity: float = Field(0.01, gt=0, lt=1, description="Gaussians whose opacity falls below this are pruned.")
+    max_gaussians: int = Field(100_000, ge=100, description="Densification never grows the model beyond this many Gaussians.")
+    checkpoint_every: int = Field(200, ge=1, description="Steps between checkpoints (RUN/scene/ckpt.pt, used by --resume).")
+
+
+class LiftConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    mode: Literal["learning-free", "langsplat", "both", "none"] = Field("learning-free", description=(
+        "Feature lifting: 'learning-free' = blending-weight average of the 2D features over all views (one "
+        "render per view per feature set); 'langsplat' = the optimisation-based baseline (autoencoder to 3-d, "
+        "latent per Gaussian trained through the rasteriser); 'both'; 'none'."))
+    storage: Literal["fp16", "pca"] = Field("fp16", description=(
+        "How lifted features are stored: 'fp16' full vectors, or 'pca' (fp16 coefficients + basis)."))
+    pca_dim: int = Field(64, ge=1, description="Components kept per feature set with storage 'pca'.")
+    ae_iterations: int = Field(1500, ge=1, description="LangSplat autoencoder steps (batches of 4096 pixel features).")
+    latent_iterations: int = Field(300, ge=1, description="LangSplat latent-field steps per CLIP level.")
+    latent_lr: float = Field(2.5e-2, gt=0, description="Adam step of the LangSplat per-Gaussian latents.")
 
 
 class ReconstructConfig(BaseModel):
@@ -13,3 +73,6 @@ class ReconstructConfig(BaseModel):
     splatter: SplatterRef = Field(default_factory=lambda: SplatterRef(plugin="cpu"),
                                   description="Gaussian rasteriser backend (cpu, torch-ref, gsplat).")
     iterations: int = Field(600, ge=1, description="Optimisation steps of the RGB-D fit.")
+    poses: PoseConfig = Field(default_factory=PoseConfig, description="Camera poses in E and their refinement.")
+    fit: FitConfig = Field(default_factory=FitConfig, description="Initialisation, losses, densification.")
+    lift: LiftConfig = Field(default_factory=LiftConfig, description="Feature lifting and storage.")

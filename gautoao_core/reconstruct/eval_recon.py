@@ -1,0 +1,123 @@
+"""`gautoao eval recon`: reconstruction quality on held-out frames.
+
+Every k-th used frame (positions 0, k, 2k, ... of the used frames) is held out; the Gaussians are
+fitted on the others exactly as the reconstruct stage does (no lifting), the held-out views are
+rendered at the fit resolution from their (unrefined) arm poses, and we report:
+
+* ``psnr``: PSNR in dB over the pixels of the held-out masks (object + gripper), all views pooled;
+* ``depth_abs_err_m``: mean |rendered expected depth - sensor depth| over masked pixels that have a
+  depth reading, in metres.
+
+Without a capture the demo default (the sim sunflower capture of ``presets/demo.yaml``) is built
+first through the pipeline.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..capture import read_capture
+from ..errors import GautoaoError
+from .config import ReconstructConfig
+from .data import used_indices
+from .fit import masked_psnr, render
+from .stage import fit_views, prepare_views
+
+
+def evaluate_capture(capture_dir: Path, rc: ReconstructConfig, registry: Any, *, every: int = 8,
+                     preprocess_dir: Path | None = None, seed: int = 0, log: Callable[[str], None] = print,
+                     work_dir: Path | None = None) -> dict[str, Any]:
+    """Fit on all but every ``every``-th frame, score the held-out ones (module docstring)."""
+    if every < 2:
+        raise GautoaoError(f"--every must be at least 2 (got {every}): every k-th frame is held out")
+    t0 = time.perf_counter()
+    cap = read_capture(capture_dir, verify="header")
+    indices = used_indices(cap, preprocess_dir)
+    test = indices[::every]
+    train = [i for i in indices if i not in set(test)]
+    if not train or not test:
+        raise GautoaoError(f"{capture_dir}: {len(indices)} usable frames are too few to hold out every {every}th")
+    masks_dir = preprocess_dir / "masks" if preprocess_dir is not None else None
+    views, _, _ = prepare_views(cap, train, rc, masks_dir=masks_dir, log=log)
+    held, _, _ = prepare_views(cap, test, rc.model_copy(update={"poses": rc.poses.model_copy(update={"refine": "none"})}),
+                               masks_dir=masks_dir, log=log)
+    splatter = rc.splatter.create(registry)
+    ckpt = None if work_dir is None else Path(work_dir) / "eval_recon_ckpt.pt"
+    fit, _ = fit_views(views, rc, splatter, seed=seed, ckpt_path=ckpt, log=log)
+    per_frame = []
+    preds, depth_err = [], []
+    for k in range(len(held)):
+        out = render(splatter, fit.model, held.T_E_C[k:k + 1], held.intrinsics.K, held.width, held.height)
+        pred = out.colors.numpy()[0]
+        d = out.depths.numpy()[0, ..., 0]
+        m = held.mask[k]
+        dv = m & (held.depth[k] > 0)
+        err = np.abs(d - held.depth[k])[dv]
+        depth_err.append(err)
+        preds.append(pred)
+        per_frame.append({"name": held.names[k], "psnr": round(masked_psnr(pred, held.rgb[k], m), 3),
+                          "depth_abs_err_m": round(float(err.mean()), 5) if err.size else None})
+    psnr = masked_psnr(np.stack(preds), held.rgb, held.mask)
+    errs = np.concatenate(depth_err)
+    return {"psnr": round(psnr, 3), "depth_abs_err_m": round(float(errs.mean()), 5) if errs.size else None,
+            "capture": str(capture_dir), "every": every, "n_train": len(train), "n_test": len(test),
+            "fit_size": [held.width, held.height], "n_gaussians": len(fit.model), "iterations": fit.steps,
+            "splatter": rc.splatter.plugin, "seconds": round(time.perf_counter() - t0, 2), "per_frame": per_frame}
+
+
+def build_demo_capture(out: Path, registry: Any, overrides: list[str] | None = None,
+                       log: Callable[[str], None] = print) -> tuple[Path, Any]:
+    """Capture the demo default (sim sunflowers) into ``out`` with the pipeline; returns (capture dir, config)."""
+    from ..commands.demo import preset_path
+    from ..config import load_config
+    from ..pipeline import run_pipeline
+
+    cfg = load_config(preset_path(), list(overrides or []) + ["stages=[capture]"])
+    cap_dir = Path(out) / "capture"
+    if (cap_dir / "transforms.json").exists():
+        log(f"[eval recon] using the demo capture already in {cap_dir}")
+        return cap_dir, cfg
+    ctx = run_pipeline(cfg, registry, out, log=log)
+    return ctx.capture_dir, cfg
+
+
+def main(args: Any) -> int:
+    """Handler of ``gautoao eval recon [CAPTURE] [--json] [--every K] [--out DIR] [-o k=v]``."""
+    from ..config import load_config, resolve
+    from ..registry import load_registry
+
+    registry = load_registry()
+    log: Callable[[str], None] = (lambda s: None) if args.json else print
+    overrides = list(args.override)
+    if args.path is None:
+        out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="gautoao-eval-recon-"))
+        capture_dir, cfg = build_demo_capture(out, registry, overrides, log=log)
+        cfg = load_config(data=None, overrides=[]) if cfg is None else cfg
+        work = out
+    else:
+        capture_dir = Path(args.path)
+        if (capture_dir / "capture" / "transforms.json").exists():  # a run folder was given
+            capture_dir = capture_dir / "capture"
+        cfg = load_config(args.config, overrides) if args.config else load_config(None, overrides)
+        work = Path(args.out) if args.out else None
+    resolve(cfg, registry, stages=["reconstruct"])
+    pre = capture_dir.parent / "preprocess"
+    pre = pre if (pre / "frames.json").exists() else None
+    res = evaluate_capture(capture_dir, cfg.reconstruct, registry, every=args.every, preprocess_dir=pre,
+                           seed=cfg.seed, log=log, work_dir=work)
+    if args.json:
+        print(json.dumps(res))
+    else:
+        print(f"held-out frames: {res['n_test']} (every {res['every']}th), fitted on {res['n_train']}, "
+              f"{res['n_gaussians']} Gaussians, {res['fit_size'][0]}x{res['fit_size'][1]}, {res['seconds']:.1f} s")
+        for f in res["per_frame"]:
+            print(f"  {f['name']}: PSNR {f['psnr']:.2f} dB, depth error {f['depth_abs_err_m']} m")
+        print(f"PSNR (masked): {res['psnr']:.2f} dB   depth abs error: {res['depth_abs_err_m']} m")
+    return 0

@@ -1,0 +1,397 @@
+"""RGB-D fit of the Gaussians in E: Adam on means, quaternions, log-scales, logit-opacities and SH0
+colours, with masked L1 + SSIM, depth L1, an alpha loss outside the mask, densification/pruning,
+a progress bar (loss, PSNR) and checkpoints that ``--resume`` continues from.
+
+Densification is our own simple clone/split/prune in the spirit of 3DGS (no shared strategy
+exists in ``gautoao_core.splat``): every ``densify_every`` steps between ``densify_from`` and
+``densify_until_frac * iterations``, Gaussians whose mean view-space gradient (NDC units, as
+3DGS/gsplat measure it) exceeds ``densify_grad`` are cloned when small (max scale <=
+``dense_frac`` x extent) or split in two (scales / 1.6, positions sampled from the Gaussian) when
+large; Gaussians with opacity below ``prune_opacity`` or larger than 0.3 x extent are pruned.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import GautoaoError
+from ..progress import progress
+from .config import ReconstructConfig
+from .data import Views
+from .init import InitCloud
+from .poses import world_to_camera
+
+#: Zeroth-order SH basis constant: colour = 0.5 + C0 * f_dc (the 3DGS PLY convention).
+C0 = 0.28209479177387814
+PARAM_NAMES = ("means", "quats", "log_scales", "logit_opacities", "sh0")
+#: GaussianModel field -> name in :mod:`gautoao_core.splat.strategy` (log-scales, logit-opacities).
+STRATEGY_NAMES = {"means": "means", "quats": "quats", "log_scales": "scales", "logit_opacities": "opacities", "sh0": "sh0"}
+
+
+@dataclass
+class GaussianModel:
+    """N Gaussians in E, float32 numpy arrays (the 3DGS PLY parametrisation).
+
+    means (N, 3); quats (N, 4) wxyz (not necessarily normalised); log_scales (N, 3);
+    logit_opacities (N,); sh0 (N, 3) zeroth-order SH coefficients (colour = 0.5 + C0 * sh0).
+    """
+
+    means: np.ndarray
+    quats: np.ndarray
+    log_scales: np.ndarray
+    logit_opacities: np.ndarray
+    sh0: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.means.shape[0])
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: getattr(self, k) for k in PARAM_NAMES}
+
+    def validate(self) -> GaussianModel:
+        from ..types import check_shape
+
+        n = len(self)
+        for name, shape in (("means", (n, 3)), ("quats", (n, 4)), ("log_scales", (n, 3)),
+                            ("logit_opacities", (n,)), ("sh0", (n, 3))):
+            check_shape(f"GaussianModel.{name}", getattr(self, name), shape, np.float32)
+        return self
+
+    def torch_params(self) -> dict[str, Any]:
+        import torch
+
+        return {k: torch.from_numpy(np.ascontiguousarray(v)).clone() for k, v in self.arrays().items()}
+
+    @classmethod
+    def from_torch(cls, params: dict[str, Any]) -> GaussianModel:
+        return cls(**{k: params[k].detach().cpu().numpy().astype(np.float32) for k in PARAM_NAMES})
+
+    @classmethod
+    def from_cloud(cls, cloud: InitCloud, opacity: float = 0.5) -> GaussianModel:
+        """Isotropic Gaussians on the fused points, scale = mean distance to the 3 nearest neighbours."""
+        from scipy.spatial import cKDTree
+
+        pts = cloud.points.astype(np.float64)
+        k = min(4, len(pts))
+        d, _ = cKDTree(pts).query(pts, k=k)
+        dist = d[:, 1:].mean(1) if k > 1 else np.full(len(pts), cloud.voxel)
+        dist = np.clip(dist, cloud.voxel * 0.1, cloud.voxel * 4)
+        n = len(pts)
+        quats = np.zeros((n, 4), np.float32)
+        quats[:, 0] = 1
+        return cls(cloud.points.astype(np.float32), quats, np.repeat(np.log(dist)[:, None], 3, 1).astype(np.float32),
+                   np.full(n, math.log(opacity / (1 - opacity)), np.float32),
+                   ((cloud.colors - 0.5) / C0).astype(np.float32))
+
+
+def activated(params: dict[str, Any]) -> tuple[Any, Any, Any, Any]:
+    """(means, quats, scales, opacities) the splatter takes, from the raw parameters."""
+    import torch
+
+    return params["means"], params["quats"], torch.exp(params["log_scales"]), torch.sigmoid(params["logit_opacities"])
+
+
+def rgb_of(params: dict[str, Any]) -> Any:
+    return (0.5 + C0 * params["sh0"]).clamp_min(0.0)
+
+
+def camera_tensors(T_E_C: np.ndarray, K: np.ndarray) -> tuple[Any, Any]:
+    """viewmats (C, 4, 4) and Ks (C, 3, 3) float32 tensors."""
+    import torch
+
+    vm = torch.from_numpy(world_to_camera(np.asarray(T_E_C).reshape(-1, 4, 4)).astype(np.float32))
+    Ks = torch.from_numpy(np.repeat(np.asarray(K, np.float32)[None], vm.shape[0], 0))
+    return vm, Ks
+
+
+def render(splatter: Any, model: GaussianModel | dict[str, Any], T_E_C: np.ndarray, K: np.ndarray, width: int,
+           height: int, colors: Any = None) -> Any:
+    """Render C views (no grad unless ``colors`` requires it). Returns the RasterOutput."""
+    import torch
+
+    params = model.torch_params() if isinstance(model, GaussianModel) else model
+    vm, Ks = camera_tensors(T_E_C, K)
+    means, quats, scales, opac = (t.detach() for t in activated(params))
+    cols = rgb_of(params).detach() if colors is None else colors
+    ctx = torch.enable_grad() if (colors is not None and colors.requires_grad) else torch.no_grad()
+    with ctx:
+        return splatter.rasterize(means, quats, scales, opac, cols, vm, Ks, width, height)
+
+
+# ----------------------------------------------------------------------------- losses
+def _gauss_window(size: int = 11, sigma: float = 1.5):
+    import torch
+
+    x = torch.arange(size, dtype=torch.float32) - size // 2
+    g = torch.exp(-(x * x) / (2 * sigma * sigma))
+    return g / g.sum()
+
+
+def ssim_map(a: Any, b: Any) -> Any:
+    """SSIM per pixel of (C, H, W, 3) images in [0, 1] (11x11 Gaussian window, sigma 1.5)."""
+    import torch.nn.functional as F
+
+    x, y = a.permute(0, 3, 1, 2), b.permute(0, 3, 1, 2)
+    g = _gauss_window().to(a)
+    ch = x.shape[1]
+    kx = g.view(1, 1, 1, -1).repeat(ch, 1, 1, 1)
+    ky = g.view(1, 1, -1, 1).repeat(ch, 1, 1, 1)
+
+    def blur(t):
+        t = F.conv2d(F.pad(t, (5, 5, 0, 0), mode="replicate"), kx, groups=ch)
+        return F.conv2d(F.pad(t, (0, 0, 5, 5), mode="replicate"), ky, groups=ch)
+
+    mx, my = blur(x), blur(y)
+    sxx = blur(x * x) - mx * mx
+    syy = blur(y * y) - my * my
+    sxy = blur(x * y) - mx * my
+    c1, c2 = 0.01 ** 2, 0.03 ** 2
+    s = ((2 * mx * my + c1) * (2 * sxy + c2)) / ((mx * mx + my * my + c1) * (sxx + syy + c2))
+    return s.permute(0, 2, 3, 1)
+
+
+def masked_psnr(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray) -> float:
+    """PSNR (dB) over the mask's pixels of float images in [0, 1]: pred/gt (..., H, W, 3), mask (..., H, W)."""
+    m = mask.astype(bool)
+    if not m.any():
+        raise GautoaoError("masked PSNR of an empty mask")
+    mse = float(np.mean((np.clip(pred, 0, 1)[m] - gt[m]) ** 2))
+    return float(10 * np.log10(1.0 / max(mse, 1e-12)))
+
+
+def mask_boxes(mask: np.ndarray, margin: float) -> np.ndarray:
+    """int (V, 4) boxes ``(x0, y0, x1, y1)`` (half-open) around each mask, grown by ``margin`` x the
+    box size plus 8 px, clipped to the image; the full image for an empty mask."""
+    V, H, W = mask.shape
+    out = np.zeros((V, 4), np.int64)
+    for k in range(V):
+        ys, xs = np.nonzero(mask[k])
+        if len(xs) == 0:
+            out[k] = (0, 0, W, H)
+            continue
+        mx = int(margin * (xs.max() - xs.min() + 1)) + 8
+        my = int(margin * (ys.max() - ys.min() + 1)) + 8
+        out[k] = (max(xs.min() - mx, 0), max(ys.min() - my, 0), min(xs.max() + 1 + mx, W), min(ys.max() + 1 + my, H))
+    return out
+
+
+def union_box(boxes: np.ndarray) -> tuple[int, int, int, int]:
+    b = np.asarray(boxes).reshape(-1, 4)
+    return int(b[:, 0].min()), int(b[:, 1].min()), int(b[:, 2].max()), int(b[:, 3].max())
+
+
+# ----------------------------------------------------------------------------- optimiser
+@dataclass
+class FitResult:
+    model: GaussianModel
+    extent: float
+    steps: int
+    seconds: float
+    history: list[dict] = field(default_factory=list)
+    densify_log: list[dict] = field(default_factory=list)
+
+
+class Fitter:
+    """Fits a GaussianModel to ``views`` with ``splatter`` (see module docstring).
+
+    ckpt_path: where checkpoints go (None = no checkpoints). ``run(resume=True)`` continues from
+    the checkpoint if one exists and matches this fit (same views and iterations).
+    """
+
+    def __init__(self, views: Views, splatter: Any, cfg: ReconstructConfig, init: GaussianModel, extent: float, *,
+                 seed: int = 0, ckpt_path: Path | None = None, log: Callable[[str], None] = print,
+                 iterations: int | None = None) -> None:
+        import torch
+
+        from ..splat.strategy import DensifyOptions, DensifyStrategy
+
+        self.views, self.splatter, self.cfg, self.fc = views, splatter, cfg, cfg.fit
+        self.iterations = iterations or cfg.iterations
+        self.extent = float(extent)
+        self.ckpt_path, self.log, self.seed = ckpt_path, log, seed
+        self.rng = np.random.default_rng(seed)
+        torch.manual_seed(seed)  # the strategy samples split positions with torch's global generator
+        self.step = 0
+        self.order: list[int] = []
+        self.history: list[dict] = []
+        self.densify_log: list[dict] = []
+        self._set_params({STRATEGY_NAMES[k]: v for k, v in init.validate().torch_params().items()})
+        f = self.fc
+        self.strategy = DensifyStrategy(DensifyOptions(
+            prune_opa=f.prune_opacity, grow_grad2d=f.densify_grad, grow_scale3d=f.dense_frac,
+            prune_scale3d=0.3, refine_start_iter=f.densify_from, refine_stop_iter=self.densify_until,
+            refine_every=f.densify_every, reset_every=10 ** 9), scene_scale=self.extent)
+        self.sstate = self.strategy.initialize_state()
+        # Dataset tensors once (float32): a batch is an index into them.
+        self.rgb = torch.from_numpy(views.rgb)
+        self.depth = torch.from_numpy(views.depth)[..., None]
+        self.mask = torch.from_numpy(views.mask)[..., None].float()
+        self.vm, self.Ks = camera_tensors(views.T_E_C, views.intrinsics.K)
+        self.boxes = mask_boxes(views.mask, self.fc.crop_margin) if self.fc.crop else None
+
+    # -- parameters and optimisers (one Adam per parameter, the strategy's convention)
+    def _lrs(self) -> dict[str, float]:
+        f = self.fc
+        return {"means": f.lr_means * self.extent, "quats": f.lr_quats, "scales": f.lr_scales,
+                "opacities": f.lr_opacities, "sh0": f.lr_colors}
+
+    def _set_params(self, tensors: dict[str, Any]) -> None:
+        import torch
+
+        self.params = {k: torch.nn.Parameter(v.detach().clone()) for k, v in tensors.items()}
+        lrs = self._lrs()
+        self.opts = {k: torch.optim.Adam([p], lr=lrs[k], eps=1e-15) for k, p in self.params.items()}
+
+    def model_params(self) -> dict[str, Any]:
+        """The parameters under the GaussianModel names (means, quats, log_scales, ...)."""
+        return {k: self.params[STRATEGY_NAMES[k]] for k in PARAM_NAMES}
+
+    def _lr_schedule(self) -> None:
+        # Means: exponential decay to 1% over the fit (3DGS), the rest constant.
+        frac = min(self.step / max(self.iterations, 1), 1.0)
+        for g in self.opts["means"].param_groups:
+            g["lr"] = self.fc.lr_means * self.extent * (0.01 ** frac)
+
+    @property
+    def densify_until(self) -> int:
+        return int(self.fc.densify_until_frac * self.iterations)
+
+    # -- one step
+    def _loss(self, idx: list[int]) -> tuple[Any, float, dict]:
+        import torch
+
+        mp = self.model_params()
+        means, quats, scales, opac = activated(mp)
+        x0, y0, x1, y1 = (0, 0, self.views.width, self.views.height) if self.boxes is None else union_box(self.boxes[idx])
+        Ks = self.Ks[idx].clone()
+        Ks[:, 0, 2] -= x0
+        Ks[:, 1, 2] -= y0
+        out = self.splatter.rasterize(means, quats, scales, opac, rgb_of(mp), self.vm[idx], Ks, x1 - x0, y1 - y0)
+        gt, m, dgt = (t[idx, y0:y1, x0:x1] for t in (self.rgb, self.mask, self.depth))
+        msum = m.sum().clamp_min(1.0)
+        pred = out.colors
+        l1 = ((pred - gt).abs() * m).sum() / (3 * msum)
+        loss = (1 - self.fc.ssim_weight) * l1
+        if self.fc.ssim_weight > 0:
+            s = ssim_map(pred * m, gt * m)
+            loss = loss + self.fc.ssim_weight * (((1 - s) * m).sum() / (3 * msum))
+        if self.fc.depth_weight > 0:
+            dv = m * (dgt > 0).float()
+            if float(dv.sum()) > 0:
+                dl = ((out.depths - dgt).abs() * dv).sum() / dv.sum().clamp_min(1.0) / self.extent
+                loss = loss + self.fc.depth_weight * dl
+        if self.fc.alpha_weight > 0:
+            loss = loss + self.fc.alpha_weight * (out.alphas - m).abs().mean()
+        with torch.no_grad():
+            mse = float((((pred.clamp(0, 1) - gt) ** 2) * m).sum() / (3 * msum))
+        return loss, 10 * math.log10(1.0 / max(mse, 1e-12)), out.meta
+
+    def _next_views(self) -> list[int]:
+        k = min(self.fc.views_per_step, len(self.views))
+        out: list[int] = []
+        while len(out) < k:
+            if not self.order:
+                self.order = self.rng.permutation(len(self.views)).tolist()
+            v = self.order.pop()
+            if v not in out:
+                out.append(v)
+        return out
+
+    # -- checkpoints
+    def _fingerprint(self) -> dict:
+        return {"names": list(self.views.names), "iterations": self.iterations,
+                "size": [self.views.width, self.views.height]}
+
+    def save_checkpoint(self) -> None:
+        import torch
+
+        if self.ckpt_path is None:
+            return
+        state = {"step": self.step, "fingerprint": self._fingerprint(), "extent": self.extent,
+                 "params": {k: v.detach().clone() for k, v in self.params.items()},
+                 "opts": {k: o.state_dict() for k, o in self.opts.items()}, "strategy": self.sstate,
+                 "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "order": list(self.order),
+                 "history": self.history, "densify_log": self.densify_log}
+        self.ckpt_path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.ckpt_path.with_name(self.ckpt_path.name + ".tmp")
+        torch.save(state, tmp)
+        os.replace(tmp, self.ckpt_path)
+
+    def load_checkpoint(self) -> bool:
+        """Restore from ``ckpt_path``; False when there is none or it belongs to another fit."""
+        import torch
+
+        if self.ckpt_path is None or not self.ckpt_path.exists():
+            return False
+        try:
+            state = torch.load(self.ckpt_path, weights_only=False)
+        except Exception as exc:  # a truncated file is not fatal: start over, and say so
+            self.log(f"[reconstruct] checkpoint {self.ckpt_path} unreadable ({type(exc).__name__}); starting over")
+            return False
+        if state.get("fingerprint") != self._fingerprint():
+            self.log(f"[reconstruct] checkpoint {self.ckpt_path} is from another fit (frames or iterations differ); "
+                     "starting over")
+            return False
+        self.extent = float(state["extent"])
+        self._set_params(state["params"])
+        for k, o in self.opts.items():
+            o.load_state_dict(state["opts"][k])
+        self.step = int(state["step"])
+        self.sstate = state["strategy"]
+        self.rng.bit_generator.state = state["rng"]
+        torch.set_rng_state(state["torch_rng"])
+        self.order = list(state["order"])
+        self.history, self.densify_log = list(state["history"]), list(state["densify_log"])
+        self.log(f"[reconstruct] resumed the fit at step {self.step}/{self.iterations} from {self.ckpt_path}")
+        return True
+
+    # -- the loop
+    def run(self, resume: bool = False, stop_at: int | None = None) -> FitResult:
+        """Optimise until ``iterations`` (or ``stop_at``, used to test resuming)."""
+        t0 = time.perf_counter()
+        if resume:
+            self.load_checkpoint()
+        end = min(self.iterations, stop_at) if stop_at is not None else self.iterations
+        bar = progress(range(self.step, end), desc="fit", unit="step", total=end - self.step)
+        loss_f = psnr = float("nan")
+        for _ in bar:
+            self._lr_schedule()
+            idx = self._next_views()
+            loss, psnr, meta = self._loss(idx)
+            loss_f = float(loss.detach())
+            if not math.isfinite(loss_f):
+                raise GautoaoError(f"the fit diverged at step {self.step} (loss {loss_f}); lower the learning rates "
+                                   "(reconstruct.fit.lr_*)")
+            densify = self.step < self.densify_until and len(self.params["means"]) < self.fc.max_gaussians
+            if densify:
+                self.strategy.step_pre_backward(meta)
+            loss.backward()
+            if densify:
+                # The strategy edits parameters and optimiser state in place (new Parameter objects).
+                done = self.strategy.step_post_backward(self.params, self.opts, self.sstate, self.step, meta)
+                if any(done.values()):
+                    self.densify_log.append({"step": self.step, **done, "n": int(self.params["means"].shape[0])})
+            for o in self.opts.values():
+                o.step()
+                o.zero_grad(set_to_none=True)
+            self.step += 1
+            if self.step % 10 == 0 or self.step == end:
+                n = int(self.params["means"].shape[0])
+                self.history.append({"step": self.step, "loss": round(loss_f, 5), "psnr": round(psnr, 3), "n": n})
+                if hasattr(bar, "set_postfix"):
+                    bar.set_postfix(loss=f"{loss_f:.4f}", psnr=f"{psnr:.2f}", n=n)
+            if self.step % self.fc.checkpoint_every == 0 or self.step == end:
+                self.save_checkpoint()
+        seconds = time.perf_counter() - t0
+        self.log(f"[reconstruct] fit: {self.step} steps, {self.params['means'].shape[0]} Gaussians, "
+                 f"last loss {loss_f:.4f}, batch PSNR {psnr:.2f} dB, {seconds:.1f} s")
+        return FitResult(GaussianModel.from_torch(self.model_params()), self.extent, self.step, seconds,
+                         self.history, self.densify_log)

@@ -1,0 +1,269 @@
+"""Scene files of the reconstruct stage, in ``RUN/scene/``::
+
+    point_cloud.ply   standard 3DGS PLY (binary little-endian float32: x y z nx ny nz f_dc_0..2
+                      opacity scale_0..2 rot_0..3; opacity is a logit, scales are logs, rot is wxyz),
+                      the layout the INRIA 3DGS code and common splat viewers read (SH degree 0)
+    features.npz      lifted features (uncompressed zip of .npy, fixed timestamps: byte-stable):
+                        sets               str (S,) names: clip_subpart, clip_part, clip_whole, dino
+                        <set>              float16 (N, D)                     storage "fp16"
+                        <set>.coef/.basis/.mean  float16 (N, k), float32 (k, D), (D,)  storage "pca"
+                        <set>.weight       float32 (N,) blending-weight sum (0 = never observed)
+                        langsplat.latents  float16 (N, L, 3), langsplat.levels str (L,),
+                        langsplat.decoder.<param>  float32 decoder weights (LangSplat baseline)
+    meta.json         frames used, poses, intrinsics, config, versions, timings, sizes
+    ckpt.pt           fit checkpoint (``--resume``)
+
+Loading returns the stored arrays unchanged (bit-identical to what was saved) and decodes
+features on access: ``load_scene(d).features["clip_part"]`` is float32 (N, D).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import zipfile
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..capture import atomic_write_bytes, atomic_write_json
+from ..errors import GautoaoError
+from .fit import GaussianModel
+
+PLY_NAME = "point_cloud.ply"
+FEATURES_NAME = "features.npz"
+META_NAME = "meta.json"
+CKPT_NAME = "ckpt.pt"
+PLY_FIELDS = (["x", "y", "z", "nx", "ny", "nz", "f_dc_0", "f_dc_1", "f_dc_2", "opacity"]
+              + [f"scale_{i}" for i in range(3)] + [f"rot_{i}" for i in range(4)])
+PLY_DTYPE = np.dtype([(f, "<f4") for f in PLY_FIELDS])
+_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+
+
+# ----------------------------------------------------------------------------- PLY
+def ply_bytes(model: GaussianModel) -> bytes:
+    """The binary PLY of ``model`` (normals are zero, as 3DGS writes them)."""
+    model.validate()
+    n = len(model)
+    rec = np.zeros(n, PLY_DTYPE)
+    for i, a in enumerate("xyz"):
+        rec[a] = model.means[:, i]
+    for i in range(3):
+        rec[f"f_dc_{i}"] = model.sh0[:, i]
+        rec[f"scale_{i}"] = model.log_scales[:, i]
+    for i in range(4):
+        rec[f"rot_{i}"] = model.quats[:, i]
+    rec["opacity"] = model.logit_opacities
+    header = "ply\nformat binary_little_endian 1.0\n" f"element vertex {n}\n"
+    header += "".join(f"property float {f}\n" for f in PLY_FIELDS) + "end_header\n"
+    return header.encode("ascii") + rec.tobytes()
+
+
+def write_ply(path: str | Path, model: GaussianModel) -> None:
+    atomic_write_bytes(Path(path), ply_bytes(model))
+
+
+def read_ply(path: str | Path) -> GaussianModel:
+    """Read a 3DGS PLY (ours, or one from the INRIA code: extra properties such as f_rest_* are skipped)."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise GautoaoError(f"{path} is missing: run the reconstruct stage first") from None
+    end = data.find(b"end_header\n")
+    if not data.startswith(b"ply\n") or end < 0:
+        raise GautoaoError(f"{path}: not a PLY file")
+    lines = data[:end].decode("ascii", "replace").splitlines()
+    if "format binary_little_endian 1.0" not in lines:
+        raise GautoaoError(f"{path}: only binary little-endian PLY files are supported")
+    n, props, in_vertex = 0, [], False
+    for ln in lines:
+        parts = ln.split()
+        if parts[:1] == ["element"]:
+            in_vertex = parts[1] == "vertex"
+            if in_vertex:
+                n = int(parts[2])
+        elif parts[:1] == ["property"] and in_vertex:
+            if parts[1] not in ("float", "float32"):
+                raise GautoaoError(f"{path}: vertex property {parts[-1]} is {parts[1]}, expected float")
+            props.append(parts[2])
+    missing = [f for f in PLY_FIELDS if f not in props and not f.startswith("n")]
+    if missing:
+        raise GautoaoError(f"{path}: not a 3DGS PLY (missing {', '.join(missing)})")
+    dt = np.dtype([(p, "<f4") for p in props])
+    body = data[end + len(b"end_header\n"):]
+    if len(body) < n * dt.itemsize:
+        raise GautoaoError(f"{path}: truncated ({len(body)} bytes for {n} vertices of {dt.itemsize} bytes)")
+    rec = np.frombuffer(body, dt, count=n)
+
+    def cols(names: list[str]) -> np.ndarray:
+        return np.ascontiguousarray(np.stack([rec[c] for c in names], 1).astype(np.float32))
+
+    return GaussianModel(cols(["x", "y", "z"]), cols([f"rot_{i}" for i in range(4)]), cols([f"scale_{i}" for i in range(3)]),
+                         np.ascontiguousarray(rec["opacity"].astype(np.float32)), cols([f"f_dc_{i}" for i in range(3)]))
+
+
+# ----------------------------------------------------------------------------- features
+def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    """An uncompressed .npz with fixed timestamps (the same arrays always give the same bytes)."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as z:
+        for name in sorted(arrays):
+            arr = np.asarray(arrays[name])
+            if arr.dtype == object:
+                raise GautoaoError(f"feature array {name} has dtype object; only numeric and str arrays are stored")
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_TIME)
+            with z.open(info, "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.ascontiguousarray(arr), allow_pickle=False)
+    return buf.getvalue()
+
+
+def pca_compress(x: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(coef float16 (N, k), basis float32 (k, D), mean float32 (D,)): top-k principal components."""
+    x64 = x.astype(np.float64)
+    mean = x64.mean(0)
+    xc = x64 - mean
+    k = min(k, x.shape[1], max(len(x), 1))
+    cov = xc.T @ xc
+    vals, vecs = np.linalg.eigh(cov)
+    basis = vecs[:, ::-1][:, :k].T  # (k, D) rows = components, largest first
+    # A fixed sign per component keeps the files reproducible.
+    basis *= np.where(basis[np.arange(k), np.abs(basis).argmax(1)] < 0, -1.0, 1.0)[:, None]
+    coef = xc @ basis.T
+    return coef.astype(np.float16), basis.astype(np.float32), mean.astype(np.float32)
+
+
+def feature_arrays(features: dict[str, np.ndarray], weights: dict[str, np.ndarray] | None = None, *,
+                   storage: str = "fp16", pca_dim: int = 64, langsplat: Any = None) -> dict[str, np.ndarray]:
+    """The arrays ``features.npz`` stores (see the module docstring)."""
+    out: dict[str, np.ndarray] = {"sets": np.array(sorted(features), dtype=str)}
+    for name, x in features.items():
+        x = np.asarray(x, np.float32)
+        if storage == "pca" and x.shape[1] > pca_dim:
+            coef, basis, mean = pca_compress(x, pca_dim)
+            out[f"{name}.coef"], out[f"{name}.basis"], out[f"{name}.mean"] = coef, basis, mean
+        elif storage in ("fp16", "pca"):
+            out[name] = x.astype(np.float16)
+        else:
+            raise GautoaoError(f"unknown feature storage '{storage}'; use fp16 or pca")
+        if weights is not None and name in weights:
+            out[f"{name}.weight"] = np.asarray(weights[name], np.float32)
+    if langsplat is not None:
+        out["langsplat.latents"] = np.asarray(langsplat.latents, np.float16)
+        out["langsplat.levels"] = np.array(langsplat.levels, dtype=str)
+        for k, v in langsplat.decoder.items():
+            out[f"langsplat.decoder.{k}"] = np.asarray(v, np.float32)
+    return out
+
+
+class FeatureStore(Mapping):
+    """Read-only mapping set name -> float32 (N, D), decoding PCA and LangSplat latents on access.
+
+    ``raw`` holds the stored arrays exactly as in the file. Names: the learning-free sets
+    (``clip_<level>``, ``dino``); with LangSplat latents also ``langsplat_clip_<level>``, and
+    ``clip_<level>`` falls back to the LangSplat decoding when no learning-free CLIP is stored.
+    """
+
+    def __init__(self, raw: dict[str, np.ndarray]) -> None:
+        self.raw = raw
+        self._cache: dict[str, np.ndarray] = {}
+        names = [str(s) for s in raw.get("sets", np.array([], dtype=str))]
+        if "langsplat.latents" in raw:
+            for lv in raw["langsplat.levels"]:
+                names.append(f"langsplat_clip_{lv}")
+                if f"clip_{lv}" not in names:
+                    names.append(f"clip_{lv}")
+        self._names = names
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._names
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name not in self._names:
+            raise KeyError(name)
+        if name not in self._cache:
+            self._cache[name] = self._decode(name)
+        return self._cache[name]
+
+    def _decode(self, name: str) -> np.ndarray:
+        r = self.raw
+        if name in r:
+            return r[name].astype(np.float32)
+        if f"{name}.coef" in r:
+            return (r[f"{name}.coef"].astype(np.float32) @ r[f"{name}.basis"] + r[f"{name}.mean"]).astype(np.float32)
+        from .lift import decode_latents
+
+        lv = name.removeprefix("langsplat_").removeprefix("clip_")
+        levels = [str(x) for x in r["langsplat.levels"]]
+        dec = {k.removeprefix("langsplat.decoder."): v for k, v in r.items() if k.startswith("langsplat.decoder.")}
+        return decode_latents(dec, r["langsplat.latents"][:, levels.index(lv)].astype(np.float32))
+
+    def weight(self, name: str) -> np.ndarray | None:
+        """float32 (N,) blending-weight sums of a learning-free set (None if not stored)."""
+        return self.raw.get(f"{name}.weight")
+
+
+def bytes_per_gaussian(arrays: dict[str, np.ndarray], n: int) -> dict[str, float]:
+    """Stored bytes per Gaussian: PLY (17 float32) and features (arrays with N rows only)."""
+    per = sum(a.nbytes for a in arrays.values() if a.ndim >= 1 and a.shape[0] == n and a.dtype.kind == "f")
+    shared = sum(a.nbytes for a in arrays.values() if not (a.ndim >= 1 and a.shape[0] == n and a.dtype.kind == "f"))
+    return {"ply": float(PLY_DTYPE.itemsize), "features": per / max(n, 1), "shared_bytes": float(shared)}
+
+
+# ----------------------------------------------------------------------------- scene
+@dataclass
+class Scene:
+    """A loaded scene: the Gaussians, their features (decoded on access) and the metadata."""
+
+    model: GaussianModel
+    features: FeatureStore
+    meta: dict[str, Any]
+
+
+def save_scene(scene_dir: str | Path, model: GaussianModel, feature_arrays_: dict[str, np.ndarray] | None,
+               meta: dict[str, Any]) -> dict[str, Any]:
+    """Write the PLY, the features sidecar (if any) and meta.json atomically; returns file sizes."""
+    d = Path(scene_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    write_ply(d / PLY_NAME, model)
+    sizes = {PLY_NAME: (d / PLY_NAME).stat().st_size}
+    if feature_arrays_ is not None:
+        atomic_write_bytes(d / FEATURES_NAME, npz_bytes(feature_arrays_))
+        sizes[FEATURES_NAME] = (d / FEATURES_NAME).stat().st_size
+    elif (d / FEATURES_NAME).exists():
+        os.unlink(d / FEATURES_NAME)  # a stale sidecar would not match the new Gaussians
+    atomic_write_json(d / META_NAME, meta)
+    return sizes
+
+
+def load_scene(scene_dir: str | Path) -> Scene:
+    """Read a scene folder written by :func:`save_scene` (features optional)."""
+    d = Path(scene_dir)
+    model = read_ply(d / PLY_NAME)
+    raw: dict[str, np.ndarray] = {}
+    if (d / FEATURES_NAME).exists():
+        try:
+            with np.load(d / FEATURES_NAME, allow_pickle=False) as z:
+                raw = {k: z[k] for k in z.files}
+        except (OSError, ValueError, zipfile.BadZipFile) as exc:
+            raise GautoaoError(f"{d / FEATURES_NAME}: corrupt ({exc}); re-run the reconstruct stage") from None
+        for k, v in raw.items():
+            if v.ndim >= 1 and v.dtype.kind == "f" and not k.startswith("langsplat.decoder") and not k.endswith(
+                    (".basis", ".mean")) and v.shape[0] != len(model):
+                raise GautoaoError(f"{d / FEATURES_NAME}: {k} has {v.shape[0]} rows but the PLY has {len(model)} "
+                                   "Gaussians; the files are from different runs")
+    try:
+        meta = json.loads((d / META_NAME).read_text()) if (d / META_NAME).exists() else {}
+    except json.JSONDecodeError as exc:
+        raise GautoaoError(f"{d / META_NAME}: corrupt ({exc})") from None
+    return Scene(model, FeatureStore(raw), meta)

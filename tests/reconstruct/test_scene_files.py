@@ -1,0 +1,102 @@
+"""Scene files: standard 3DGS PLY, features sidecar, bit-identical reload, storage sizes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gautoao_core.errors import GautoaoError
+from gautoao_core.reconstruct.fit import GaussianModel
+from gautoao_core.reconstruct.scene import (
+    PLY_FIELDS,
+    bytes_per_gaussian,
+    feature_arrays,
+    load_scene,
+    ply_bytes,
+    read_ply,
+    save_scene,
+)
+
+
+def _model(n: int, seed: int = 0) -> GaussianModel:
+    r = np.random.default_rng(seed)
+    f = np.float32
+    return GaussianModel(r.normal(size=(n, 3)).astype(f), r.normal(size=(n, 4)).astype(f),
+                         r.normal(-4, 1, (n, 3)).astype(f), r.normal(size=n).astype(f), r.normal(size=(n, 3)).astype(f))
+
+
+def _features(n: int, seed: int = 1) -> dict[str, np.ndarray]:
+    r = np.random.default_rng(seed)
+    out = {f"clip_{lv}": r.normal(size=(n, 512)).astype(np.float32) for lv in ("subpart", "part", "whole")}
+    out["dino"] = r.normal(size=(n, 384)).astype(np.float32)
+    return out
+
+
+def test_ply_header_is_the_3dgs_layout():
+    data = ply_bytes(_model(3))
+    head = data[: data.index(b"end_header\n")].decode().splitlines()
+    assert head[:3] == ["ply", "format binary_little_endian 1.0", "element vertex 3"]
+    assert [ln.split()[-1] for ln in head[3:]] == PLY_FIELDS
+    assert len(data) - data.index(b"end_header\n") - len(b"end_header\n") == 3 * 17 * 4
+
+
+def test_save_load_is_bit_identical_and_byte_stable(tmp_path):
+    m, feats = _model(257), _features(257)
+    w = {k: np.abs(v[:, 0]) for k, v in feats.items()}
+    arrays = feature_arrays(feats, w)
+    save_scene(tmp_path / "a", m, arrays, {"n_gaussians": 257})
+    s = load_scene(tmp_path / "a")
+    for k, v in m.arrays().items():
+        assert getattr(s.model, k).tobytes() == v.tobytes(), k
+    assert set(s.features.raw) == set(arrays)
+    for k, v in arrays.items():
+        assert s.features.raw[k].dtype == v.dtype and s.features.raw[k].tobytes() == v.tobytes(), k
+    np.testing.assert_array_equal(s.features["dino"], feats["dino"].astype(np.float16).astype(np.float32))
+    # Saving what was loaded reproduces the files byte for byte.
+    save_scene(tmp_path / "b", s.model, dict(s.features.raw), s.meta)
+    for name in ("point_cloud.ply", "features.npz", "meta.json"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+
+
+def test_pca_storage_decodes_close_and_is_smaller(tmp_path):
+    n = 400
+    r = np.random.default_rng(0)
+    low = r.normal(size=(n, 8)) @ r.normal(size=(8, 512))  # rank-8 features: 16 components are exact
+    feats = {"clip_part": low.astype(np.float32)}
+    full = feature_arrays(feats)
+    pca = feature_arrays(feats, storage="pca", pca_dim=16)
+    assert bytes_per_gaussian(pca, n)["features"] == 16 * 2 < bytes_per_gaussian(full, n)["features"] == 512 * 2
+    save_scene(tmp_path, _model(n), pca, {})
+    dec = load_scene(tmp_path).features["clip_part"]
+    assert np.abs(dec - feats["clip_part"]).max() < 2e-2 * np.abs(feats["clip_part"]).max()
+
+
+def test_a_100k_model_with_all_features_fits_in_500_mb():
+    n = 1000
+    bpg = bytes_per_gaussian(feature_arrays(_features(n), {k: np.ones(n, np.float32) for k in _features(n)}), n)
+    assert (bpg["ply"] + bpg["features"]) * 100_000 < 500e6
+
+
+def test_reader_accepts_inria_ply_with_extra_properties(tmp_path):
+    m = _model(5)
+    fields = PLY_FIELDS[:9] + [f"f_rest_{i}" for i in range(45)] + PLY_FIELDS[9:]
+    dt = np.dtype([(f, "<f4") for f in fields])
+    rec = np.zeros(5, dt)
+    for i, a in enumerate("xyz"):
+        rec[a] = m.means[:, i]
+    for i in range(3):
+        rec[f"f_dc_{i}"], rec[f"scale_{i}"] = m.sh0[:, i], m.log_scales[:, i]
+    for i in range(4):
+        rec[f"rot_{i}"] = m.quats[:, i]
+    rec["opacity"] = m.logit_opacities
+    head = "ply\nformat binary_little_endian 1.0\nelement vertex 5\n" + "".join(f"property float {f}\n" for f in fields)
+    (tmp_path / "x.ply").write_bytes((head + "end_header\n").encode() + rec.tobytes())
+    got = read_ply(tmp_path / "x.ply")
+    for k, v in m.arrays().items():
+        np.testing.assert_array_equal(getattr(got, k), v)
+
+
+def test_mismatched_sidecar_is_reported(tmp_path):
+    save_scene(tmp_path, _model(10), feature_arrays(_features(11)), {})
+    with pytest.raises(GautoaoError, match="different runs"):
+        load_scene(tmp_path)
