@@ -28,6 +28,9 @@ class FitConfig(BaseModel):
     init_max_points: int = Field(12000, ge=100, description=(
         "Initial Gaussians: the fused depth cloud is voxel-downsampled with the smallest voxel that keeps at "
         "most this many points."))
+    sh_degree: int = Field(1, ge=0, le=2, description=(
+        "Degree of the view-dependent colour (spherical harmonics; 0 = one colour per Gaussian). The light is "
+        "fixed in W while the object turns, so shading changes with the view; degree 1 models most of it."))
     init_opacity: float = Field(0.5, gt=0, lt=1, description="Initial opacity of every Gaussian.")
     lr_means: float = Field(1.6e-4, gt=0, description="Adam step of the means, times the object's extent (3DGS default); decays 100x over the fit.")
     lr_scales: float = Field(5e-3, gt=0, description="Adam step of the log-scales (3DGS default).")
@@ -38,7 +41,6 @@ class FitConfig(BaseModel):
         "Render only a box around each view's mask (grown by crop_margin): the held object covers a small part "
         "of the image, so this saves most of the cost; pixels outside the box are far from the object."))
     crop_margin: float = Field(0.25, ge=0, description="Growth of the crop box, as a fraction of the mask box size (+8 px).")
-    views_per_step: int = Field(1, ge=1, description="Views rendered per optimisation step (a mini-batch).")
     ssim_weight: float = Field(0.2, ge=0, le=1, description="Loss = (1-w) L1 + w (1-SSIM) on masked pixels (3DGS: 0.2).")
     depth_weight: float = Field(0.2, ge=0, description="Weight of the depth L1 on masked pixels with valid depth (depth in units of the object extent).")
     alpha_weight: float = Field(0.2, ge=0, description="Weight of |alpha - mask|: pushes pixels outside the mask to transparency.")
@@ -49,6 +51,9 @@ class FitConfig(BaseModel):
     dense_frac: float = Field(0.01, gt=0, description="A Gaussian larger than this fraction of the extent is split, smaller ones are cloned.")
     prune_opacity: float = Field(0.01, gt=0, lt=1, description="Gaussians whose opacity falls below this are pruned.")
     max_gaussians: int = Field(100_000, ge=100, description="Densification never grows the model beyond this many Gaussians.")
+    torch_threads: int = Field(1, ge=0, description=(
+        "torch intra-op threads during fitting and lifting (0 = torch's default). 1 is fastest with the cpu "
+        "splatter, whose numba kernels use the cores; raise it for the gsplat backend."))
     checkpoint_every: int = Field(200, ge=1, description="Steps between checkpoints (RUN/scene/ckpt.pt, used by --resume).")
 
 

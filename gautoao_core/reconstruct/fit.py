@@ -15,7 +15,8 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,9 +32,13 @@ from .poses import world_to_camera
 
 #: Zeroth-order SH basis constant: colour = 0.5 + C0 * f_dc (the 3DGS PLY convention).
 C0 = 0.28209479177387814
-PARAM_NAMES = ("means", "quats", "log_scales", "logit_opacities", "sh0")
+#: First- and second-order real SH constants (the 3DGS convention).
+C1 = 0.4886025119029199
+C2 = (1.0925484305920792, -1.0925484305920792, 0.31539156525252005, -1.0925484305920792, 0.5462742152960396)
+PARAM_NAMES = ("means", "quats", "log_scales", "logit_opacities", "sh0", "sh_rest")
 #: GaussianModel field -> name in :mod:`gautoao_core.splat.strategy` (log-scales, logit-opacities).
-STRATEGY_NAMES = {"means": "means", "quats": "quats", "log_scales": "scales", "logit_opacities": "opacities", "sh0": "sh0"}
+STRATEGY_NAMES = {"means": "means", "quats": "quats", "log_scales": "scales", "logit_opacities": "opacities",
+                  "sh0": "sh0", "sh_rest": "sh_rest"}
 
 
 @dataclass
@@ -41,7 +46,12 @@ class GaussianModel:
     """N Gaussians in E, float32 numpy arrays (the 3DGS PLY parametrisation).
 
     means (N, 3); quats (N, 4) wxyz (not necessarily normalised); log_scales (N, 3);
-    logit_opacities (N,); sh0 (N, 3) zeroth-order SH coefficients (colour = 0.5 + C0 * sh0).
+    logit_opacities (N,); sh0 (N, 3) zeroth-order SH coefficients (colour = 0.5 + C0 * sh0);
+    sh_rest (N, K - 1, 3) higher-order SH coefficients, K = (degree + 1)^2 (K - 1 = 0 for degree 0).
+
+    View-dependent colour matters here beyond specularity: the light is fixed in W while the object
+    turns in E, so a surface's shading changes with the frame, and with a static camera the
+    viewing direction in E is tied to the object's rotation, which SH in E can represent.
     """
 
     means: np.ndarray
@@ -49,6 +59,15 @@ class GaussianModel:
     log_scales: np.ndarray
     logit_opacities: np.ndarray
     sh0: np.ndarray
+    sh_rest: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.sh_rest is None:
+            self.sh_rest = np.zeros((self.means.shape[0], 0, 3), np.float32)
+
+    @property
+    def sh_degree(self) -> int:
+        return int(round(math.sqrt(self.sh_rest.shape[1] + 1))) - 1
 
     def __len__(self) -> int:
         return int(self.means.shape[0])
@@ -61,7 +80,7 @@ class GaussianModel:
 
         n = len(self)
         for name, shape in (("means", (n, 3)), ("quats", (n, 4)), ("log_scales", (n, 3)),
-                            ("logit_opacities", (n,)), ("sh0", (n, 3))):
+                            ("logit_opacities", (n,)), ("sh0", (n, 3)), ("sh_rest", (n, None, 3))):
             check_shape(f"GaussianModel.{name}", getattr(self, name), shape, np.float32)
         return self
 
@@ -75,7 +94,7 @@ class GaussianModel:
         return cls(**{k: params[k].detach().cpu().numpy().astype(np.float32) for k in PARAM_NAMES})
 
     @classmethod
-    def from_cloud(cls, cloud: InitCloud, opacity: float = 0.5) -> GaussianModel:
+    def from_cloud(cls, cloud: InitCloud, opacity: float = 0.5, sh_degree: int = 0) -> GaussianModel:
         """Isotropic Gaussians on the fused points, scale = mean distance to the 3 nearest neighbours."""
         from scipy.spatial import cKDTree
 
@@ -89,7 +108,25 @@ class GaussianModel:
         quats[:, 0] = 1
         return cls(cloud.points.astype(np.float32), quats, np.repeat(np.log(dist)[:, None], 3, 1).astype(np.float32),
                    np.full(n, math.log(opacity / (1 - opacity)), np.float32),
-                   ((cloud.colors - 0.5) / C0).astype(np.float32))
+                   ((cloud.colors - 0.5) / C0).astype(np.float32), np.zeros((n, (sh_degree + 1) ** 2 - 1, 3), np.float32))
+
+
+@contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """Run with ``n`` torch intra-op threads (0 = leave as is), restoring the setting after.
+
+    The splatter's numba kernels use the cores themselves; torch's thread pool spinning next to
+    them made every small torch op (SSIM convolutions, padding) 5-10x slower on 2 cores.
+    """
+    import torch
+
+    old = torch.get_num_threads()
+    if n > 0:
+        torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
 
 
 def activated(params: dict[str, Any]) -> tuple[Any, Any, Any, Any]:
@@ -99,8 +136,31 @@ def activated(params: dict[str, Any]) -> tuple[Any, Any, Any, Any]:
     return params["means"], params["quats"], torch.exp(params["log_scales"]), torch.sigmoid(params["logit_opacities"])
 
 
-def rgb_of(params: dict[str, Any]) -> Any:
-    return (0.5 + C0 * params["sh0"]).clamp_min(0.0)
+def sh_basis(dirs: Any, n_coef: int) -> Any:
+    """(N, n_coef) real SH basis without the constant term, at unit directions (N, 3); degree <= 2."""
+    import torch
+
+    x, y, z = dirs.unbind(-1)
+    cols = []
+    if n_coef >= 3:
+        cols += [-C1 * y, C1 * z, -C1 * x]
+    if n_coef >= 8:
+        cols += [C2[0] * x * y, C2[1] * y * z, C2[2] * (2 * z * z - x * x - y * y), C2[3] * x * z,
+                 C2[4] * (x * x - y * y)]
+    if n_coef not in (0, 3, 8):
+        raise GautoaoError(f"SH with {n_coef + 1} coefficients is not supported (degree 0, 1 or 2)")
+    return torch.stack(cols, -1) if cols else dirs[:, :0]
+
+
+def rgb_of(params: dict[str, Any], cam_centre: Any = None) -> Any:
+    """(N, 3) colours: 0.5 + SH evaluated at the direction from the camera centre (E) to each mean."""
+    base = 0.5 + C0 * params["sh0"]
+    rest = params.get("sh_rest")
+    if rest is not None and rest.shape[1] > 0 and cam_centre is not None:
+        d = params["means"] - cam_centre[None]
+        d = d / d.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+        base = base + (sh_basis(d, rest.shape[1])[:, :, None] * rest).sum(1)
+    return base.clamp_min(0.0)
 
 
 def camera_tensors(T_E_C: np.ndarray, K: np.ndarray) -> tuple[Any, Any]:
@@ -114,16 +174,31 @@ def camera_tensors(T_E_C: np.ndarray, K: np.ndarray) -> tuple[Any, Any]:
 
 def render(splatter: Any, model: GaussianModel | dict[str, Any], T_E_C: np.ndarray, K: np.ndarray, width: int,
            height: int, colors: Any = None) -> Any:
-    """Render C views (no grad unless ``colors`` requires it). Returns the RasterOutput."""
+    """Render C views (no grad unless ``colors`` requires it). Returns the RasterOutput.
+
+    With view-dependent colour (SH degree > 0) and no ``colors`` given, each view is rendered on its
+    own with its colours and the outputs are stacked.
+    """
     import torch
+
+    from ..interfaces import RasterOutput
 
     params = model.torch_params() if isinstance(model, GaussianModel) else model
     vm, Ks = camera_tensors(T_E_C, K)
     means, quats, scales, opac = (t.detach() for t in activated(params))
-    cols = rgb_of(params).detach() if colors is None else colors
-    ctx = torch.enable_grad() if (colors is not None and colors.requires_grad) else torch.no_grad()
-    with ctx:
-        return splatter.rasterize(means, quats, scales, opac, cols, vm, Ks, width, height)
+    if colors is not None:
+        ctx = torch.enable_grad() if colors.requires_grad else torch.no_grad()
+        with ctx:
+            return splatter.rasterize(means, quats, scales, opac, colors, vm, Ks, width, height)
+    T = np.asarray(T_E_C).reshape(-1, 4, 4)
+    outs = []
+    with torch.no_grad():
+        for c in range(len(T)):
+            centre = torch.from_numpy(T[c, :3, 3].astype(np.float32))
+            outs.append(splatter.rasterize(means, quats, scales, opac, rgb_of(params, centre).detach(), vm[c:c + 1],
+                                           Ks[c:c + 1], width, height))
+    return RasterOutput(torch.cat([o.colors for o in outs]), torch.cat([o.depths for o in outs]),
+                        torch.cat([o.alphas for o in outs]), outs[0].meta if len(outs) == 1 else {})
 
 
 # ----------------------------------------------------------------------------- losses
@@ -236,12 +311,13 @@ class Fitter:
         self.mask = torch.from_numpy(views.mask)[..., None].float()
         self.vm, self.Ks = camera_tensors(views.T_E_C, views.intrinsics.K)
         self.boxes = mask_boxes(views.mask, self.fc.crop_margin) if self.fc.crop else None
+        self.centres = torch.from_numpy(views.T_E_C[:, :3, 3].astype(np.float32))
 
     # -- parameters and optimisers (one Adam per parameter, the strategy's convention)
     def _lrs(self) -> dict[str, float]:
         f = self.fc
         return {"means": f.lr_means * self.extent, "quats": f.lr_quats, "scales": f.lr_scales,
-                "opacities": f.lr_opacities, "sh0": f.lr_colors}
+                "opacities": f.lr_opacities, "sh0": f.lr_colors, "sh_rest": f.lr_colors / 20}
 
     def _set_params(self, tensors: dict[str, Any]) -> None:
         import torch
@@ -265,17 +341,19 @@ class Fitter:
         return int(self.fc.densify_until_frac * self.iterations)
 
     # -- one step
-    def _loss(self, idx: list[int]) -> tuple[Any, float, dict]:
+    def _loss(self, k: int) -> tuple[Any, float, dict, float]:
+        """Loss of view k (cropped to its mask box). Returns (loss, PSNR, meta, mask fraction)."""
         import torch
 
         mp = self.model_params()
         means, quats, scales, opac = activated(mp)
-        x0, y0, x1, y1 = (0, 0, self.views.width, self.views.height) if self.boxes is None else union_box(self.boxes[idx])
-        Ks = self.Ks[idx].clone()
+        x0, y0, x1, y1 = (0, 0, self.views.width, self.views.height) if self.boxes is None else (int(v) for v in self.boxes[k])
+        Ks = self.Ks[k:k + 1].clone()
         Ks[:, 0, 2] -= x0
         Ks[:, 1, 2] -= y0
-        out = self.splatter.rasterize(means, quats, scales, opac, rgb_of(mp), self.vm[idx], Ks, x1 - x0, y1 - y0)
-        gt, m, dgt = (t[idx, y0:y1, x0:x1] for t in (self.rgb, self.mask, self.depth))
+        colors = rgb_of(mp, self.centres[k])
+        out = self.splatter.rasterize(means, quats, scales, opac, colors, self.vm[k:k + 1], Ks, x1 - x0, y1 - y0)
+        gt, m, dgt = (t[k:k + 1, y0:y1, x0:x1] for t in (self.rgb, self.mask, self.depth))
         msum = m.sum().clamp_min(1.0)
         pred = out.colors
         l1 = ((pred - gt).abs() * m).sum() / (3 * msum)
@@ -292,18 +370,12 @@ class Fitter:
             loss = loss + self.fc.alpha_weight * (out.alphas - m).abs().mean()
         with torch.no_grad():
             mse = float((((pred.clamp(0, 1) - gt) ** 2) * m).sum() / (3 * msum))
-        return loss, 10 * math.log10(1.0 / max(mse, 1e-12)), out.meta
+        return loss, 10 * math.log10(1.0 / max(mse, 1e-12)), out.meta, float(msum) / float(m[..., 0].numel())
 
-    def _next_views(self) -> list[int]:
-        k = min(self.fc.views_per_step, len(self.views))
-        out: list[int] = []
-        while len(out) < k:
-            if not self.order:
-                self.order = self.rng.permutation(len(self.views)).tolist()
-            v = self.order.pop()
-            if v not in out:
-                out.append(v)
-        return out
+    def _next_view(self) -> int:
+        if not self.order:
+            self.order = self.rng.permutation(len(self.views)).tolist()
+        return int(self.order.pop())
 
     # -- checkpoints
     def _fingerprint(self) -> dict:
@@ -356,6 +428,10 @@ class Fitter:
     # -- the loop
     def run(self, resume: bool = False, stop_at: int | None = None) -> FitResult:
         """Optimise until ``iterations`` (or ``stop_at``, used to test resuming)."""
+        with torch_threads(self.fc.torch_threads):
+            return self._run(resume, stop_at)
+
+    def _run(self, resume: bool, stop_at: int | None) -> FitResult:
         t0 = time.perf_counter()
         if resume:
             self.load_checkpoint()
@@ -364,8 +440,7 @@ class Fitter:
         loss_f = psnr = float("nan")
         for _ in bar:
             self._lr_schedule()
-            idx = self._next_views()
-            loss, psnr, meta = self._loss(idx)
+            loss, psnr, meta, mask_frac = self._loss(self._next_view())
             loss_f = float(loss.detach())
             if not math.isfinite(loss_f):
                 raise GautoaoError(f"the fit diverged at step {self.step} (loss {loss_f}); lower the learning rates "
@@ -374,7 +449,10 @@ class Fitter:
             if densify:
                 self.strategy.step_pre_backward(meta)
             loss.backward()
-            if densify:
+            if densify and meta["means2d"].grad is not None:
+                # The loss is a mean over mask pixels; 3DGS's densification threshold assumes a mean
+                # over all pixels of the rendered image, so scale the screen-space gradient to that.
+                meta["means2d"].grad.mul_(mask_frac)
                 # The strategy edits parameters and optimiser state in place (new Parameter objects).
                 done = self.strategy.step_post_backward(self.params, self.opts, self.sstate, self.step, meta)
                 if any(done.values()):

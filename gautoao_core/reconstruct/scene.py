@@ -45,11 +45,22 @@ _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
 
 # ----------------------------------------------------------------------------- PLY
+def ply_fields(n_rest: int) -> list[str]:
+    """Vertex properties for ``n_rest`` higher-order SH coefficients per channel (INRIA order)."""
+    return PLY_FIELDS[:9] + [f"f_rest_{i}" for i in range(3 * n_rest)] + PLY_FIELDS[9:]
+
+
 def ply_bytes(model: GaussianModel) -> bytes:
-    """The binary PLY of ``model`` (normals are zero, as 3DGS writes them)."""
+    """The binary PLY of ``model`` (normals are zero, as 3DGS writes them; f_rest_* only for SH degree > 0)."""
     model.validate()
     n = len(model)
-    rec = np.zeros(n, PLY_DTYPE)
+    n_rest = model.sh_rest.shape[1]
+    fields = ply_fields(n_rest)
+    rec = np.zeros(n, np.dtype([(f, "<f4") for f in fields]))
+    # INRIA layout: f_rest index = channel * (K - 1) + coefficient.
+    rest = model.sh_rest.transpose(0, 2, 1).reshape(n, -1)
+    for i in range(3 * n_rest):
+        rec[f"f_rest_{i}"] = rest[:, i]
     for i, a in enumerate("xyz"):
         rec[a] = model.means[:, i]
     for i in range(3):
@@ -59,7 +70,7 @@ def ply_bytes(model: GaussianModel) -> bytes:
         rec[f"rot_{i}"] = model.quats[:, i]
     rec["opacity"] = model.logit_opacities
     header = "ply\nformat binary_little_endian 1.0\n" f"element vertex {n}\n"
-    header += "".join(f"property float {f}\n" for f in PLY_FIELDS) + "end_header\n"
+    header += "".join(f"property float {f}\n" for f in fields) + "end_header\n"
     return header.encode("ascii") + rec.tobytes()
 
 
@@ -103,8 +114,12 @@ def read_ply(path: str | Path) -> GaussianModel:
     def cols(names: list[str]) -> np.ndarray:
         return np.ascontiguousarray(np.stack([rec[c] for c in names], 1).astype(np.float32))
 
+    n_rest = sum(p.startswith("f_rest_") for p in props) // 3
+    rest = cols([f"f_rest_{i}" for i in range(3 * n_rest)]) if n_rest else np.zeros((n, 0), np.float32)
+    sh_rest = np.ascontiguousarray(rest.reshape(n, 3, n_rest).transpose(0, 2, 1))
     return GaussianModel(cols(["x", "y", "z"]), cols([f"rot_{i}" for i in range(4)]), cols([f"scale_{i}" for i in range(3)]),
-                         np.ascontiguousarray(rec["opacity"].astype(np.float32)), cols([f"f_dc_{i}" for i in range(3)]))
+                         np.ascontiguousarray(rec["opacity"].astype(np.float32)), cols([f"f_dc_{i}" for i in range(3)]),
+                         sh_rest)
 
 
 # ----------------------------------------------------------------------------- features
@@ -214,7 +229,7 @@ class FeatureStore(Mapping):
 
 
 def bytes_per_gaussian(arrays: dict[str, np.ndarray], n: int) -> dict[str, float]:
-    """Stored bytes per Gaussian: PLY (17 float32) and features (arrays with N rows only)."""
+    """Stored bytes per Gaussian: PLY (17 float32 at SH degree 0) and features (arrays with N rows only)."""
     per = sum(a.nbytes for a in arrays.values() if a.ndim >= 1 and a.shape[0] == n and a.dtype.kind == "f")
     shared = sum(a.nbytes for a in arrays.values() if not (a.ndim >= 1 and a.shape[0] == n and a.dtype.kind == "f"))
     return {"ply": float(PLY_DTYPE.itemsize), "features": per / max(n, 1), "shared_bytes": float(shared)}

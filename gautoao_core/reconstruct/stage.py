@@ -21,7 +21,7 @@ from ..capture import Capture, read_capture
 from ..errors import GautoaoError
 from .config import ReconstructConfig
 from .data import Views, load_views, preprocess_frames, used_indices
-from .fit import FitResult, Fitter, GaussianModel
+from .fit import FitResult, Fitter, GaussianModel, torch_threads
 from .init import fused_cloud
 from .poses import PoseCorrection, poses_from_capture, refine_icp
 from .scene import CKPT_NAME, bytes_per_gaussian, feature_arrays, save_scene
@@ -66,7 +66,7 @@ def fit_views(views: Views, rc: ReconstructConfig, splatter: Any, *, seed: int =
     """Initialise from depth and fit. Returns (fit result, seconds spent on initialisation)."""
     t0 = time.perf_counter()
     cloud = fused_cloud(views, max_points=rc.fit.init_max_points)
-    init = GaussianModel.from_cloud(cloud, rc.fit.init_opacity)
+    init = GaussianModel.from_cloud(cloud, rc.fit.init_opacity, rc.fit.sh_degree)
     t_init = time.perf_counter() - t0
     log(f"[reconstruct] init: {cloud.n_raw} masked depth points -> {len(init)} Gaussians (voxel {cloud.voxel * 1000:.1f} mm, "
         f"extent {cloud.extent:.3f} m)")
@@ -87,8 +87,6 @@ def build_scene(cap: Capture, rc: ReconstructConfig, registry: Any, *, scene_dir
                 seed: int = 0, resume: bool = False, log: Callable[[str], None] = print,
                 config: dict[str, Any] | None = None) -> BuildResult:
     """The whole stage on a capture: poses, init, fit, lifting, scene files in ``scene_dir``."""
-    from .lift import lift_inputs, lift_langsplat, lift_learning_free
-
     timings: dict[str, float] = {}
     pre_meta = preprocess_frames(preprocess_dir)
     indices = used_indices(cap, preprocess_dir)
@@ -107,30 +105,14 @@ def build_scene(cap: Capture, rc: ReconstructConfig, registry: Any, *, scene_dir
         log("[reconstruct] no preprocess output (RUN/preprocess/frames.json): the scene is saved without features")
         lift_info["mode"] = "none"
     elif rc.lift.mode != "none":
-        inputs = lift_inputs(preprocess_dir, views.names, views.T_E_C, cap.intrinsics, views.mask)
-        sets = inputs.features[0].sets()
-        crop, margin = rc.fit.crop, rc.fit.crop_margin
-        if rc.lift.mode in ("learning-free", "both"):
-            lf = lift_learning_free(splatter, model, inputs, sets, crop=crop, margin=margin, log=log)
-            features, weights = lf.features, lf.weights
-            timings["lift_learning_free"] = round(lf.seconds, 3)
-            lift_info["learning_free_renders"] = lf.renders
-        if rc.lift.mode in ("langsplat", "both"):
-            if rc.lift.mode == "langsplat":  # DINO still comes from the learning-free lift
-                dino = [s for s in sets if s == "dino"]
-                if dino:
-                    lf = lift_learning_free(splatter, model, inputs, dino, crop=crop, margin=margin, log=log)
-                    features, weights = lf.features, lf.weights
-                    timings["lift_dino"] = round(lf.seconds, 3)
-            langsplat = lift_langsplat(splatter, model, inputs, rc.lift, seed=seed, crop=crop, margin=margin, log=log)
-            timings["lift_langsplat"] = round(langsplat.seconds, 3)
-            lift_info["langsplat_autoencoder_cosine"] = round(langsplat.ae_cosine, 4)
-        lift_info["feature_size"] = [inputs.intrinsics.width, inputs.intrinsics.height]
-        lift_info["sets"] = sorted(features) + ([f"langsplat_clip_{lv}" for lv in langsplat.levels] if langsplat else [])
+        with torch_threads(rc.fit.torch_threads):
+            features, weights, langsplat = _lift_all(splatter, model, views, cap, rc, preprocess_dir, timings,
+                                                     lift_info, seed, log)
     arrays = feature_arrays(features, weights, storage=rc.lift.storage, pca_dim=rc.lift.pca_dim,
                             langsplat=langsplat) if (features or langsplat) else None
     if arrays is not None:
         bpg = bytes_per_gaussian(arrays, len(model))
+        bpg["ply"] += 12.0 * model.sh_rest.shape[1]  # f_rest_* floats
         lift_info["bytes_per_gaussian"] = {k: round(v, 1) for k, v in bpg.items()}
         lift_info["mb_at_100k_gaussians"] = round((bpg["ply"] + bpg["features"]) * 100_000 / 1e6 + bpg["shared_bytes"] / 1e6, 1)
     excluded = [{"index": f["index"], "name": f.get("name"), "reason": f.get("reason", "")}
@@ -157,6 +139,38 @@ def build_scene(cap: Capture, rc: ReconstructConfig, registry: Any, *, scene_dir
     save_scene_meta(scene_dir, meta)
     log(f"[reconstruct] scene: {len(model)} Gaussians, files {', '.join(f'{k} {v / 1e6:.1f} MB' for k, v in sizes.items())}")
     return BuildResult(model, views, fit, timings, corrections, features, meta)
+
+
+def _lift_all(splatter: Any, model: GaussianModel, views: Views, cap: Capture, rc: ReconstructConfig,
+              preprocess_dir: Path, timings: dict[str, float], lift_info: dict[str, Any], seed: int,
+              log: Callable[[str], None]) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], Any]:
+    """Learning-free and/or LangSplat lifting as configured; fills ``timings`` and ``lift_info``."""
+    from .lift import lift_inputs, lift_langsplat, lift_learning_free
+
+    features: dict[str, np.ndarray] = {}
+    weights: dict[str, np.ndarray] = {}
+    langsplat = None
+    inputs = lift_inputs(preprocess_dir, views.names, views.T_E_C, cap.intrinsics, views.mask)
+    sets = inputs.features[0].sets()
+    crop, margin = rc.fit.crop, rc.fit.crop_margin
+    if rc.lift.mode in ("learning-free", "both"):
+        lf = lift_learning_free(splatter, model, inputs, sets, crop=crop, margin=margin, log=log)
+        features, weights = lf.features, lf.weights
+        timings["lift_learning_free"] = round(lf.seconds, 3)
+        lift_info["learning_free_renders"] = lf.renders
+    if rc.lift.mode in ("langsplat", "both"):
+        if rc.lift.mode == "langsplat":  # DINO still comes from the learning-free lift
+            dino = [s for s in sets if s == "dino"]
+            if dino:
+                lf = lift_learning_free(splatter, model, inputs, dino, crop=crop, margin=margin, log=log)
+                features, weights = lf.features, lf.weights
+                timings["lift_dino"] = round(lf.seconds, 3)
+        langsplat = lift_langsplat(splatter, model, inputs, rc.lift, seed=seed, crop=crop, margin=margin, log=log)
+        timings["lift_langsplat"] = round(langsplat.seconds, 3)
+        lift_info["langsplat_autoencoder_cosine"] = round(langsplat.ae_cosine, 4)
+    lift_info["feature_size"] = [inputs.intrinsics.width, inputs.intrinsics.height]
+    lift_info["sets"] = sorted(features) + ([f"langsplat_clip_{lv}" for lv in langsplat.levels] if langsplat else [])
+    return features, weights, langsplat
 
 
 def save_scene_meta(scene_dir: Path, meta: dict[str, Any]) -> None:

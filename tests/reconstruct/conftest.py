@@ -18,7 +18,8 @@ def registry():
 
 @pytest.fixture(scope="session")
 def splatter(registry):
-    return registry.create("splatter", "cpu")
+    # One numba thread: the test suite may run beside other work on 2 cores.
+    return registry.create("splatter", "cpu", {"threads": 1})
 
 
 @pytest.fixture(scope="session")
@@ -54,7 +55,7 @@ def built_scene(tiny_run, tiny_capture, registry):
     from gautoao_core.pipeline import run_pipeline
 
     cfg = load_config(data={"stages": ["reconstruct"], "capture": {"input": str(tiny_capture)},
-                            "reconstruct": {"iterations": 80, "fit": {"checkpoint_every": 40},
+                            "reconstruct": {"iterations": 80, "splatter": {"plugin": "cpu", "threads": 1}, "fit": {"checkpoint_every": 40},
                                             "lift": {"mode": "both", "ae_iterations": 150, "latent_iterations": 60}}})
     logs: list[str] = []
     ctx = run_pipeline(cfg, registry, tiny_run, log=logs.append)

@@ -18,11 +18,12 @@ from gautoao_core.reconstruct.scene import (
 )
 
 
-def _model(n: int, seed: int = 0) -> GaussianModel:
+def _model(n: int, seed: int = 0, sh_degree: int = 1) -> GaussianModel:
     r = np.random.default_rng(seed)
     f = np.float32
     return GaussianModel(r.normal(size=(n, 3)).astype(f), r.normal(size=(n, 4)).astype(f),
-                         r.normal(-4, 1, (n, 3)).astype(f), r.normal(size=n).astype(f), r.normal(size=(n, 3)).astype(f))
+                         r.normal(-4, 1, (n, 3)).astype(f), r.normal(size=n).astype(f), r.normal(size=(n, 3)).astype(f),
+                         r.normal(size=(n, (sh_degree + 1) ** 2 - 1, 3)).astype(f))
 
 
 def _features(n: int, seed: int = 1) -> dict[str, np.ndarray]:
@@ -33,7 +34,7 @@ def _features(n: int, seed: int = 1) -> dict[str, np.ndarray]:
 
 
 def test_ply_header_is_the_3dgs_layout():
-    data = ply_bytes(_model(3))
+    data = ply_bytes(_model(3, sh_degree=0))
     head = data[: data.index(b"end_header\n")].decode().splitlines()
     assert head[:3] == ["ply", "format binary_little_endian 1.0", "element vertex 3"]
     assert [ln.split()[-1] for ln in head[3:]] == PLY_FIELDS
@@ -77,9 +78,20 @@ def test_a_100k_model_with_all_features_fits_in_500_mb():
     assert (bpg["ply"] + bpg["features"]) * 100_000 < 500e6
 
 
+def test_sh1_is_written_as_inria_f_rest():
+    m = _model(2, sh_degree=1)
+    data = ply_bytes(m)
+    head = data[: data.index(b"end_header\n")].decode()
+    assert "f_rest_8" in head and "f_rest_9" not in head
+    rec = np.frombuffer(data[data.index(b"end_header\n") + 11:], np.dtype([(f, "<f4") for f in
+                        [ln.split()[-1] for ln in head.splitlines()[3:]]]))
+    # f_rest_3 = channel 1 (green), coefficient 0
+    assert rec["f_rest_3"][1] == m.sh_rest[1, 0, 1] and rec["f_rest_2"][0] == m.sh_rest[0, 2, 0]
+
+
 def test_reader_accepts_inria_ply_with_extra_properties(tmp_path):
-    m = _model(5)
-    fields = PLY_FIELDS[:9] + [f"f_rest_{i}" for i in range(45)] + PLY_FIELDS[9:]
+    m = _model(5, sh_degree=0)
+    fields = PLY_FIELDS[:9] + ["f_extra"] + PLY_FIELDS[9:]
     dt = np.dtype([(f, "<f4") for f in fields])
     rec = np.zeros(5, dt)
     for i, a in enumerate("xyz"):
@@ -94,6 +106,7 @@ def test_reader_accepts_inria_ply_with_extra_properties(tmp_path):
     got = read_ply(tmp_path / "x.ply")
     for k, v in m.arrays().items():
         np.testing.assert_array_equal(getattr(got, k), v)
+    assert got.sh_degree == 0
 
 
 def test_mismatched_sidecar_is_reported(tmp_path):
