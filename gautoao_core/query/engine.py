@@ -24,7 +24,6 @@ relevancy; no object grouping.
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -44,10 +43,14 @@ class TwoStageOptions(BaseModel):
     object_level: str = Field("whole", description="CLIP level of the object query (coarse).")
     part_level: str = Field("subpart", description="CLIP level of the part query (finest).")
     view_size: int = Field(128, ge=16, description="Width and height (px) of the virtual view for the DINO mask.")
-    knn: int = Field(12, ge=2, description="Neighbours per Gaussian in the flood-fill graph.")
+    knn: int = Field(32, ge=2, description=(
+        "Neighbours per Gaussian in the flood-fill graph (densification leaves clumps of near-identical clones: "
+        "with too few neighbours the graph falls apart into islands)."))
     fill_radius_m: float = Field(0.015, gt=0, description="Longest graph edge (m) the flood fill may cross.")
-    fill_similarity: float = Field(0.8, ge=-1, le=1, description=(
-        "Cosine similarity to the seed's DINO feature a Gaussian needs to join the object."))
+    fill_similarity: float = Field(0.5, ge=-1, le=1, description=(
+        "Cosine similarity to the seed's DINO feature a Gaussian needs to join the object. The object set only has "
+        "to exclude what is clearly not the object (background leaks, distractors); the part query inside it does "
+        "the fine work, so a permissive value is safer (chosen once on the simulated default capture)."))
     part_threshold: float = Field(0.5, ge=0, le=1, description=(
         "Part = object Gaussians whose min-max normalised part relevancy (within the object) exceeds this."))
     min_opacity: float = Field(0.05, ge=0, le=1, description="Gaussians below this opacity are ignored by queries.")
@@ -96,61 +99,68 @@ def _unit(x: np.ndarray) -> np.ndarray:
     return x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-12)
 
 
-def knn_graph(points: np.ndarray, k: int, radius: float) -> list[np.ndarray]:
-    """Neighbour lists: the k nearest points within ``radius`` of each point (scipy cKDTree)."""
+def knn_graph(points: np.ndarray, k: int, radius: float) -> Any:
+    """Symmetric sparse adjacency (scipy CSR, N x N): each point's k nearest neighbours within ``radius``."""
+    from scipy.sparse import csr_matrix
     from scipy.spatial import cKDTree
 
-    k = min(k + 1, len(points))
-    dist, idx = cKDTree(points).query(points, k=k, distance_upper_bound=radius)
-    out = []
-    for i in range(len(points)):
-        ok = (idx[i] < len(points)) & (idx[i] != i)
-        out.append(idx[i][ok])
-    return out
+    n = len(points)
+    k = min(k + 1, n)
+    _, idx = cKDTree(points).query(points, k=k, distance_upper_bound=radius)
+    idx = idx.reshape(n, -1)
+    rows = np.repeat(np.arange(n), idx.shape[1])
+    cols = idx.ravel()
+    ok = (cols < n) & (cols != rows)
+    a = csr_matrix((np.ones(int(ok.sum()), np.int8), (rows[ok], cols[ok])), shape=(n, n))
+    return ((a + a.T) > 0).astype(np.int8).tocsr()
 
 
-def flood_fill(seed: int, graph: list[np.ndarray], dino: np.ndarray, similarity: float,
-               allowed: np.ndarray | None = None) -> np.ndarray:
-    """Breadth-first region growing from ``seed`` over ``graph`` by DINO cosine similarity to the seed."""
+def _restrict(graph: Any, nodes_mask: np.ndarray) -> Any:
+    """The graph with every edge touching a node outside ``nodes_mask`` removed."""
+    from scipy.sparse import diags
+
+    d = diags(nodes_mask.astype(np.int8), dtype=np.int8)
+    return (d @ graph @ d).tocsr()
+
+
+def flood_fill(seed: int, graph: Any, dino: np.ndarray, similarity: float,
+               allowed: np.ndarray | None = None, reference: np.ndarray | None = None) -> np.ndarray:
+    """Breadth-first region growing from ``seed`` over ``graph``, accepting Gaussians whose DINO
+    feature has cosine similarity >= ``similarity`` with the seed's (LERF-TOGO's criterion).
+
+    reference: the seed's DINO value; default the seed Gaussian's own feature. The two-stage query
+    passes the DINO feature *rendered* at the seed pixel, which averages the Gaussians there and is
+    far less noisy than any single lifted Gaussian (edge Gaussians carry mixed features).
+    """
+    from scipy.sparse.csgraph import breadth_first_order
+
     d = _unit(dino)
-    ref = d[seed]
+    ref = d[seed] if reference is None else _unit(np.asarray(reference, np.float64))
     ok = (d @ ref) >= similarity
     if allowed is not None:
         ok &= allowed
-    seen = np.zeros(len(graph), bool)
-    seen[seed] = True
-    queue = deque([seed])
-    while queue:
-        i = queue.popleft()
-        for j in graph[i]:
-            if not seen[j] and ok[j]:
-                seen[j] = True
-                queue.append(j)
-    return np.flatnonzero(seen)
+    ok[seed] = True
+    order = breadth_first_order(_restrict(graph, ok), seed, directed=False, return_predecessors=False)
+    return np.sort(order)
 
 
-def largest_component(nodes: np.ndarray, graph: list[np.ndarray]) -> np.ndarray:
-    """The largest connected piece of ``nodes`` in ``graph``."""
-    inside = np.zeros(len(graph), bool)
-    inside[nodes] = True
-    label = np.full(len(graph), -1)
-    best, best_n = np.zeros(0, int), 0
-    for s in nodes:
-        if label[s] >= 0:
-            continue
-        comp = [s]
-        label[s] = s
-        queue = deque([s])
-        while queue:
-            i = queue.popleft()
-            for j in graph[i]:
-                if inside[j] and label[j] < 0:
-                    label[j] = s
-                    comp.append(j)
-                    queue.append(j)
-        if len(comp) > best_n:
-            best, best_n = np.array(sorted(comp)), len(comp)
-    return best
+def components(graph: Any, nodes_mask: np.ndarray | None = None) -> np.ndarray:
+    """Connected-component label of every node (of the graph restricted to ``nodes_mask``)."""
+    from scipy.sparse.csgraph import connected_components
+
+    g = graph if nodes_mask is None else _restrict(graph, nodes_mask)
+    return connected_components(g, directed=False)[1]
+
+
+def largest_component(nodes: np.ndarray, graph: Any) -> np.ndarray:
+    """The largest connected piece of ``nodes`` in ``graph`` (sorted indices)."""
+    if len(nodes) == 0:
+        return nodes
+    mask = np.zeros(graph.shape[0], bool)
+    mask[nodes] = True
+    lab = components(graph, mask)
+    counts = np.bincount(lab[nodes])
+    return np.sort(nodes[lab[nodes] == int(np.argmax(counts))])
 
 
 def _normalise(x: np.ndarray) -> np.ndarray:
@@ -208,10 +218,11 @@ def render_channels(splatter: Any, scene: QueryScene, channels: np.ndarray, view
     return np.concatenate(parts, axis=2), depth, alpha
 
 
-def dino_foreground(splatter: Any, scene: QueryScene, obj_rel: np.ndarray, keep: np.ndarray, size: int
-                    ) -> dict[str, Any]:
-    """Render DINO + object relevancy from the virtual view; PCA-1 mask with an automatic sign."""
-    view, K = virtual_view(scene.means[keep], size)
+def dino_foreground(splatter: Any, scene: QueryScene, obj_rel: np.ndarray, keep: np.ndarray, size: int,
+                    frame_on: np.ndarray | None = None) -> dict[str, Any]:
+    """Render DINO + object relevancy of ``keep`` from the virtual view framed on ``frame_on``;
+    PCA-1 mask with an automatic sign."""
+    view, K = virtual_view(scene.means[keep if frame_on is None else frame_on], size)
     chans = np.concatenate([scene.dino, obj_rel[:, None]], axis=1).astype(np.float32)
     img, depth, alpha = render_channels(splatter, scene, chans, view, K, size, size, keep=keep)
     covered = alpha > 0.5
@@ -228,7 +239,9 @@ def dino_foreground(splatter: Any, scene: QueryScene, obj_rel: np.ndarray, keep:
     mean_rel = lambda m: float(rel[m].mean()) if m.any() else -1.0  # noqa: E731
     sign = 1 if mean_rel(pos) >= mean_rel(neg) else -1
     mask = pos if sign > 0 else neg
-    return {"view": view, "K": K, "mask": mask, "relevancy": rel, "depth": depth,
+    dino_img = np.zeros(alpha.shape + (scene.dino.shape[1],), np.float32)
+    dino_img[covered] = feats
+    return {"view": view, "K": K, "mask": mask, "relevancy": rel, "depth": depth, "dino": dino_img,
             "alpha": alpha, "sign": sign, "coverage": float(mask.sum() / covered.sum())}
 
 
@@ -246,8 +259,18 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
     keep = np.flatnonzero(scene.opacities >= opts.min_opacity)
     if len(keep) < 3:
         raise GautoaoError("query: fewer than 3 Gaussians pass min_opacity; the scene is empty")
+    allowed = np.zeros(len(scene), bool)
+    allowed[keep] = True
+    graph = knn_graph(scene.means, opts.knn, opts.fill_radius_m)
+    # The solid part of the model: the largest connected piece of the graph (the held object is
+    # connected to the gripper through the grasp). Floating clumps (background that leaked into a
+    # few views) neither frame the virtual view nor can capture the seed.
+    lab = components(graph, allowed)
+    solid = keep[lab[keep] == np.bincount(lab[keep]).argmax()]
     obj_rel = relevancy(scene.clip[opts.object_level], q_object, negatives).astype(np.float32)
-    fg = dino_foreground(splatter, scene, obj_rel, keep, opts.view_size)
+    r = _normalise(obj_rel[solid])
+    frame = solid[r >= 0.5] if (r >= 0.5).sum() >= 3 else solid
+    fg = dino_foreground(splatter, scene, obj_rel, keep, opts.view_size, frame_on=frame)
     score = np.where(fg["mask"], fg["relevancy"], -np.inf)
     v, u = np.unravel_index(int(np.argmax(score)), score.shape)
     z = float(fg["depth"][v, u])
@@ -255,19 +278,16 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
     p_cam = np.array([(u + 0.5 - K[0, 2]) / K[0, 0] * z, (v + 0.5 - K[1, 2]) / K[1, 1] * z, z])
     T_E_V = np.linalg.inv(fg["view"])
     p_E = T_E_V[:3, :3] @ p_cam + T_E_V[:3, 3]
-    d = np.linalg.norm(scene.means[keep] - p_E, axis=1)
-    near = keep[d <= max(opts.fill_radius_m, float(d.min()) + 1e-6)]
+    d = np.linalg.norm(scene.means[solid] - p_E, axis=1)
+    near = solid[d <= max(opts.fill_radius_m, float(d.min()) + 1e-6)]
     seed = int(near[np.argmax(obj_rel[near])])
-    allowed = np.zeros(len(scene), bool)
-    allowed[keep] = True
-    graph = knn_graph(scene.means, opts.knn, opts.fill_radius_m)
-    obj = flood_fill(seed, graph, scene.dino, opts.fill_similarity, allowed)
+    obj = flood_fill(seed, graph, scene.dino, opts.fill_similarity, allowed, reference=fg["dino"][v, u])
     part_rel = relevancy(scene.clip[opts.part_level], q_part, negatives).astype(np.float32)
     norm = _normalise(part_rel[obj])
     cand = obj[norm > opts.part_threshold]
     part = largest_component(cand, graph) if len(cand) else cand
     info = {"seed_E": scene.means[seed].tolist(), "dino_mask_coverage": fg["coverage"], "dino_sign": fg["sign"],
-            "n_candidates": int(len(cand))}
+            "n_candidates": int(len(cand)), "n_solid": int(len(solid))}
     return QueryResult("gautoao", obj, part, part_rel, obj_rel, opts.part_level, seed, info)
 
 
