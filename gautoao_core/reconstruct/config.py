@@ -31,6 +31,12 @@ class FitConfig(BaseModel):
     sh_degree: int = Field(1, ge=0, le=2, description=(
         "Degree of the view-dependent colour (spherical harmonics; 0 = one colour per Gaussian). The light is "
         "fixed in W while the object turns, so shading changes with the view; degree 1 models most of it."))
+    shading: Literal["none", "lambert"] = Field("lambert", description=(
+        "Lambertian shading under one light fixed in W (learned direction, ambient and diffuse terms; a normal "
+        "per Gaussian, initialised from the depth cloud): the object turns under a fixed light, so its shading "
+        "changes with the frame. Needs T_W_C (arm captures); 'none' for scenes whose light moves with E."))
+    lr_normals: float = Field(5e-3, gt=0, description="Adam step of the per-Gaussian normals (shading 'lambert').")
+    lr_shading: float = Field(1e-2, gt=0, description="Adam step of the light direction, ambient and diffuse terms.")
     init_opacity: float = Field(0.5, gt=0, lt=1, description="Initial opacity of every Gaussian.")
     lr_means: float = Field(1.6e-4, gt=0, description="Adam step of the means, times the object's extent (3DGS default); decays 100x over the fit.")
     lr_scales: float = Field(5e-3, gt=0, description="Adam step of the log-scales (3DGS default).")
@@ -41,6 +47,9 @@ class FitConfig(BaseModel):
         "Render only a box around each view's mask (grown by crop_margin): the held object covers a small part "
         "of the image, so this saves most of the cost; pixels outside the box are far from the object."))
     crop_margin: float = Field(0.25, ge=0, description="Growth of the crop box, as a fraction of the mask box size (+8 px).")
+    lr_sh: float = Field(2.5e-3, gt=0, description=(
+        "Adam step of the higher-order SH coefficients (3DGS uses colour lr / 20; larger here because the shading "
+        "of a turning object changes a lot between views)."))
     ssim_weight: float = Field(0.2, ge=0, le=1, description="Loss = (1-w) L1 + w (1-SSIM) on masked pixels (3DGS: 0.2).")
     depth_weight: float = Field(0.2, ge=0, description="Weight of the depth L1 on masked pixels with valid depth (depth in units of the object extent).")
     alpha_weight: float = Field(0.2, ge=0, description="Weight of |alpha - mask|: pushes pixels outside the mask to transparency.")

@@ -50,11 +50,12 @@ def evaluate_capture(capture_dir: Path, rc: ReconstructConfig, registry: Any, *,
                                masks_dir=masks_dir, log=log)
     splatter = rc.splatter.create(registry)
     ckpt = None if work_dir is None else Path(work_dir) / "eval_recon_ckpt.pt"
-    fit, _ = fit_views(views, rc, splatter, seed=seed, ckpt_path=ckpt, log=log)
+    fit, _ = fit_views(views, rc, splatter, seed=seed, ckpt_path=ckpt, log=log, T_W_C=cap.T_W_C)
     per_frame = []
     preds, depth_err = [], []
     for k in range(len(held)):
-        out = render(splatter, fit.model, held.T_E_C[k:k + 1], held.intrinsics.K, held.width, held.height)
+        out = render(splatter, fit.model, held.T_E_C[k:k + 1], held.intrinsics.K, held.width, held.height,
+                     shading=fit.shading, R_W_C=None if cap.T_W_C is None else cap.T_W_C[:3, :3])
         pred = out.colors.numpy()[0]
         d = out.depths.numpy()[0, ..., 0]
         m = held.mask[k]

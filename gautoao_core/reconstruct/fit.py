@@ -35,10 +35,10 @@ C0 = 0.28209479177387814
 #: First- and second-order real SH constants (the 3DGS convention).
 C1 = 0.4886025119029199
 C2 = (1.0925484305920792, -1.0925484305920792, 0.31539156525252005, -1.0925484305920792, 0.5462742152960396)
-PARAM_NAMES = ("means", "quats", "log_scales", "logit_opacities", "sh0", "sh_rest")
+PARAM_NAMES = ("means", "quats", "log_scales", "logit_opacities", "sh0", "sh_rest", "normals")
 #: GaussianModel field -> name in :mod:`gautoao_core.splat.strategy` (log-scales, logit-opacities).
 STRATEGY_NAMES = {"means": "means", "quats": "quats", "log_scales": "scales", "logit_opacities": "opacities",
-                  "sh0": "sh0", "sh_rest": "sh_rest"}
+                  "sh0": "sh0", "sh_rest": "sh_rest", "normals": "normals"}
 
 
 @dataclass
@@ -60,10 +60,14 @@ class GaussianModel:
     logit_opacities: np.ndarray
     sh0: np.ndarray
     sh_rest: np.ndarray | None = None
+    #: (N, 3) surface normals in E used by the shading model (zeros = none; the PLY's nx ny nz).
+    normals: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.sh_rest is None:
             self.sh_rest = np.zeros((self.means.shape[0], 0, 3), np.float32)
+        if self.normals is None:
+            self.normals = np.zeros((self.means.shape[0], 3), np.float32)
 
     @property
     def sh_degree(self) -> int:
@@ -80,7 +84,7 @@ class GaussianModel:
 
         n = len(self)
         for name, shape in (("means", (n, 3)), ("quats", (n, 4)), ("log_scales", (n, 3)),
-                            ("logit_opacities", (n,)), ("sh0", (n, 3)), ("sh_rest", (n, None, 3))):
+                            ("logit_opacities", (n,)), ("sh0", (n, 3)), ("sh_rest", (n, None, 3)), ("normals", (n, 3))):
             check_shape(f"GaussianModel.{name}", getattr(self, name), shape, np.float32)
         return self
 
@@ -108,7 +112,20 @@ class GaussianModel:
         quats[:, 0] = 1
         return cls(cloud.points.astype(np.float32), quats, np.repeat(np.log(dist)[:, None], 3, 1).astype(np.float32),
                    np.full(n, math.log(opacity / (1 - opacity)), np.float32),
-                   ((cloud.colors - 0.5) / C0).astype(np.float32), np.zeros((n, (sh_degree + 1) ** 2 - 1, 3), np.float32))
+                   ((cloud.colors - 0.5) / C0).astype(np.float32), np.zeros((n, (sh_degree + 1) ** 2 - 1, 3), np.float32),
+                   cloud_normals(pts, cloud.voxel))
+
+
+def cloud_normals(points: np.ndarray, voxel: float) -> np.ndarray:
+    """float32 (P, 3) unit normals of a point cloud (open3d PCA over neighbours; sign arbitrary)."""
+    import open3d as o3d
+
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, np.float64)))
+    pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=4 * max(voxel, 1e-4), max_nn=20))
+    n = np.asarray(pc.normals, np.float32)
+    if len(n) != len(points):  # pragma: no cover - open3d always returns one per point
+        n = np.zeros((len(points), 3), np.float32)
+    return n
 
 
 @contextmanager
@@ -152,15 +169,38 @@ def sh_basis(dirs: Any, n_coef: int) -> Any:
     return torch.stack(cols, -1) if cols else dirs[:, :0]
 
 
-def rgb_of(params: dict[str, Any], cam_centre: Any = None) -> Any:
-    """(N, 3) colours: 0.5 + SH evaluated at the direction from the camera centre (E) to each mean."""
+def rgb_of(params: dict[str, Any], cam_centre: Any = None, shading: dict[str, Any] | None = None,
+           R_E_W: Any = None) -> Any:
+    """(N, 3) colours seen from a camera at ``cam_centre`` (E): SH0 colour (the albedo when shaded),
+    times the Lambertian factor ``ambient + diffuse * max(0, n . L_E)`` when ``shading`` is given
+    (light direction ``light_W`` fixed in W, ``L_E = R_E_W @ light_W``; two-sided normals facing the
+    camera), plus the higher-order SH term."""
     base = 0.5 + C0 * params["sh0"]
-    rest = params.get("sh_rest")
-    if rest is not None and rest.shape[1] > 0 and cam_centre is not None:
+    d = None
+    if cam_centre is not None:
         d = params["means"] - cam_centre[None]
         d = d / d.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    if shading is not None and R_E_W is not None and d is not None:
+        n = params["normals"]
+        n = n / n.norm(dim=-1, keepdim=True).clamp_min(1e-8)
+        n = n * -((n * d).sum(-1, keepdim=True).sign() + 0.5).sign()  # face the camera (d points away)
+        L = shading["light_W"] / shading["light_W"].norm().clamp_min(1e-8)
+        ndl = (n @ (R_E_W @ L)).clamp_min(0.0)
+        base = base * (shading["ambient"] + shading["diffuse"] * ndl)[:, None]
+    rest = params.get("sh_rest")
+    if rest is not None and rest.shape[1] > 0 and d is not None:
         base = base + (sh_basis(d, rest.shape[1])[:, :, None] * rest).sum(1)
     return base.clamp_min(0.0)
+
+
+def shading_tensors(shading: dict[str, Any] | None) -> dict[str, Any] | None:
+    """Shading parameters (lists/floats from meta.json) as tensors."""
+    import torch
+
+    if not shading:
+        return None
+    return {"light_W": torch.tensor(shading["light_W"], dtype=torch.float32),
+            "ambient": torch.tensor(float(shading["ambient"])), "diffuse": torch.tensor(float(shading["diffuse"]))}
 
 
 def camera_tensors(T_E_C: np.ndarray, K: np.ndarray) -> tuple[Any, Any]:
@@ -173,7 +213,8 @@ def camera_tensors(T_E_C: np.ndarray, K: np.ndarray) -> tuple[Any, Any]:
 
 
 def render(splatter: Any, model: GaussianModel | dict[str, Any], T_E_C: np.ndarray, K: np.ndarray, width: int,
-           height: int, colors: Any = None) -> Any:
+           height: int, colors: Any = None, shading: dict[str, Any] | None = None,
+           R_W_C: np.ndarray | None = None) -> Any:
     """Render C views (no grad unless ``colors`` requires it). Returns the RasterOutput.
 
     With view-dependent colour (SH degree > 0) and no ``colors`` given, each view is rendered on its
@@ -195,7 +236,10 @@ def render(splatter: Any, model: GaussianModel | dict[str, Any], T_E_C: np.ndarr
     with torch.no_grad():
         for c in range(len(T)):
             centre = torch.from_numpy(T[c, :3, 3].astype(np.float32))
-            outs.append(splatter.rasterize(means, quats, scales, opac, rgb_of(params, centre).detach(), vm[c:c + 1],
+            sh = shading_tensors(shading) if R_W_C is not None else None
+            R = torch.from_numpy((T[c, :3, :3] @ np.asarray(R_W_C).T).astype(np.float32)) if sh is not None else None
+            outs.append(splatter.rasterize(means, quats, scales, opac, rgb_of(params, centre, sh, R).detach(),
+                                           vm[c:c + 1],
                                            Ks[c:c + 1], width, height))
     return RasterOutput(torch.cat([o.colors for o in outs]), torch.cat([o.depths for o in outs]),
                         torch.cat([o.alphas for o in outs]), outs[0].meta if len(outs) == 1 else {})
@@ -272,6 +316,8 @@ class FitResult:
     seconds: float
     history: list[dict] = field(default_factory=list)
     densify_log: list[dict] = field(default_factory=list)
+    #: learned shading (light_W, ambient, diffuse) or None
+    shading: dict[str, Any] | None = None
 
 
 class Fitter:
@@ -283,7 +329,7 @@ class Fitter:
 
     def __init__(self, views: Views, splatter: Any, cfg: ReconstructConfig, init: GaussianModel, extent: float, *,
                  seed: int = 0, ckpt_path: Path | None = None, log: Callable[[str], None] = print,
-                 iterations: int | None = None) -> None:
+                 iterations: int | None = None, R_W_C: np.ndarray | None = None) -> None:
         import torch
 
         from ..splat.strategy import DensifyOptions, DensifyStrategy
@@ -312,12 +358,24 @@ class Fitter:
         self.vm, self.Ks = camera_tensors(views.T_E_C, views.intrinsics.K)
         self.boxes = mask_boxes(views.mask, self.fc.crop_margin) if self.fc.crop else None
         self.centres = torch.from_numpy(views.T_E_C[:, :3, 3].astype(np.float32))
+        # Shading with a light fixed in W needs the camera's rotation in W (static camera captures).
+        self.R_E_W = None
+        self.shading: dict[str, Any] | None = None
+        if self.fc.shading == "lambert" and R_W_C is not None:
+            R_W_C = np.asarray(R_W_C, np.float64)[:3, :3]
+            self.R_E_W = torch.from_numpy((views.T_E_C[:, :3, :3] @ R_W_C.T).astype(np.float32))
+            toward_cam = R_W_C @ np.array([0.0, -0.5, -1.0])  # initial guess: from the camera, a little above
+            self.shading = {"light_W": torch.nn.Parameter(torch.tensor(toward_cam / np.linalg.norm(toward_cam),
+                                                                       dtype=torch.float32)),
+                            "ambient": torch.nn.Parameter(torch.tensor(0.5)),
+                            "diffuse": torch.nn.Parameter(torch.tensor(0.5))}
+            self.sopt = torch.optim.Adam(list(self.shading.values()), lr=self.fc.lr_shading)
 
     # -- parameters and optimisers (one Adam per parameter, the strategy's convention)
     def _lrs(self) -> dict[str, float]:
         f = self.fc
         return {"means": f.lr_means * self.extent, "quats": f.lr_quats, "scales": f.lr_scales,
-                "opacities": f.lr_opacities, "sh0": f.lr_colors, "sh_rest": f.lr_colors / 20}
+                "opacities": f.lr_opacities, "sh0": f.lr_colors, "sh_rest": f.lr_sh, "normals": f.lr_normals}
 
     def _set_params(self, tensors: dict[str, Any]) -> None:
         import torch
@@ -351,7 +409,7 @@ class Fitter:
         Ks = self.Ks[k:k + 1].clone()
         Ks[:, 0, 2] -= x0
         Ks[:, 1, 2] -= y0
-        colors = rgb_of(mp, self.centres[k])
+        colors = rgb_of(mp, self.centres[k], self.shading, None if self.R_E_W is None else self.R_E_W[k])
         out = self.splatter.rasterize(means, quats, scales, opac, colors, self.vm[k:k + 1], Ks, x1 - x0, y1 - y0)
         gt, m, dgt = (t[k:k + 1, y0:y1, x0:x1] for t in (self.rgb, self.mask, self.depth))
         msum = m.sum().clamp_min(1.0)
@@ -390,6 +448,8 @@ class Fitter:
         state = {"step": self.step, "fingerprint": self._fingerprint(), "extent": self.extent,
                  "params": {k: v.detach().clone() for k, v in self.params.items()},
                  "opts": {k: o.state_dict() for k, o in self.opts.items()}, "strategy": self.sstate,
+                 "shading": None if self.shading is None else {k: v.detach().clone() for k, v in self.shading.items()},
+                 "sopt": None if self.shading is None else self.sopt.state_dict(),
                  "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "order": list(self.order),
                  "history": self.history, "densify_log": self.densify_log}
         self.ckpt_path.parent.mkdir(parents=True, exist_ok=True)
@@ -416,6 +476,11 @@ class Fitter:
         self._set_params(state["params"])
         for k, o in self.opts.items():
             o.load_state_dict(state["opts"][k])
+        if self.shading is not None and state.get("shading") is not None:
+            with torch.no_grad():
+                for k, v in self.shading.items():
+                    v.copy_(state["shading"][k])
+            self.sopt.load_state_dict(state["sopt"])
         self.step = int(state["step"])
         self.sstate = state["strategy"]
         self.rng.bit_generator.state = state["rng"]
@@ -460,6 +525,9 @@ class Fitter:
             for o in self.opts.values():
                 o.step()
                 o.zero_grad(set_to_none=True)
+            if self.shading is not None:
+                self.sopt.step()
+                self.sopt.zero_grad(set_to_none=True)
             self.step += 1
             if self.step % 10 == 0 or self.step == end:
                 n = int(self.params["means"].shape[0])
@@ -472,4 +540,12 @@ class Fitter:
         self.log(f"[reconstruct] fit: {self.step} steps, {self.params['means'].shape[0]} Gaussians, "
                  f"last loss {loss_f:.4f}, batch PSNR {psnr:.2f} dB, {seconds:.1f} s")
         return FitResult(GaussianModel.from_torch(self.model_params()), self.extent, self.step, seconds,
-                         self.history, self.densify_log)
+                         self.history, self.densify_log, self.shading_dict())
+
+    def shading_dict(self) -> dict[str, Any] | None:
+        """The learned shading as plain numbers (meta.json), or None."""
+        if self.shading is None:
+            return None
+        L = self.shading["light_W"].detach()
+        return {"model": "lambert", "light_W": (L / L.norm()).tolist(),
+                "ambient": float(self.shading["ambient"].detach()), "diffuse": float(self.shading["diffuse"].detach())}

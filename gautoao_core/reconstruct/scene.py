@@ -51,7 +51,8 @@ def ply_fields(n_rest: int) -> list[str]:
 
 
 def ply_bytes(model: GaussianModel) -> bytes:
-    """The binary PLY of ``model`` (normals are zero, as 3DGS writes them; f_rest_* only for SH degree > 0)."""
+    """The binary PLY of ``model`` (nx ny nz = the shading normals, zero without shading, as 3DGS
+    writes them; f_rest_* only for SH degree > 0)."""
     model.validate()
     n = len(model)
     n_rest = model.sh_rest.shape[1]
@@ -63,6 +64,8 @@ def ply_bytes(model: GaussianModel) -> bytes:
         rec[f"f_rest_{i}"] = rest[:, i]
     for i, a in enumerate("xyz"):
         rec[a] = model.means[:, i]
+    for i, a in enumerate(("nx", "ny", "nz")):
+        rec[a] = model.normals[:, i]
     for i in range(3):
         rec[f"f_dc_{i}"] = model.sh0[:, i]
         rec[f"scale_{i}"] = model.log_scales[:, i]
@@ -117,9 +120,10 @@ def read_ply(path: str | Path) -> GaussianModel:
     n_rest = sum(p.startswith("f_rest_") for p in props) // 3
     rest = cols([f"f_rest_{i}" for i in range(3 * n_rest)]) if n_rest else np.zeros((n, 0), np.float32)
     sh_rest = np.ascontiguousarray(rest.reshape(n, 3, n_rest).transpose(0, 2, 1))
+    normals = cols(["nx", "ny", "nz"]) if all(a in props for a in ("nx", "ny", "nz")) else None
     return GaussianModel(cols(["x", "y", "z"]), cols([f"rot_{i}" for i in range(4)]), cols([f"scale_{i}" for i in range(3)]),
                          np.ascontiguousarray(rec["opacity"].astype(np.float32)), cols([f"f_dc_{i}" for i in range(3)]),
-                         sh_rest)
+                         sh_rest, normals)
 
 
 # ----------------------------------------------------------------------------- features

@@ -62,7 +62,8 @@ def prepare_views(cap: Capture, indices: list[int], rc: ReconstructConfig, *, ma
 
 
 def fit_views(views: Views, rc: ReconstructConfig, splatter: Any, *, seed: int = 0, ckpt_path: Path | None = None,
-              resume: bool = False, log: Callable[[str], None] = print) -> tuple[FitResult, float]:
+              resume: bool = False, log: Callable[[str], None] = print,
+              T_W_C: np.ndarray | None = None) -> tuple[FitResult, float]:
     """Initialise from depth and fit. Returns (fit result, seconds spent on initialisation)."""
     t0 = time.perf_counter()
     cloud = fused_cloud(views, max_points=rc.fit.init_max_points)
@@ -70,7 +71,8 @@ def fit_views(views: Views, rc: ReconstructConfig, splatter: Any, *, seed: int =
     t_init = time.perf_counter() - t0
     log(f"[reconstruct] init: {cloud.n_raw} masked depth points -> {len(init)} Gaussians (voxel {cloud.voxel * 1000:.1f} mm, "
         f"extent {cloud.extent:.3f} m)")
-    fitter = Fitter(views, splatter, rc, init, cloud.extent, seed=seed, ckpt_path=ckpt_path, log=log)
+    fitter = Fitter(views, splatter, rc, init, cloud.extent, seed=seed, ckpt_path=ckpt_path, log=log,
+                    R_W_C=None if T_W_C is None else np.asarray(T_W_C)[:3, :3])
     return fitter.run(resume=resume), t_init
 
 
@@ -94,7 +96,7 @@ def build_scene(cap: Capture, rc: ReconstructConfig, registry: Any, *, scene_dir
     views, corrections, timings["poses"] = prepare_views(cap, indices, rc, masks_dir=masks_dir, log=log)
     splatter = rc.splatter.create(registry)
     fit, timings["init"] = fit_views(views, rc, splatter, seed=seed, ckpt_path=Path(scene_dir) / CKPT_NAME,
-                                     resume=resume, log=log)
+                                     resume=resume, log=log, T_W_C=cap.T_W_C)
     timings["fit"] = round(fit.seconds, 3)
     model = fit.model
     features: dict[str, np.ndarray] = {}
@@ -126,7 +128,8 @@ def build_scene(cap: Capture, rc: ReconstructConfig, registry: Any, *, scene_dir
         "pose_refinement": {"method": rc.poses.refine, "corrections": [c.as_dict() for c in corrections]},
         "intrinsics": {"width": intr.width, "height": intr.height, "fx": intr.fx, "fy": intr.fy, "cx": intr.cx,
                        "cy": intr.cy, "distortion": list(intr.distortion)},
-        "fit_size": [views.width, views.height], "labels_info": cap.labels_info,
+        "fit_size": [views.width, views.height], "labels_info": cap.labels_info, "shading": fit.shading,
+        "T_W_C": None if cap.T_W_C is None else cap.T_W_C.tolist(),
         "fit": {"steps": fit.steps, "history": fit.history[-5:], "densify": fit.densify_log},
         "lifting": lift_info, "config": config if config is not None else rc.model_dump(mode="json"),
         "versions": _versions(rc.splatter), "timings_s": {k: round(v, 3) for k, v in timings.items()},

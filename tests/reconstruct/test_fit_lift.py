@@ -12,6 +12,10 @@ from gautoao_core.reconstruct.init import fused_cloud
 from gautoao_core.reconstruct.lift import LiftInputs, ViewFeatures, lift_learning_free
 from gautoao_core.reconstruct.synthetic import SPHERES
 
+# numba warns once per process when it finds an old TBB and falls back to another threading layer
+# (an environment matter, not a fault of the code under test).
+pytestmark = pytest.mark.filterwarnings("ignore:.*The TBB threading layer:numba.core.errors.NumbaWarning")
+
 
 def _fit(views, splatter, iterations, tmp_path=None, stop_at=None, resume=False, **fit_opts):
     cfg = ReconstructConfig(iterations=iterations, fit={"densify_from": 20, "densify_every": 20,

@@ -15,6 +15,10 @@ from gautoao_core.reconstruct.init import fused_cloud
 from gautoao_core.reconstruct.poses import correction_of, poses_from_capture, refine_icp
 from gautoao_core.reconstruct.synthetic import SPHERES
 
+# numba warns once per process when it finds an old TBB and falls back to another threading layer
+# (an environment matter, not a fault of the code under test).
+pytestmark = pytest.mark.filterwarnings("ignore:.*The TBB threading layer:numba.core.errors.NumbaWarning")
+
 
 def test_poses_are_inverse_arm_times_camera(tiny_capture):
     cap = read_capture(tiny_capture)
