@@ -53,7 +53,27 @@ def _run(args: argparse.Namespace) -> int:
     for name, folder in (("preprocess", ctx.preprocess_dir), ("reconstruct", ctx.scene_dir), ("query", ctx.results_dir)):
         if name in cfg.stages:
             print(f"{name + ':':<11} {folder}")
+    if "query" in cfg.stages:
+        _print_answers(ctx.results_dir, [t.task for t in cfg.query.tasks])
     report = ctx.run_dir / "report.html"
     if report.exists():
         print(f"report:     {report}")
     return 0
+
+
+def _print_answers(results_dir: Path, tasks: list[str]) -> None:
+    import json
+
+    from gautoao_core.query.answer import slug
+
+    for task in tasks:
+        path = results_dir / slug(task) / "result.json"
+        if not path.exists():
+            continue
+        r = json.loads(path.read_text())
+        print(f"\ntask {task!r} -> part {r['part']!r} (confidence {r['confidence']:.2f}, "
+              f"{r['counts']['part']} Gaussians)")
+        print("  T_E_O (part pose in the end-effector frame, metres):")
+        for row in r["T_E_O"]:
+            print("    [" + "  ".join(f"{v:+.4f}" for v in row) + "]")
+    print()

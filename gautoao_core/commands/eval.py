@@ -1,10 +1,12 @@
 """`gautoao eval ...`: evaluations.
 
+* ``gautoao eval [--json]``: part queries on the simulated library (every object, its labels.json
+  tasks, three corruption strengths of the simulated models), both query modes: mIoU, localisation
+  accuracy and 3D IoU (protocol: docs/evaluation.md). ``gautoao eval CAPTURE...`` evaluates capture
+  folders that carry ground-truth labels, on their own tasks.
 * ``gautoao eval recon [CAPTURE] [--json] [--every K]``: reconstruction PSNR (masked) and depth
   error on held-out frames (logic in :mod:`gautoao_core.reconstruct.eval_recon`); without CAPTURE
   the demo default is captured first.
-* ``gautoao eval [RUN]``: part-query evaluation (mIoU, localisation) - the lead's; its handler
-  goes in :func:`_run_queries`.
 """
 
 from __future__ import annotations
@@ -14,38 +16,39 @@ from pathlib import Path
 
 from ._common import add_overrides
 
-#: First positionals that select an evaluation; anything else is a RUN folder for the query eval.
-TARGETS = ("recon",)
-
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("eval", help="evaluate: `eval recon [CAPTURE]` = held-out reconstruction PSNR / depth error",
+    p = sub.add_parser("eval", help="evaluate part queries (mIoU, localisation) or, with `eval recon`, reconstruction",
                        description=__doc__.split("\n\n", 1)[1] if __doc__ else None,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("target", nargs="?", metavar="recon|RUN",
-                   help="'recon' for the reconstruction evaluation, else the run folder of a query evaluation")
-    p.add_argument("path", nargs="?", type=Path, metavar="CAPTURE",
-                   help="(recon) capture folder or run folder; default: build the demo capture first")
-    p.add_argument("--json", action="store_true", help="print one JSON object (recon: psnr, depth_abs_err_m, ...)")
-    p.add_argument("--every", type=int, default=8, help="(recon) hold out every k-th used frame (default 8)")
-    p.add_argument("--config", type=Path, help="(recon) config whose reconstruct section to use (default: built-in "
-                   "defaults; the demo preset when the demo capture is built)")
-    p.add_argument("--out", type=Path, help="(recon) folder for the demo capture and the fit checkpoint "
-                   "(default: a new temporary folder)")
+    p.add_argument("targets", nargs="*", metavar="recon|CAPTURE",
+                   help="'recon [CAPTURE]' for the reconstruction evaluation; else capture folders with labels "
+                   "(default: the simulated library)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--every", type=int, default=None, help="hold out every k-th frame (default: recon 8, queries 6)")
+    p.add_argument("--config", type=Path, help="base config (default: the demo preset)")
+    p.add_argument("--out", type=Path, help="output folder (default: a new runs/eval-NNN; recon: a temporary folder)")
+    p.add_argument("--objects", nargs="+", metavar="NAME", help="(queries) simulated objects to evaluate (default: all)")
+    p.add_argument("--strengths", nargs="+", choices=["ideal", "default", "doubled"],
+                   help="(queries) corruption strengths of the simulated models (default: all three)")
+    p.add_argument("--quick", action="store_true", help="(queries) a smaller capture and fit, for a first look")
     add_overrides(p)
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    if args.target == "recon":
-        from gautoao_core.reconstruct.eval_recon import main
-
-        return main(args)
-    return _run_queries(args)
-
-
-def _run_queries(args: argparse.Namespace) -> int:
     from gautoao_core.errors import GautoaoError
 
-    raise GautoaoError("'gautoao eval' of part queries is not implemented yet; `gautoao eval recon` evaluates "
-                       "reconstruction")
+    if args.targets and args.targets[0] == "recon":
+        if len(args.targets) > 2:
+            raise GautoaoError("gautoao eval recon takes at most one CAPTURE")
+        from gautoao_core.reconstruct.eval_recon import main
+
+        args.path = Path(args.targets[1]) if len(args.targets) == 2 else None
+        args.every = 8 if args.every is None else args.every
+        return main(args)
+    from gautoao_core.query.eval_cli import run
+
+    args.captures = args.targets
+    args.every = 6 if args.every is None else args.every
+    return run(args)

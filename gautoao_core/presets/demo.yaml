@@ -7,7 +7,7 @@
 # is the same file for users to copy and edit.
 name: demo
 seed: 0
-stages: [capture]
+stages: [capture, preprocess, reconstruct, query]
 capture:
   camera:
     plugin: sim

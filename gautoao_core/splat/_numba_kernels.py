@@ -23,9 +23,17 @@ from __future__ import annotations
 
 import math
 
+import os
+
 import numba
 import numpy as np
 from numba import njit, prange
+
+# Prefer OpenMP, then numba's own workqueue: the TBB found on common Debian systems is too old for
+# numba and trying it first prints a NumbaWarning at the first parallel call. NUMBA_THREADING_LAYER
+# set by the user still wins.
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
 
 from .projection import ALPHA_MAX, ALPHA_THRESHOLD, T_EPS, TILE_SIZE
 
