@@ -96,3 +96,20 @@ def convert_apc(src: str | Path, dst: str | Path, *, min_depth_m: float = 0.2, m
                            ArmState(T_W_E=T_W_E, joints=np.zeros(6), timestamp=float(num)),
                            mask=scene_mask(depth, min_depth_m, max_depth_m), extra={"source_frame": c.name})
     return dst
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m gautoao_core.datasets.apc SRC DST``: convert, then print the capture folder."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m gautoao_core.datasets.apc", description=__doc__.split("\n\n")[0])
+    p.add_argument("src", type=Path, help="the apc-shelf-scene-0000 folder")
+    p.add_argument("dst", type=Path, help="capture folder to write (must not exist)")
+    p.add_argument("--max-depth", type=float, default=1.0, help="mask: farthest depth kept, metres (default 1.0)")
+    a = p.parse_args(argv)
+    print(convert_apc(a.src, a.dst, max_depth_m=a.max_depth))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
