@@ -24,7 +24,7 @@ if TYPE_CHECKING:
 
 
 @hookspec
-def gautoao_components() -> "list[ComponentSpec]":
+def gautoao_components() -> list[ComponentSpec]:
     """Return the components this plugin contributes.
 
     Returns a list of :class:`gautoao_core.registry.ComponentSpec`, each naming a kind

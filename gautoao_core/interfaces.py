@@ -11,8 +11,9 @@ called before ``connect()`` raise :class:`~gautoao_core.errors.NotConnectedError
 from __future__ import annotations
 
 import abc
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, ClassVar, Literal, Sequence
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
 
@@ -59,7 +60,7 @@ class Device(abc.ABC):
     @abc.abstractmethod
     def _disconnect(self) -> None: ...
 
-    def __enter__(self) -> "Device":
+    def __enter__(self) -> Device:
         self.connect()
         return self
 
@@ -217,9 +218,9 @@ class RasterOutput:
     ``n_cameras``, and ``depths`` (C, N) camera-space z of each Gaussian.
     """
 
-    colors: "torch.Tensor"
-    depths: "torch.Tensor"
-    alphas: "torch.Tensor"
+    colors: torch.Tensor
+    depths: torch.Tensor
+    alphas: torch.Tensor
     meta: dict[str, Any] = field(default_factory=dict)
 
 
@@ -240,19 +241,19 @@ class Splatter(abc.ABC):
     @abc.abstractmethod
     def rasterize(
         self,
-        means: "torch.Tensor",
-        quats: "torch.Tensor",
-        scales: "torch.Tensor",
-        opacities: "torch.Tensor",
-        colors: "torch.Tensor",
-        viewmats: "torch.Tensor",
-        Ks: "torch.Tensor",
+        means: torch.Tensor,
+        quats: torch.Tensor,
+        scales: torch.Tensor,
+        opacities: torch.Tensor,
+        colors: torch.Tensor,
+        viewmats: torch.Tensor,
+        Ks: torch.Tensor,
         width: int,
         height: int,
         *,
         near_plane: float = 0.01,
         far_plane: float = 1e10,
-        backgrounds: "torch.Tensor | None" = None,
+        backgrounds: torch.Tensor | None = None,
     ) -> RasterOutput: ...
 
 

@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import importlib.metadata as md
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import pluggy
 from pydantic import BaseModel, ConfigDict

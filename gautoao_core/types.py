@@ -25,7 +25,7 @@ LEVELS: tuple[Level, ...] = ("subpart", "part", "whole")
 def check_shape(name: str, array: Any, shape: tuple[int | None, ...], dtype: Any = None) -> None:
     """Raise :class:`ShapeError` unless ``array`` has ``shape`` (None = any size) and ``dtype``."""
     actual = tuple(getattr(array, "shape", ()))
-    ok = len(actual) == len(shape) and all(s is None or s == a for s, a in zip(shape, actual))
+    ok = len(actual) == len(shape) and all(s is None or s == a for s, a in zip(shape, actual, strict=False))  # lengths checked first
     if not ok:
         want = "x".join("?" if s is None else str(s) for s in shape)
         raise ShapeError(f"{name}: expected shape {want}, got {'x'.join(map(str, actual)) or 'scalar'}")
@@ -51,7 +51,7 @@ class Intrinsics:
         """3x3 float64 camera matrix."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
-    def scaled(self, width: int, height: int) -> "Intrinsics":
+    def scaled(self, width: int, height: int) -> Intrinsics:
         """The same camera resampled to ``width`` x ``height`` pixels."""
         sx, sy = width / self.width, height / self.height
         return Intrinsics(width, height, self.fx * sx, self.fy * sy, self.cx * sx, self.cy * sy, self.distortion)
@@ -75,7 +75,7 @@ class Frame:
     labels: np.ndarray | None = None
     meta: dict[str, Any] = field(default_factory=dict)
 
-    def validate(self) -> "Frame":
+    def validate(self) -> Frame:
         """Check the documented layout; return self."""
         check_shape("Frame.rgb", self.rgb, (None, None, 3), np.uint8)
         h, w = self.rgb.shape[:2]
@@ -129,7 +129,7 @@ class MaskSet:
 
     levels: dict[str, LevelMasks]
 
-    def validate(self, height: int, width: int) -> "MaskSet":
+    def validate(self, height: int, width: int) -> MaskSet:
         if set(self.levels) != set(LEVELS):
             raise ShapeError(f"MaskSet: expected levels {list(LEVELS)}, got {sorted(self.levels)}")
         for name, lm in self.levels.items():

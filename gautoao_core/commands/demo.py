@@ -39,8 +39,8 @@ def _run(args: argparse.Namespace) -> int:
     from gautoao_core.pipeline import run_pipeline
 
     overrides = list(args.override)
-    if args.object:
-        overrides.insert(0, f"capture.camera.object={args.object}")
+    if args.object:  # another object: answer its own labelled tasks instead of the bouquet's
+        overrides[:0] = [f"capture.camera.object={args.object}", "query.tasks=null"]
     path = args.config or preset_path()
     if not Path(path).is_file():
         raise GautoaoError(f"demo preset {path} is missing; reinstall gautoao or pass --config configs/demo.yaml")
@@ -54,23 +54,19 @@ def _run(args: argparse.Namespace) -> int:
         if name in cfg.stages:
             print(f"{name + ':':<11} {folder}")
     if "query" in cfg.stages:
-        _print_answers(ctx.results_dir, [t.task for t in cfg.query.tasks])
+        _print_answers(ctx.results_dir)
     report = ctx.run_dir / "report.html"
     if report.exists():
         print(f"report:     {report}")
     return 0
 
 
-def _print_answers(results_dir: Path, tasks: list[str]) -> None:
+def _print_answers(results_dir: Path) -> None:
     import json
 
-    from gautoao_core.query.answer import slug
-
-    for task in tasks:
-        path = results_dir / slug(task) / "result.json"
-        if not path.exists():
-            continue
+    for path in sorted(results_dir.glob("*/result.json")):
         r = json.loads(path.read_text())
+        task = r["task"]
         print(f"\ntask {task!r} -> part {r['part']!r} (confidence {r['confidence']:.2f}, "
               f"{r['counts']['part']} Gaussians)")
         print("  T_E_O (part pose in the end-effector frame, metres):")

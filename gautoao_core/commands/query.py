@@ -44,7 +44,7 @@ def _run(args: argparse.Namespace) -> int:
                        cfg.reconstruct.splatter, cfg.query)
     tasks = [(t, args.part) for t in args.task] if args.task else None
     if tasks is None and args.part:
-        tasks = [(t.task, args.part) for t in cfg.query.tasks]
+        tasks = [(t.task, args.part) for t in (cfg.query.tasks or [])] or [(t["task"], args.part) for t in sc.tasks]
     out = args.out or run_dir
     results = answer_all(sc, cfg.query, reg, out, object_phrase=args.object, tasks=tasks,
                          log=(lambda m: None) if args.json else print)

@@ -117,8 +117,8 @@ class Preprocessor:
             f = self.dino.dense(image).reshape(-1, self.dino.dim)
             samples.append(f[rng.choice(len(f), min(len(f), 4000), replace=False)])
         x = np.concatenate(samples).astype(np.float64)
-        _, _, vt = np.linalg.svd(x, full_matrices=False)
-        comps = vt[:k].astype(np.float32)
+        evals, evecs = np.linalg.eigh(x.T @ x)  # right-singular vectors of x, via the (D, D) Gram matrix
+        comps = np.ascontiguousarray(evecs[:, ::-1][:, :k].T).astype(np.float32)
         import io
 
         buf = io.BytesIO()

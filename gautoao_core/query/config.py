@@ -20,8 +20,8 @@ class QueryConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     object: str | None = Field(None, description="Object phrase; null = the capture's labels.json description.")
-    tasks: list[TaskSpec] = Field(default_factory=lambda: [TaskSpec(task="enjoy it"), TaskSpec(task="put it into the vase")],
-                                  description="Tasks to answer; one result folder each.")
+    tasks: list[TaskSpec] | None = Field(None, description=(
+        "Tasks to answer, one result folder each; null = the tasks listed in the capture's labels.json."))
     part_selectors: list[PartSelectorRef] = Field(
         default_factory=lambda: [PartSelectorRef(plugin="expert")],
         description="Part selectors tried in order (a fallback chain) until one gives a valid answer.")

@@ -15,7 +15,7 @@ GauTOAO mode, for an object phrase and a part phrase:
    ``fill_similarity`` with the seed's, gives the whole object;
 5. part relevancy at the finest level (``part_level``, default ``subpart``) with the part phrase,
    min-max normalised inside the object and thresholded at ``part_threshold``, restricted to the
-   largest connected piece of the graph, gives the part.
+   pieces of the graph that hold at least ``part_min_piece`` of the largest one, gives the part.
 
 LangSplat mode: one relevancy query with the part phrase at each level; the level with the highest
 peak relevancy wins; the part is the set of Gaussians above the threshold of its normalised
@@ -53,6 +53,9 @@ class TwoStageOptions(BaseModel):
         "the fine work, so a permissive value is safer (chosen once on the simulated default capture)."))
     part_threshold: float = Field(0.5, ge=0, le=1, description=(
         "Part = object Gaussians whose min-max normalised part relevancy (within the object) exceeds this."))
+    part_min_piece: float = Field(0.2, gt=0, le=1, description=(
+        "The part keeps the connected pieces of its candidates holding at least this fraction of the largest piece "
+        "(a bouquet has several blossoms; specks of stray relevancy are dropped)."))
     min_opacity: float = Field(0.05, ge=0, le=1, description="Gaussians below this opacity are ignored by queries.")
 
 
@@ -106,7 +109,7 @@ def knn_graph(points: np.ndarray, k: int, radius: float) -> Any:
 
     n = len(points)
     k = min(k + 1, n)
-    _, idx = cKDTree(points).query(points, k=k, distance_upper_bound=radius)
+    _, idx = cKDTree(points).query(points, k=k, distance_upper_bound=radius, workers=-1)
     idx = idx.reshape(n, -1)
     rows = np.repeat(np.arange(n), idx.shape[1])
     cols = idx.ravel()
@@ -152,15 +155,17 @@ def components(graph: Any, nodes_mask: np.ndarray | None = None) -> np.ndarray:
     return connected_components(g, directed=False)[1]
 
 
-def largest_component(nodes: np.ndarray, graph: Any) -> np.ndarray:
-    """The largest connected piece of ``nodes`` in ``graph`` (sorted indices)."""
+def largest_component(nodes: np.ndarray, graph: Any, min_fraction: float = 1.0) -> np.ndarray:
+    """The connected pieces of ``nodes`` in ``graph`` holding at least ``min_fraction`` of the
+    largest piece's nodes (1.0: the largest piece only). Sorted indices."""
     if len(nodes) == 0:
         return nodes
     mask = np.zeros(graph.shape[0], bool)
     mask[nodes] = True
     lab = components(graph, mask)
     counts = np.bincount(lab[nodes])
-    return np.sort(nodes[lab[nodes] == int(np.argmax(counts))])
+    big = np.flatnonzero(counts >= min_fraction * counts.max())
+    return np.sort(nodes[np.isin(lab[nodes], big)])
 
 
 def _normalise(x: np.ndarray) -> np.ndarray:
@@ -231,9 +236,10 @@ def dino_foreground(splatter: Any, scene: QueryScene, obj_rel: np.ndarray, keep:
     feats = img[..., :-1][covered] / alpha[covered][:, None]
     rel = img[..., -1] / np.maximum(alpha, 1e-6)
     mu = feats.mean(0)
-    _, _, vt = np.linalg.svd(feats - mu, full_matrices=False)
+    x = (feats - mu).astype(np.float64)
+    _, evecs = np.linalg.eigh(x.T @ x)  # (D, D): far cheaper than an SVD of the (pixels, D) matrix
     proj = np.zeros(alpha.shape, np.float32)
-    proj[covered] = (feats - mu) @ vt[0]
+    proj[covered] = x @ evecs[:, -1]
     pos = covered & (proj > 0)
     neg = covered & (proj <= 0)
     mean_rel = lambda m: float(rel[m].mean()) if m.any() else -1.0  # noqa: E731
@@ -285,7 +291,7 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
     part_rel = relevancy(scene.clip[opts.part_level], q_part, negatives).astype(np.float32)
     norm = _normalise(part_rel[obj])
     cand = obj[norm > opts.part_threshold]
-    part = largest_component(cand, graph) if len(cand) else cand
+    part = largest_component(cand, graph, opts.part_min_piece) if len(cand) else cand
     info = {"seed_E": scene.means[seed].tolist(), "dino_mask_coverage": fg["coverage"], "dino_sign": fg["sign"],
             "n_candidates": int(len(cand)), "n_solid": int(len(solid))}
     return QueryResult("gautoao", obj, part, part_rel, obj_rel, opts.part_level, seed, info)

@@ -61,6 +61,7 @@ def scene_context(scene_dir: Path, capture_dir: Path | None, registry: Any, clip
     return SceneContext(scene=scene, splatter=splatter_ref.create(registry), clip=clip_ref.create(registry),
                         T_E_C=T_E_C, K=K, width=width, height=height, T_W_E=T_W_E, grasp=grasp,
                         vocabulary=vocab, synonyms=syn, description=info.get("description") or info.get("object"),
+                        tasks=list(info.get("tasks") or []),
                         versions={"gautoao": __version__, "scene": str(meta.get("versions", {}).get("gautoao", ""))})
 
 
@@ -72,7 +73,15 @@ def answer_all(sc: SceneContext, cfg: QueryConfig, registry: Any, out: Path, *, 
         raise GautoaoError("query: no object phrase; set query.object (or --object), or use a capture whose "
                            "labels.json has a description")
     selectors = [(f"{r.plugin}", r.create(registry)) for r in cfg.part_selectors]
-    todo = tasks if tasks is not None else [(t.task, t.part) for t in cfg.tasks]
+    if tasks is not None:
+        todo = tasks
+    elif cfg.tasks is not None:
+        todo = [(t.task, t.part) for t in cfg.tasks]
+    else:  # the capture's own tasks; their labelled parts are ground truth, so the selectors still answer
+        todo = [(str(t["task"]), None) for t in sc.tasks]
+    if not todo:
+        raise GautoaoError("query: no tasks; list them under query.tasks (or pass --task), or use a capture whose "
+                           "labels.json lists tasks")
     results, dirs = [], []
     log_path = out / "results" / "selection_log.jsonl"
     log_path.parent.mkdir(parents=True, exist_ok=True)

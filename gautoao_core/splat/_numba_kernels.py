@@ -22,7 +22,6 @@ kernels are compiled without caching (every process pays the compile cost once).
 from __future__ import annotations
 
 import math
-
 import os
 
 import numba

@@ -1,13 +1,15 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
-from conftest import SHARED_DATA
 
 from gautoao_core.geometry import make_T
 from gautoao_core.preprocess.config import IsolationOptions
 from gautoao_core.preprocess.features import downsample_index, index_map
 from gautoao_core.preprocess.isolation import depth_coverage, depth_window, isolate, prompts_for
 
-APC = SHARED_DATA / "apc-shelf-scene-0000"
+# shared/ lies beside the repository checkout (DESIGN.md section 6)
+APC = Path(__file__).resolve().parents[3] / "shared" / "data" / "apc-shelf-scene-0000"
 
 
 def apc_depth(i: int) -> np.ndarray:

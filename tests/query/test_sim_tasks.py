@@ -1,10 +1,10 @@
 """The default part selector answers every simulated object's labelled tasks with the labelled part."""
 
 import pytest
+from gautoao_plugins.sim.objects import OBJECT_NAMES, build_object
 
 from gautoao_core.registry import load_registry
 from gautoao_core.selection import select_part
-from gautoao_plugins.sim.objects import OBJECT_NAMES, build_object
 
 
 @pytest.mark.parametrize("name", OBJECT_NAMES)

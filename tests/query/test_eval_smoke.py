@@ -1,0 +1,28 @@
+"""`gautoao eval --json` end to end on one simulated object at a cut-down size, and `gautoao query`
+on the built run (no refitting)."""
+
+import json
+
+from gautoao_core.cli import main
+
+SMALL = ["-o", "capture.camera.width=96", "-o", "capture.camera.height=72", "-o", "capture.trajectory.steps=6",
+         "-o", "reconstruct.iterations=40"]
+
+
+def test_eval_json_and_query_on_built_scene(tmp_path, capsys):
+    out = tmp_path / "eval"
+    assert main(["eval", "--objects", "mug", "--strengths", "ideal", "--json", "--out", str(out), *SMALL]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert set(res) == {"gautoao", "langsplat"}
+    for mode in res.values():
+        v = mode["ideal"]
+        assert 0 <= v["miou"] <= 100 and 0 <= v["accuracy"] <= 100 and v["n"] > 0
+    saved = json.loads((out / "eval.json").read_text())
+    tasks = {d["task"] for d in saved["detail"]}
+    assert len(tasks) >= 2  # the mug's labelled tasks
+    assert "| gautoao |" in (out / "eval.md").read_text()
+    run = out / "mug" / "ideal"
+    assert main(["query", str(run), "--task", "hand it to a person", "--json"]) == 0
+    ans = json.loads(capsys.readouterr().out)
+    assert ans[0]["task"] == "hand it to a person" and ans[0]["part"] == "handle" and len(ans[0]["T_E_O"]) == 4
+    assert (run / "results" / "hand-it-to-a-person" / "result.json").exists() and (run / "report.html").exists()
