@@ -3,9 +3,9 @@
 The scene is synthetic (a stand-in, named as one): N Gaussians on a rod-and-gripper shape with
 512-d CLIP features at three levels and 64-d DINO features, built from concept vectors plus noise
 (as tests/query/test_engine.py does at small size). The timing covers what `gautoao query` does
-per task once the scene is loaded: text embeddings, both relevancy passes, the virtual-view
-render, the kNN graph, the flood fill, the part selection and the part pose. Scene loading is
-timed separately.
+per task once the scene is loaded: both relevancy passes, the virtual-view render, the flood
+fill, the part selection and the part pose. The kNN graph depends only on the Gaussians' centres:
+it is built once per scene (timed on its own row) and cached beside the scene files.
 """
 
 from __future__ import annotations
@@ -52,8 +52,12 @@ def run(json: bool = False, quick: bool = False, n: int = 100_000, repeats: int 
     splatter = load_registry().create("splatter", "cpu")
     neg = np.random.default_rng(1).normal(size=(4, concepts.shape[1])).astype(np.float32)
     opts = TwoStageOptions()
+    t0 = time.perf_counter()
+    scene.graph(opts.knn, opts.fill_radius_m)
+    t_graph = time.perf_counter() - t0
     query_gautoao(scene, splatter, concepts[0], concepts[1], neg, opts)  # numba kernels loaded outside the timing
-    rows = []
+    rows = [{"benchmark": "query", "mode": "kNN graph (once per scene, cached in scene/knn_graph.npz)",
+             "gaussians": n, "seconds": t_graph, "cpus": os.cpu_count()}]
     for mode in ("gautoao", "langsplat"):
         times = []
         for _ in range(repeats):
@@ -68,7 +72,7 @@ def run(json: bool = False, quick: bool = False, n: int = 100_000, repeats: int 
                      "part_gaussians": int(len(res.part_set)), "cpus": os.cpu_count(),
                      "scene": "synthetic stand-in (rod + gripper), 3x512-d CLIP, 64-d DINO"})
     if not json:
-        print(f"{'mode':<10} {'Gaussians':>10} {'seconds':>8}  (median of {repeats}; the LLM call aside)")
+        print(f"{'mode':<58} {'Gaussians':>10} {'seconds':>8}  (median of {repeats}; the LLM call aside)")
         for r in rows:
-            print(f"{r['mode']:<10} {r['gaussians']:>10} {r['seconds']:>8.3f}")
+            print(f"{r['mode']:<58} {r['gaussians']:>10} {r['seconds']:>8.3f}")
     return rows

@@ -74,9 +74,18 @@ class QueryScene:
     rgb: np.ndarray
     clip: dict[str, np.ndarray]
     dino: np.ndarray
+    #: (knn, radius) -> cached kNN graph; filled by :meth:`graph` (and by the scene loader from disk).
+    graphs: dict[tuple[int, float], Any] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return int(self.means.shape[0])
+
+    def graph(self, k: int, radius: float) -> Any:
+        """The kNN graph over the means, built once per (k, radius)."""
+        key = (int(k), float(radius))
+        if key not in self.graphs:
+            self.graphs[key] = knn_graph(self.means, k, radius)
+        return self.graphs[key]
 
 
 @dataclass
@@ -119,11 +128,14 @@ def knn_graph(points: np.ndarray, k: int, radius: float) -> Any:
 
 
 def _restrict(graph: Any, nodes_mask: np.ndarray) -> Any:
-    """The graph with every edge touching a node outside ``nodes_mask`` removed."""
-    from scipy.sparse import diags
+    """The graph with every edge touching a node outside ``nodes_mask`` removed (CSR in, CSR out)."""
+    from scipy.sparse import csr_matrix
 
-    d = diags(nodes_mask.astype(np.int8), dtype=np.int8)
-    return (d @ graph @ d).tocsr()
+    if nodes_mask.all():
+        return graph
+    rows = np.repeat(np.arange(graph.shape[0]), np.diff(graph.indptr))
+    ok = nodes_mask[rows] & nodes_mask[graph.indices]
+    return csr_matrix((graph.data[ok], (rows[ok], graph.indices[ok])), shape=graph.shape)
 
 
 def flood_fill(seed: int, graph: Any, dino: np.ndarray, similarity: float,
@@ -267,7 +279,7 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
         raise GautoaoError("query: fewer than 3 Gaussians pass min_opacity; the scene is empty")
     allowed = np.zeros(len(scene), bool)
     allowed[keep] = True
-    graph = knn_graph(scene.means, opts.knn, opts.fill_radius_m)
+    graph = scene.graph(opts.knn, opts.fill_radius_m)
     # The solid part of the model: the largest connected piece of the graph (the held object is
     # connected to the gripper through the grasp). Floating clumps (background that leaked into a
     # few views) neither frame the virtual view nor can capture the seed.

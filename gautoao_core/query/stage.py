@@ -15,6 +15,34 @@ from .config import QueryConfig
 from .engine import QueryScene
 from .report import write_report
 
+GRAPH_FILE = "knn_graph.npz"
+
+
+def cached_graph(scene: QueryScene, scene_dir: Path, k: int, radius: float) -> None:
+    """Load the kNN graph of ``scene`` from ``scene_dir`` (or build and save it), so repeated queries
+    on a built scene skip the neighbour search. The file is keyed by the means and (k, radius)."""
+    import hashlib
+    import io
+
+    from scipy.sparse import load_npz, save_npz
+
+    from ..capture import atomic_write_bytes
+
+    key = hashlib.sha256(scene.means.tobytes() + f"{k}/{radius}".encode()).hexdigest()[:32]
+    path = scene_dir / GRAPH_FILE
+    tag = scene_dir / (GRAPH_FILE + ".key")
+    if path.exists() and tag.exists() and tag.read_text().strip() == key:
+        try:
+            scene.graphs[(int(k), float(radius))] = load_npz(path).tocsr()
+            return
+        except (OSError, ValueError):
+            pass
+    g = scene.graph(k, radius)
+    buf = io.BytesIO()
+    save_npz(buf, g)
+    atomic_write_bytes(path, buf.getvalue(), durable=False)
+    atomic_write_bytes(tag, key.encode(), durable=False)
+
 
 def load_query_scene(scene_dir: Path) -> tuple[QueryScene, dict[str, Any]]:
     """The reconstruct stage's scene files as a QueryScene (+ their metadata)."""
@@ -39,6 +67,7 @@ def scene_context(scene_dir: Path, capture_dir: Path | None, registry: Any, clip
     from .. import __version__
 
     scene, meta = load_query_scene(scene_dir)
+    cached_graph(scene, scene_dir, cfg.two_stage.knn, cfg.two_stage.fill_radius_m)
     cap = read_capture(capture_dir, verify="none") if capture_dir is not None and capture_dir.exists() else None
     T_E_C = np.stack([f.T_E_C for f in cap.frames]) if cap is not None else np.asarray(meta.get("T_E_C", np.eye(4)[None]))
     if cap is not None:
