@@ -47,10 +47,11 @@ class TwoStageOptions(BaseModel):
         "Neighbours per Gaussian in the flood-fill graph (densification leaves clumps of near-identical clones: "
         "with too few neighbours the graph falls apart into islands)."))
     fill_radius_m: float = Field(0.015, gt=0, description="Longest graph edge (m) the flood fill may cross.")
-    fill_similarity: float = Field(0.5, ge=-1, le=1, description=(
-        "Cosine similarity to the seed's DINO feature a Gaussian needs to join the object. The object set only has "
-        "to exclude what is clearly not the object (background leaks, distractors); the part query inside it does "
-        "the fine work, so a permissive value is safer (chosen once on the simulated default capture)."))
+    fill_similarity: float = Field(0.0, ge=-1, le=1, description=(
+        "Cosine similarity to the seed's DINO feature a Gaussian needs to join the object (0: not pointing away "
+        "from it). The object set only has to exclude what is clearly not the object (background leaks, "
+        "distractors); the part query inside it does the fine work, so a permissive value is safer: on the "
+        "simulated library 0.5 cut whole parts (blossoms) out of the object (docs/results.md)."))
     part_threshold: float = Field(0.5, ge=0, le=1, description=(
         "Part = object Gaussians whose min-max normalised part relevancy (within the object) exceeds this."))
     part_min_piece: float = Field(0.2, gt=0, le=1, description=(
