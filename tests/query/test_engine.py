@@ -72,11 +72,20 @@ def _iou(a_idx, b_mask):
 def test_two_stage_recovers_object_and_part(splatter):
     scene, is_rod, is_tip, c = _scene()
     neg = np.stack([c[k] for k in ("object", "things", "stuff", "texture")])
-    res = query_gautoao(scene, splatter, c["rod"], c["tip"], neg, TwoStageOptions())
+    # here rod and gripper have orthogonal DINO features: a threshold between 0 and 1 separates them
+    res = query_gautoao(scene, splatter, c["rod"], c["tip"], neg, TwoStageOptions(fill_similarity=0.5))
     assert _iou(res.object_set, is_rod) > 0.95  # the flood fill recovers the whole rod, not the gripper
     assert _iou(res.part_set, is_tip) > 0.85
     assert res.seed in np.flatnonzero(is_rod)
     assert 0 < res.confidence <= 1
+
+
+def test_permissive_default_keeps_the_part(splatter):
+    scene, is_rod, is_tip, c = _scene()
+    neg = np.stack([c[k] for k in ("object", "things", "stuff", "texture")])
+    res = query_gautoao(scene, splatter, c["rod"], c["tip"], neg, TwoStageOptions())
+    assert is_rod[res.object_set].sum() >= 0.95 * is_rod.sum()  # nothing of the object is cut away
+    assert _iou(res.part_set, is_tip) > 0.85  # the finest level still finds the part alone
 
 
 def test_langsplat_baseline_picks_a_level_without_grouping(splatter):
