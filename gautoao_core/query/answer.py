@@ -76,14 +76,16 @@ def render_heatmaps(sc: SceneContext, res: QueryResult, views: int) -> list[np.n
     if len(r):
         lo, hi = float(r.min()), float(r.max())
         rel[res.object_set] = (r - lo) / (hi - lo) if hi > lo else 1.0
-    chans = np.concatenate([sc.scene.rgb, rel[:, None]], axis=1).astype(np.float32)
+    member = np.zeros((len(sc.scene), 1), np.float32)
+    member[res.object_set] = 1
+    chans = np.concatenate([sc.scene.rgb, rel[:, None], member], axis=1).astype(np.float32)
     out = []
     for i in picks:
         view = np.linalg.inv(sc.T_E_C[i])
         img, _, alpha = render_channels(sc.splatter, sc.scene, chans, view, sc.K, sc.width, sc.height)
         rgb = np.clip(img[..., :3], 0, 1)
-        heat = heat_colours(img[..., 3] / np.maximum(alpha, 1e-6)).astype(np.float32) / 255
-        a = (alpha * 0.6)[..., None]
+        heat = heat_colours(img[..., 3] / np.maximum(img[..., 4], 1e-6)).astype(np.float32) / 255
+        a = (np.clip(img[..., 4], 0, 1) * 0.6)[..., None]  # heat only over the object set; the rest shows its colour
         out.append((np.clip(rgb * (1 - a) + heat * a, 0, 1) * 255).astype(np.uint8))
     return out
 
