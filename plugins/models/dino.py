@@ -71,7 +71,20 @@ def tokens_to_grid(tokens: np.ndarray, num_prefix: int, gh: int, gw: int) -> np.
     return np.ascontiguousarray(tokens[0, num_prefix:].reshape(gh, gw, -1), dtype=np.float32)
 
 
-class TorchDinoExtractor(FeatureExtractor):
+class _DinoExtractor(FeatureExtractor):
+    """What both DINO runtimes share: ``dim`` from the model metadata, else from one patch-sized run."""
+
+    _dim: int | None
+    patch: int
+
+    @property
+    def dim(self) -> int:
+        if self._dim is None:
+            self._dim = int(self.dense(np.zeros((self.patch, self.patch, 3), np.uint8)).shape[-1])
+        return self._dim
+
+
+class TorchDinoExtractor(_DinoExtractor):
     """Dense ViT patch features from a torch model with ``forward_features(x) -> (B, prefix+N, dim)``."""
 
     family: ClassVar[Literal["clip", "dino"]] = "dino"
@@ -91,12 +104,6 @@ class TorchDinoExtractor(FeatureExtractor):
         self._identity = identity or f"TorchDinoExtractor:{type(model).__name__}"
         self._dim = int(getattr(model, "num_features", 0) or getattr(model, "embed_dim", 0)) or None
 
-    @property
-    def dim(self) -> int:
-        if self._dim is None:
-            self._dim = int(self.dense(np.zeros((self.patch, self.patch, 3), np.uint8)).shape[-1])
-        return self._dim
-
     def dense(self, image: ImageInput) -> np.ndarray:
         rgb = C.image_rgb(image)
         size = grid_size(*rgb.shape[:2], self.long_side, self.patch)
@@ -109,7 +116,7 @@ class TorchDinoExtractor(FeatureExtractor):
         return self._identity
 
 
-class OnnxDinoExtractor(FeatureExtractor):
+class OnnxDinoExtractor(_DinoExtractor):
     """Dense patch features from an ONNX file written by ``gautoao export-onnx dino``."""
 
     family: ClassVar[Literal["clip", "dino"]] = "dino"
@@ -130,12 +137,6 @@ class OnnxDinoExtractor(FeatureExtractor):
         self.patch = patch
         out = self.sess.get_outputs()[0].shape
         self._dim = out[-1] if isinstance(out[-1], int) else None
-
-    @property
-    def dim(self) -> int:
-        if self._dim is None:
-            self._dim = int(self.dense(np.zeros((self.patch, self.patch, 3), np.uint8)).shape[-1])
-        return self._dim
 
     def dense(self, image: ImageInput) -> np.ndarray:
         rgb = C.image_rgb(image)
