@@ -302,10 +302,18 @@ def reference_markdown(registry: Any) -> str:
              "Generated from the option models by `gautoao config reference`; do not edit by hand.", "",
              "## Run sections", ""]
     parts.append(model_reference(RunConfig, "top level"))
-    for title, model in (("capture", CaptureConfig), ("capture.trajectory", TrajectoryOptions),
-                         ("capture.loop", CaptureLoopOptions), ("preprocess", PreprocessConfig),
-                         ("reconstruct", ReconstructConfig), ("query", QueryConfig)):
+
+    def sections(title: str, model: type[BaseModel]) -> None:
+        # every nested option section too (reconstruct.fit, query.two_stage, ...), depth first
         parts.append(model_reference(model, title))
+        for name, f in model.model_fields.items():
+            sub = f.annotation
+            if isinstance(sub, type) and issubclass(sub, BaseModel) and not issubclass(sub, ComponentRef):
+                sections(f"{title}.{name}", sub)
+
+    for title, model in (("capture", CaptureConfig), ("preprocess", PreprocessConfig),
+                         ("reconstruct", ReconstructConfig), ("query", QueryConfig)):
+        sections(title, model)
     parts += ["## Plugins", "", "Each component is written `{plugin: NAME, ...options}`.", ""]
     for spec in registry.specs():
         parts.append(model_reference(spec.options, f"{spec.kind} `{spec.name}` ({spec.distribution})").rstrip()

@@ -101,3 +101,18 @@ def project(points_cam: np.ndarray, K: np.ndarray) -> np.ndarray:
     """Camera-frame (P, 3) points -> pixel (P, 2) xy (z must be > 0)."""
     z = points_cam[:, 2:3]
     return (points_cam[:, :2] / z) * np.array([K[0, 0], K[1, 1]]) + np.array([K[0, 2], K[1, 2]])
+
+
+def raster_K(K: np.ndarray) -> np.ndarray:
+    """Capture intrinsics in the rasteriser's pixel convention.
+
+    Captures, the cameras and :func:`backproject` follow OpenCV and librealsense: the centre of
+    pixel (u, v) is at (u, v). The splatters follow gsplat and the INRIA code: it is at
+    (u + 0.5, v + 0.5). Passing a capture's K to a splatter unchanged renders every view half a
+    pixel off, which blurs the fit and costs held-out PSNR; this shifts the principal point.
+    """
+    Kr = np.array(K, dtype=np.float64, copy=True)
+    Kr[0, 2] += 0.5
+    Kr[1, 2] += 0.5
+    return Kr
+

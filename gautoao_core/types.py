@@ -52,9 +52,11 @@ class Intrinsics:
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
     def scaled(self, width: int, height: int) -> Intrinsics:
-        """The same camera resampled to ``width`` x ``height`` pixels."""
+        """The same camera resampled to ``width`` x ``height`` pixels (pixel centres at integer
+        coordinates, so the principal point maps as ``(c + 0.5) * s - 0.5``)."""
         sx, sy = width / self.width, height / self.height
-        return Intrinsics(width, height, self.fx * sx, self.fy * sy, self.cx * sx, self.cy * sy, self.distortion)
+        return Intrinsics(width, height, self.fx * sx, self.fy * sy, (self.cx + 0.5) * sx - 0.5,
+                          (self.cy + 0.5) * sy - 0.5, self.distortion)
 
 
 @dataclass

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..capture import atomic_write_bytes, atomic_write_json, encode_png
+from ..geometry import raster_K
 from .config import QueryConfig
 from .engine import QueryResult, QueryScene, query_gautoao, query_langsplat, render_channels, text_embeddings
 from .pose import part_pose
@@ -82,7 +83,7 @@ def render_heatmaps(sc: SceneContext, res: QueryResult, views: int) -> list[np.n
     out = []
     for i in picks:
         view = np.linalg.inv(sc.T_E_C[i])
-        img, _, alpha = render_channels(sc.splatter, sc.scene, chans, view, sc.K, sc.width, sc.height)
+        img, _, alpha = render_channels(sc.splatter, sc.scene, chans, view, raster_K(sc.K), sc.width, sc.height)
         rgb = np.clip(img[..., :3], 0, 1)
         heat = heat_colours(img[..., 3] / np.maximum(img[..., 4], 1e-6)).astype(np.float32) / 255
         a = (np.clip(img[..., 4], 0, 1) * 0.6)[..., None]  # heat only over the object set; the rest shows its colour

@@ -30,6 +30,7 @@ import numpy as np
 
 from ..capture import Capture, atomic_write_json
 from ..errors import GautoaoError
+from ..geometry import raster_K
 from .answer import SceneContext, run_query
 from .config import QueryConfig
 from .engine import render_channels
@@ -70,11 +71,12 @@ def part_ids(labels_info: dict[str, Any], part: str) -> list[int]:
 def _resize_labels(labels: np.ndarray, width: int, height: int) -> np.ndarray:
     import cv2
 
-    return cv2.resize(labels, (width, height), interpolation=cv2.INTER_NEAREST)
+    return cv2.resize(labels, (width, height), interpolation=cv2.INTER_NEAREST_EXACT)
 
 
 def gaussian_labels(sc: SceneContext, cap: Capture, views: list[int], tol_m: float = 0.01) -> np.ndarray:
     """GT label per Gaussian (-1 = never seen): majority over ``views`` of the label under its centre."""
+    Kr = raster_K(sc.K)  # the splatter's pixel convention
     n = len(sc.scene)
     votes: dict[int, np.ndarray] = {}
     ones = np.ones((n, 1), np.float32)
@@ -83,13 +85,13 @@ def gaussian_labels(sc: SceneContext, cap: Capture, views: list[int], tol_m: flo
         if lab is None:
             continue
         lab = _resize_labels(lab, sc.width, sc.height)
-        view = np.linalg.inv(cap.frames[i].T_E_C)
-        _, depth, alpha = render_channels(sc.splatter, sc.scene, ones, view, sc.K, sc.width, sc.height)
+        view = np.linalg.inv(sc.T_E_C[i])
+        _, depth, alpha = render_channels(sc.splatter, sc.scene, ones, view, Kr, sc.width, sc.height)
         pc = sc.scene.means @ view[:3, :3].T + view[:3, 3]
         z = pc[:, 2]
         ok = z > 1e-3
         uv = np.zeros((n, 2))
-        uv[ok] = pc[ok, :2] / z[ok, None] * np.diag(sc.K)[:2] + sc.K[:2, 2]
+        uv[ok] = pc[ok, :2] / z[ok, None] * np.diag(Kr)[:2] + Kr[:2, 2]  # floor() below: pixel centres at +0.5
         u, v = np.floor(uv[:, 0]).astype(int), np.floor(uv[:, 1]).astype(int)
         ok &= (u >= 0) & (u < sc.width) & (v >= 0) & (v < sc.height)
         idx = np.flatnonzero(ok)
@@ -117,6 +119,7 @@ class TaskEval:
 def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phrase: str, task: str, part: str,
                   cfg: QueryConfig, mode: str, g_labels: np.ndarray | None) -> TaskEval:
     """Scores of one (task, mode) over the held-out ``views``."""
+    Kr = raster_K(sc.K)  # the splatter's pixel convention
     info = cap.labels_info or {}
     ids = part_ids(info, part)
     res = run_query(sc, object_phrase, part, cfg, mode=mode)
@@ -131,7 +134,7 @@ def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phras
         gt = np.isin(_resize_labels(lab, sc.width, sc.height), ids)
         if not gt.any():
             continue  # the part is not visible in this view
-        view = np.linalg.inv(cap.frames[i].T_E_C)
+        view = np.linalg.inv(sc.T_E_C[i])
         maps = []
         for lv in levels:
             feats = sc.scene.clip[lv]
@@ -140,12 +143,12 @@ def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phras
                 ind[res.object_set] = 1
                 f = np.zeros_like(feats)
                 f[res.object_set] = feats[res.object_set]
-                img, _, alpha = render_channels(sc.splatter, sc.scene, np.concatenate([f, ind], 1), view, sc.K,
+                img, _, alpha = render_channels(sc.splatter, sc.scene, np.concatenate([f, ind], 1), view, Kr,
                                                 sc.width, sc.height)
                 share = img[..., -1] / np.maximum(alpha, 1e-6)
                 maps.append(relevancy(img[..., :-1], q, neg) * share)
             else:
-                img, _, _ = render_channels(sc.splatter, sc.scene, feats, view, sc.K, sc.width, sc.height)
+                img, _, _ = render_channels(sc.splatter, sc.scene, feats, view, Kr, sc.width, sc.height)
                 maps.append(relevancy(img, q, neg))
         score = evaluate_view(np.stack(maps), gt, kernel=kernel)
         out.views.append({"frame": cap.frames[i].name, "iou": score.iou, "hit": bool(score.hit),

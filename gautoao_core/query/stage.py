@@ -69,7 +69,12 @@ def scene_context(scene_dir: Path, capture_dir: Path | None, registry: Any, clip
     scene, meta = load_query_scene(scene_dir)
     cached_graph(scene, scene_dir, cfg.two_stage.knn, cfg.two_stage.fill_radius_m)
     cap = read_capture(capture_dir, verify="none") if capture_dir is not None and capture_dir.exists() else None
-    T_E_C = np.stack([f.T_E_C for f in cap.frames]) if cap is not None else np.asarray(meta.get("T_E_C", np.eye(4)[None]))
+    if cap is not None:  # every capture frame (held-out ones too), with the fit's extrinsic correction
+        T_E_C = np.stack([f.T_E_C for f in cap.frames])
+        if meta.get("camera_correction") is not None:
+            T_E_C = T_E_C @ np.asarray(meta["camera_correction"], np.float64)
+    else:
+        T_E_C = np.asarray(meta.get("T_E_C", np.eye(4)[None]))
     if cap is not None:
         intr = cap.intrinsics
     else:

@@ -19,6 +19,14 @@ class PoseConfig(BaseModel):
     icp_rounds: int = Field(2, ge=1, description="Refinement rounds (each re-fuses the model with the corrected poses).")
     icp_max_correction_m: float = Field(0.03, gt=0, description=(
         "A correction larger than this (metres) is treated as a failed registration and discarded."))
+    optimise_extrinsic: bool = Field(True, description=(
+        "Optimise one correction of the camera extrinsic (6 DoF, shared by all frames) jointly with the "
+        "Gaussians: a hand-eye calibration error shifts every T_E_C the same way in the camera frame. The "
+        "correction is saved (scene meta.json camera_correction) and applied to every view rendered later, "
+        "held-out ones included."))
+    extrinsic_lr: float = Field(1e-3, gt=0, description=(
+        "Adam step of the extrinsic correction (radians; translation in units of the object's extent)."))
+    extrinsic_from: int = Field(100, ge=0, description="First fit step that optimises the extrinsic (the Gaussians settle first).")
 
 
 class FitConfig(BaseModel):
@@ -31,11 +39,14 @@ class FitConfig(BaseModel):
     sh_degree: int = Field(1, ge=0, le=2, description=(
         "Degree of the view-dependent colour (spherical harmonics; 0 = one colour per Gaussian). The light is "
         "fixed in W while the object turns, so shading changes with the view; degree 1 models most of it."))
-    shading: Literal["none", "lambert"] = Field("lambert", description=(
-        "Lambertian shading under one light fixed in W (learned direction, ambient and diffuse terms; a normal "
-        "per Gaussian, initialised from the depth cloud): the object turns under a fixed light, so its shading "
-        "changes with the frame. Needs T_W_C (arm captures); 'none' for scenes whose light moves with E."))
-    lr_normals: float = Field(5e-3, gt=0, description="Adam step of the per-Gaussian normals (shading 'lambert').")
+    shading: Literal["none", "lambert", "phong"] = Field("phong", description=(
+        "Shading under one light fixed in W: the object turns under it, so its shading changes with the frame. "
+        "'lambert': learned light direction, ambient and diffuse terms, a normal per Gaussian (initialised from "
+        "the depth cloud); 'phong': lambert plus a white Blinn-Phong highlight with a learned strength and "
+        "shininess per Gaussian (metal, glaze, anodised parts). Needs T_W_C (arm captures); 'none' for scenes "
+        "whose light moves with E."))
+    lr_normals: float = Field(5e-3, gt=0, description="Adam step of the per-Gaussian normals (shading 'lambert', 'phong').")
+    lr_specular: float = Field(5e-2, gt=0, description="Adam step of the per-Gaussian highlight strength and shininess (shading 'phong').")
     lr_shading: float = Field(1e-2, gt=0, description="Adam step of the light direction, ambient and diffuse terms.")
     init_opacity: float = Field(0.5, gt=0, lt=1, description="Initial opacity of every Gaussian.")
     lr_means: float = Field(1.6e-4, gt=0, description="Adam step of the means, times the object's extent (3DGS default); decays 100x over the fit.")

@@ -105,8 +105,8 @@ def load_views(cap: Capture, indices: list[int], *, masks_dir: Path | None = Non
         mask = load_mask(cap, i, masks_dir)
         if downscale > 1:
             rgb = cv2.resize(rgb, (W, H), interpolation=cv2.INTER_AREA)
-            depth = cv2.resize(depth, (W, H), interpolation=cv2.INTER_NEAREST)
-            mask = cv2.resize(mask.astype(np.uint8), (W, H), interpolation=cv2.INTER_NEAREST) > 0
+            depth = cv2.resize(depth, (W, H), interpolation=cv2.INTER_NEAREST_EXACT)
+            mask = cv2.resize(mask.astype(np.uint8), (W, H), interpolation=cv2.INTER_NEAREST_EXACT) > 0
         rgbs.append(rgb.astype(np.float32) / 255.0)
         depths.append(np.nan_to_num(depth, nan=0.0).astype(np.float32))
         masks.append(mask)

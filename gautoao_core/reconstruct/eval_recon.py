@@ -28,7 +28,7 @@ from ..errors import GautoaoError
 from .config import ReconstructConfig
 from .data import used_indices
 from .fit import masked_psnr, render
-from .stage import fit_views, prepare_views
+from .stage import correction_summary, fit_views, prepare_views
 
 
 def evaluate_capture(capture_dir: Path, rc: ReconstructConfig, registry: Any, *, every: int = 8,
@@ -51,6 +51,8 @@ def evaluate_capture(capture_dir: Path, rc: ReconstructConfig, registry: Any, *,
     splatter = rc.splatter.create(registry)
     ckpt = None if work_dir is None else Path(work_dir) / "eval_recon_ckpt.pt"
     fit, _ = fit_views(views, rc, splatter, seed=seed, ckpt_path=ckpt, log=log, T_W_C=cap.T_W_C)
+    if fit.camera_correction is not None:  # the learned extrinsic correction holds for every frame
+        held.T_E_C = held.T_E_C @ fit.camera_correction
     per_frame = []
     preds, depth_err = [], []
     for k in range(len(held)):
@@ -70,7 +72,8 @@ def evaluate_capture(capture_dir: Path, rc: ReconstructConfig, registry: Any, *,
     return {"psnr": round(psnr, 3), "depth_abs_err_m": round(float(errs.mean()), 5) if errs.size else None,
             "capture": str(capture_dir), "every": every, "n_train": len(train), "n_test": len(test),
             "fit_size": [held.width, held.height], "n_gaussians": len(fit.model), "iterations": fit.steps,
-            "splatter": rc.splatter.plugin, "seconds": round(time.perf_counter() - t0, 2), "per_frame": per_frame}
+            "splatter": rc.splatter.plugin,
+            "camera_correction": correction_summary(fit.camera_correction), "seconds": round(time.perf_counter() - t0, 2), "per_frame": per_frame}
 
 
 def build_demo_capture(out: Path, registry: Any, overrides: list[str] | None = None,

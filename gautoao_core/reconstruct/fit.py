@@ -35,10 +35,12 @@ C0 = 0.28209479177387814
 #: First- and second-order real SH constants (the 3DGS convention).
 C1 = 0.4886025119029199
 C2 = (1.0925484305920792, -1.0925484305920792, 0.31539156525252005, -1.0925484305920792, 0.5462742152960396)
-PARAM_NAMES = ("means", "quats", "log_scales", "logit_opacities", "sh0", "sh_rest", "normals")
+PARAM_NAMES = ("means", "quats", "log_scales", "logit_opacities", "sh0", "sh_rest", "normals", "specular")
 #: GaussianModel field -> name in :mod:`gautoao_core.splat.strategy` (log-scales, logit-opacities).
 STRATEGY_NAMES = {"means": "means", "quats": "quats", "log_scales": "scales", "logit_opacities": "opacities",
-                  "sh0": "sh0", "sh_rest": "sh_rest", "normals": "normals"}
+                  "sh0": "sh0", "sh_rest": "sh_rest", "normals": "normals", "specular": "specular"}
+#: Initial highlight of a Gaussian under shading 'phong': strength sigmoid(-4) ~ 0.02, shininess 20.
+SPECULAR_INIT = (-4.0, math.log(20.0))
 
 
 @dataclass
@@ -62,12 +64,17 @@ class GaussianModel:
     sh_rest: np.ndarray | None = None
     #: (N, 3) surface normals in E used by the shading model (zeros = none; the PLY's nx ny nz).
     normals: np.ndarray | None = None
+    #: (N, 2) Blinn-Phong highlight of shading 'phong': (logit strength, log shininess); unused otherwise.
+    specular: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        n = self.means.shape[0]
         if self.sh_rest is None:
-            self.sh_rest = np.zeros((self.means.shape[0], 0, 3), np.float32)
+            self.sh_rest = np.zeros((n, 0, 3), np.float32)
         if self.normals is None:
-            self.normals = np.zeros((self.means.shape[0], 3), np.float32)
+            self.normals = np.zeros((n, 3), np.float32)
+        if self.specular is None:
+            self.specular = np.tile(np.asarray(SPECULAR_INIT, np.float32), (n, 1))
 
     @property
     def sh_degree(self) -> int:
@@ -84,7 +91,8 @@ class GaussianModel:
 
         n = len(self)
         for name, shape in (("means", (n, 3)), ("quats", (n, 4)), ("log_scales", (n, 3)),
-                            ("logit_opacities", (n,)), ("sh0", (n, 3)), ("sh_rest", (n, None, 3)), ("normals", (n, 3))):
+                            ("logit_opacities", (n,)), ("sh0", (n, 3)), ("sh_rest", (n, None, 3)), ("normals", (n, 3)),
+                            ("specular", (n, 2))):
             check_shape(f"GaussianModel.{name}", getattr(self, name), shape, np.float32)
         return self
 
@@ -174,7 +182,8 @@ def rgb_of(params: dict[str, Any], cam_centre: Any = None, shading: dict[str, An
     """(N, 3) colours seen from a camera at ``cam_centre`` (E): SH0 colour (the albedo when shaded),
     times the Lambertian factor ``ambient + diffuse * max(0, n . L_E)`` when ``shading`` is given
     (light direction ``light_W`` fixed in W, ``L_E = R_E_W @ light_W``; two-sided normals facing the
-    camera), plus the higher-order SH term."""
+    camera), plus a white Blinn-Phong highlight ``k_s * max(0, n . h)^shininess`` (h = half vector
+    of light and view) when the shading model is 'phong', plus the higher-order SH term."""
     base = 0.5 + C0 * params["sh0"]
     d = None
     if cam_centre is not None:
@@ -185,8 +194,18 @@ def rgb_of(params: dict[str, Any], cam_centre: Any = None, shading: dict[str, An
         n = n / n.norm(dim=-1, keepdim=True).clamp_min(1e-8)
         n = n * -((n * d).sum(-1, keepdim=True).sign() + 0.5).sign()  # face the camera (d points away)
         L = shading["light_W"] / shading["light_W"].norm().clamp_min(1e-8)
-        ndl = (n @ (R_E_W @ L)).clamp_min(0.0)
-        base = base * (shading["ambient"] + shading["diffuse"] * ndl)[:, None]
+        L_E = R_E_W @ L
+        ndl = n @ L_E
+        base = base * (shading["ambient"] + shading["diffuse"] * ndl.clamp_min(0.0))[:, None]
+        if shading.get("model") == "phong":
+            import torch
+
+            h = L_E[None] - d  # light + view (d points from the camera to the Gaussian)
+            h = h / h.norm(dim=-1, keepdim=True).clamp_min(1e-8)
+            ndh = (n * h).sum(-1).clamp(1e-6, 1.0)
+            spec = params["specular"]
+            hl = torch.sigmoid(spec[:, 0]) * torch.exp(torch.exp(spec[:, 1]) * torch.log(ndh)) * (ndl > 0)
+            base = base + hl[:, None]
     rest = params.get("sh_rest")
     if rest is not None and rest.shape[1] > 0 and d is not None:
         base = base + (sh_basis(d, rest.shape[1])[:, :, None] * rest).sum(1)
@@ -200,15 +219,19 @@ def shading_tensors(shading: dict[str, Any] | None) -> dict[str, Any] | None:
     if not shading:
         return None
     return {"light_W": torch.tensor(shading["light_W"], dtype=torch.float32),
-            "ambient": torch.tensor(float(shading["ambient"])), "diffuse": torch.tensor(float(shading["diffuse"]))}
+            "ambient": torch.tensor(float(shading["ambient"])), "diffuse": torch.tensor(float(shading["diffuse"])),
+            "model": shading.get("model", "lambert")}
 
 
 def camera_tensors(T_E_C: np.ndarray, K: np.ndarray) -> tuple[Any, Any]:
-    """viewmats (C, 4, 4) and Ks (C, 3, 3) float32 tensors."""
+    """viewmats (C, 4, 4) and Ks (C, 3, 3) float32 tensors for the splatter, from poses and a capture's
+    K (converted to the rasteriser's pixel-centre convention, :func:`~gautoao_core.geometry.raster_K`)."""
     import torch
 
+    from ..geometry import raster_K
+
     vm = torch.from_numpy(world_to_camera(np.asarray(T_E_C).reshape(-1, 4, 4)).astype(np.float32))
-    Ks = torch.from_numpy(np.repeat(np.asarray(K, np.float32)[None], vm.shape[0], 0))
+    Ks = torch.from_numpy(np.repeat(raster_K(K).astype(np.float32)[None], vm.shape[0], 0))
     return vm, Ks
 
 
@@ -318,6 +341,52 @@ class FitResult:
     densify_log: list[dict] = field(default_factory=list)
     #: learned shading (light_W, ambient, diffuse) or None
     shading: dict[str, Any] | None = None
+    #: learned camera correction (4x4, T_E_C corrected = T_E_C @ this, the same for every frame) or None
+    camera_correction: np.ndarray | None = None
+
+
+def se3_exp(xi: Any) -> Any:
+    """4x4 rigid transform (torch) of a 6-vector (rotation vector, translation); first order in
+    the translation, exact (Rodrigues) in the rotation: corrections here are small."""
+    import torch
+
+    w, t = xi[:3], xi[3:]
+    th = w.norm().clamp_min(1e-12)
+    k = w / th
+    Kx = torch.zeros(3, 3, dtype=xi.dtype)
+    Kx[0, 1], Kx[0, 2], Kx[1, 0], Kx[1, 2], Kx[2, 0], Kx[2, 1] = -k[2], k[1], k[2], -k[0], -k[1], k[0]
+    R = torch.eye(3, dtype=xi.dtype) + torch.sin(th) * Kx + (1 - torch.cos(th)) * (Kx @ Kx)
+    T = torch.eye(4, dtype=xi.dtype)
+    T = torch.cat([torch.cat([R, t[:, None]], 1), T[3:]], 0)
+    return T
+
+
+def _quat_of_matrix(R: Any) -> Any:
+    """wxyz quaternion (torch) of a rotation matrix close to the identity."""
+    import torch
+
+    w = torch.sqrt((1 + R[0, 0] + R[1, 1] + R[2, 2]).clamp_min(1e-12)) / 2
+    return torch.stack([w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w)])
+
+
+def _quat_mul(a: Any, b: Any) -> Any:
+    """Hamilton product a * b (a (4,), b (N, 4), wxyz)."""
+    import torch
+
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b.unbind(-1)
+    return torch.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                        aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
+
+
+def moved_params(params: dict[str, Any], M: Any) -> dict[str, Any]:
+    """The parameters of the Gaussians moved by the rigid transform M (4x4 torch, in E)."""
+    R, t = M[:3, :3], M[:3, 3]
+    out = dict(params)
+    out["means"] = params["means"] @ R.T + t
+    out["quats"] = _quat_mul(_quat_of_matrix(R), params["quats"])
+    out["normals"] = params["normals"] @ R.T
+    return out
 
 
 class Fitter:
@@ -361,7 +430,7 @@ class Fitter:
         # Shading with a light fixed in W needs the camera's rotation in W (static camera captures).
         self.R_E_W = None
         self.shading: dict[str, Any] | None = None
-        if self.fc.shading == "lambert" and R_W_C is not None:
+        if self.fc.shading in ("lambert", "phong") and R_W_C is not None:
             R_W_C = np.asarray(R_W_C, np.float64)[:3, :3]
             self.R_E_W = torch.from_numpy((views.T_E_C[:, :3, :3] @ R_W_C.T).astype(np.float32))
             toward_cam = R_W_C @ np.array([0.0, -0.5, -1.0])  # initial guess: from the camera, a little above
@@ -370,12 +439,21 @@ class Fitter:
                             "ambient": torch.nn.Parameter(torch.tensor(0.5)),
                             "diffuse": torch.nn.Parameter(torch.tensor(0.5))}
             self.sopt = torch.optim.Adam(list(self.shading.values()), lr=self.fc.lr_shading)
+        # One correction of the camera extrinsic shared by all frames: a hand-eye (T_W_C) error moves
+        # every T_E_C = inv(T_W_E) @ T_W_C by the same camera-frame transform, which SfM-free poses
+        # cannot see but the photometric fit can. Applied to the Gaussians per view (the splatters
+        # give no gradient to viewmats): rendering M_k @ G with viewmat V_k = rendering G from T_E_C_k @ delta.
+        self.cam_xi = None
+        if self.cfg.poses.optimise_extrinsic and len(views) >= 3:
+            self.cam_xi = torch.nn.Parameter(torch.zeros(6, dtype=torch.float32))
+            self.copt = torch.optim.Adam([self.cam_xi], lr=self.cfg.poses.extrinsic_lr)
+            self.T_C_E = torch.from_numpy(world_to_camera(views.T_E_C).astype(np.float32))
 
     # -- parameters and optimisers (one Adam per parameter, the strategy's convention)
     def _lrs(self) -> dict[str, float]:
         f = self.fc
         return {"means": f.lr_means * self.extent, "quats": f.lr_quats, "scales": f.lr_scales,
-                "opacities": f.lr_opacities, "sh0": f.lr_colors, "sh_rest": f.lr_sh, "normals": f.lr_normals}
+                "opacities": f.lr_opacities, "sh0": f.lr_colors, "sh_rest": f.lr_sh, "normals": f.lr_normals, "specular": f.lr_specular}
 
     def _set_params(self, tensors: dict[str, Any]) -> None:
         import torch
@@ -404,12 +482,21 @@ class Fitter:
         import torch
 
         mp = self.model_params()
-        means, quats, scales, opac = activated(mp)
         x0, y0, x1, y1 = (0, 0, self.views.width, self.views.height) if self.boxes is None else (int(v) for v in self.boxes[k])
         Ks = self.Ks[k:k + 1].clone()
         Ks[:, 0, 2] -= x0
         Ks[:, 1, 2] -= y0
-        colors = rgb_of(mp, self.centres[k], self.shading, None if self.R_E_W is None else self.R_E_W[k])
+        shading = None if self.shading is None else {**self.shading, "model": self.fc.shading}
+        R_E_W = None if self.R_E_W is None else self.R_E_W[k]
+        if self.cam_xi is not None and self.step >= self.cfg.poses.extrinsic_from:
+            # extrinsic lr is in (rad, extent units): scale the translation by the object's extent
+            xi = torch.cat([self.cam_xi[:3], self.cam_xi[3:] * self.extent])
+            T_E_C = torch.linalg.inv(self.T_C_E[k])
+            M = T_E_C @ torch.linalg.inv(se3_exp(xi)) @ self.T_C_E[k]
+            mp = moved_params(mp, M)
+            R_E_W = None if R_E_W is None else M[:3, :3] @ R_E_W
+        means, quats, scales, opac = activated(mp)
+        colors = rgb_of(mp, self.centres[k], shading, R_E_W)
         out = self.splatter.rasterize(means, quats, scales, opac, colors, self.vm[k:k + 1], Ks, x1 - x0, y1 - y0)
         gt, m, dgt = (t[k:k + 1, y0:y1, x0:x1] for t in (self.rgb, self.mask, self.depth))
         msum = m.sum().clamp_min(1.0)
@@ -450,6 +537,8 @@ class Fitter:
                  "opts": {k: o.state_dict() for k, o in self.opts.items()}, "strategy": self.sstate,
                  "shading": None if self.shading is None else {k: v.detach().clone() for k, v in self.shading.items()},
                  "sopt": None if self.shading is None else self.sopt.state_dict(),
+                 "cam_xi": None if self.cam_xi is None else self.cam_xi.detach().clone(),
+                 "copt": None if self.cam_xi is None else self.copt.state_dict(),
                  "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "order": list(self.order),
                  "history": self.history, "densify_log": self.densify_log}
         self.ckpt_path.parent.mkdir(parents=True, exist_ok=True)
@@ -481,6 +570,10 @@ class Fitter:
                 for k, v in self.shading.items():
                     v.copy_(state["shading"][k])
             self.sopt.load_state_dict(state["sopt"])
+        if self.cam_xi is not None and state.get("cam_xi") is not None:
+            with torch.no_grad():
+                self.cam_xi.copy_(state["cam_xi"])
+            self.copt.load_state_dict(state["copt"])
         self.step = int(state["step"])
         self.sstate = state["strategy"]
         self.rng.bit_generator.state = state["rng"]
@@ -528,6 +621,9 @@ class Fitter:
             if self.shading is not None:
                 self.sopt.step()
                 self.sopt.zero_grad(set_to_none=True)
+            if self.cam_xi is not None:
+                self.copt.step()
+                self.copt.zero_grad(set_to_none=True)
             self.step += 1
             if self.step % 10 == 0 or self.step == end:
                 n = int(self.params["means"].shape[0])
@@ -540,12 +636,22 @@ class Fitter:
         self.log(f"[reconstruct] fit: {self.step} steps, {self.params['means'].shape[0]} Gaussians, "
                  f"last loss {loss_f:.4f}, batch PSNR {psnr:.2f} dB, {seconds:.1f} s")
         return FitResult(GaussianModel.from_torch(self.model_params()), self.extent, self.step, seconds,
-                         self.history, self.densify_log, self.shading_dict())
+                         self.history, self.densify_log, self.shading_dict(), self.camera_correction())
+
+    def camera_correction(self) -> np.ndarray | None:
+        """The learned extrinsic correction as a 4x4 float64 array (T_E_C corrected = T_E_C @ it), or None."""
+        if self.cam_xi is None:
+            return None
+        import torch
+
+        with torch.no_grad():
+            xi = torch.cat([self.cam_xi[:3], self.cam_xi[3:] * self.extent]).double()
+            return se3_exp(xi).numpy()
 
     def shading_dict(self) -> dict[str, Any] | None:
         """The learned shading as plain numbers (meta.json), or None."""
         if self.shading is None:
             return None
         L = self.shading["light_W"].detach()
-        return {"model": "lambert", "light_W": (L / L.norm()).tolist(),
+        return {"model": self.fc.shading, "light_W": (L / L.norm()).tolist(),
                 "ambient": float(self.shading["ambient"].detach()), "diffuse": float(self.shading["diffuse"].detach())}

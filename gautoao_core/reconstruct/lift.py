@@ -122,7 +122,7 @@ def lift_inputs(preprocess_dir: Path, names: list[str], T_E_C: np.ndarray, full:
     for n, f in zip(names, feats, strict=True):
         if f.size != (h, w):
             raise GautoaoError(f"features of {n} are {f.size[1]}x{f.size[0]}, others {w}x{h}; re-run the preprocess stage")
-    masks = np.stack([cv2.resize(m.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0 for m in masks_full])
+    masks = np.stack([cv2.resize(m.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST_EXACT) > 0 for m in masks_full])
     return LiftInputs(np.asarray(T_E_C, np.float64), full.scaled(w, h), masks, feats, list(names))
 
 

@@ -45,9 +45,13 @@ _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
 
 # ----------------------------------------------------------------------------- PLY
+#: Extra vertex properties of shading 'phong' (logit highlight strength, log shininess); viewers skip them.
+SPEC_FIELDS = ["spec_strength", "spec_shininess"]
+
+
 def ply_fields(n_rest: int) -> list[str]:
     """Vertex properties for ``n_rest`` higher-order SH coefficients per channel (INRIA order)."""
-    return PLY_FIELDS[:9] + [f"f_rest_{i}" for i in range(3 * n_rest)] + PLY_FIELDS[9:]
+    return PLY_FIELDS[:9] + [f"f_rest_{i}" for i in range(3 * n_rest)] + PLY_FIELDS[9:] + SPEC_FIELDS
 
 
 def ply_bytes(model: GaussianModel) -> bytes:
@@ -72,6 +76,8 @@ def ply_bytes(model: GaussianModel) -> bytes:
     for i in range(4):
         rec[f"rot_{i}"] = model.quats[:, i]
     rec["opacity"] = model.logit_opacities
+    for i, a in enumerate(SPEC_FIELDS):
+        rec[a] = model.specular[:, i]
     header = "ply\nformat binary_little_endian 1.0\n" f"element vertex {n}\n"
     header += "".join(f"property float {f}\n" for f in fields) + "end_header\n"
     return header.encode("ascii") + rec.tobytes()
@@ -121,9 +127,10 @@ def read_ply(path: str | Path) -> GaussianModel:
     rest = cols([f"f_rest_{i}" for i in range(3 * n_rest)]) if n_rest else np.zeros((n, 0), np.float32)
     sh_rest = np.ascontiguousarray(rest.reshape(n, 3, n_rest).transpose(0, 2, 1))
     normals = cols(["nx", "ny", "nz"]) if all(a in props for a in ("nx", "ny", "nz")) else None
+    specular = cols(SPEC_FIELDS) if all(a in props for a in SPEC_FIELDS) else None
     return GaussianModel(cols(["x", "y", "z"]), cols([f"rot_{i}" for i in range(4)]), cols([f"scale_{i}" for i in range(3)]),
                          np.ascontiguousarray(rec["opacity"].astype(np.float32)), cols([f"f_dc_{i}" for i in range(3)]),
-                         sh_rest, normals)
+                         sh_rest, normals, specular)
 
 
 # ----------------------------------------------------------------------------- features

@@ -76,6 +76,14 @@ def fit_views(views: Views, rc: ReconstructConfig, splatter: Any, *, seed: int =
     return fitter.run(resume=resume), t_init
 
 
+def correction_summary(T: np.ndarray | None) -> dict[str, float] | None:
+    """Size of an extrinsic correction: translation (mm) and rotation angle (degrees)."""
+    if T is None:
+        return None
+    ang = np.degrees(np.arccos(np.clip((np.trace(T[:3, :3]) - 1) / 2, -1.0, 1.0)))
+    return {"translation_mm": round(float(np.linalg.norm(T[:3, 3]) * 1000), 3), "rotation_deg": round(float(ang), 4)}
+
+
 def _versions(splatter_ref: Any) -> dict[str, str]:
     import torch
 
@@ -99,6 +107,10 @@ def build_scene(cap: Capture, rc: ReconstructConfig, registry: Any, *, scene_dir
                                      resume=resume, log=log, T_W_C=cap.T_W_C)
     timings["fit"] = round(fit.seconds, 3)
     model = fit.model
+    if fit.camera_correction is not None:
+        views.T_E_C = views.T_E_C @ fit.camera_correction
+        c = correction_summary(fit.camera_correction)
+        log(f"[reconstruct] extrinsic correction: {c['translation_mm']:.2f} mm, {c['rotation_deg']:.3f} deg")
     features: dict[str, np.ndarray] = {}
     weights: dict[str, np.ndarray] = {}
     langsplat = None
@@ -130,6 +142,8 @@ def build_scene(cap: Capture, rc: ReconstructConfig, registry: Any, *, scene_dir
                        "cy": intr.cy, "distortion": list(intr.distortion)},
         "fit_size": [views.width, views.height], "labels_info": cap.labels_info, "shading": fit.shading,
         "T_W_C": None if cap.T_W_C is None else cap.T_W_C.tolist(),
+        "camera_correction": None if fit.camera_correction is None else fit.camera_correction.tolist(),
+        "camera_correction_summary": correction_summary(fit.camera_correction),
         "fit": {"steps": fit.steps, "history": fit.history[-5:], "densify": fit.densify_log},
         "lifting": lift_info, "config": config if config is not None else rc.model_dump(mode="json"),
         "versions": _versions(rc.splatter), "timings_s": {k: round(v, 3) for k, v in timings.items()},

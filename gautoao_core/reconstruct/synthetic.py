@@ -54,7 +54,8 @@ def render_view(T_E_C: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.nda
     """Ray-cast the spheres: rgb float (H,W,3), depth float32 (H,W) z in metres, part int (H,W) (-1 none)."""
     H, W = intr.height, intr.width
     v, u = np.mgrid[:H, :W].astype(np.float64)
-    d_c = np.stack([(u + 0.5 - intr.cx) / intr.fx, (v + 0.5 - intr.cy) / intr.fy, np.ones_like(u)], -1).reshape(-1, 3)
+    # pixel (u, v) is centred on (u, v): the capture convention (docs/capture-format.md)
+    d_c = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], -1).reshape(-1, 3)
     R, o = T_E_C[:3, :3], T_E_C[:3, 3]
     d_e = d_c @ R.T  # not normalised: t is then z-depth
     best = np.full(d_e.shape[0], np.inf)
@@ -82,14 +83,19 @@ def render_view(T_E_C: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.nda
 
 
 def write_synthetic_capture(root: str | Path, n_frames: int = 12, width: int = 64, height: int = 48,
-                            seed: int = 0) -> Path:
-    """Write a capture folder of the sphere object; returns its path."""
+                            seed: int = 0, T_W_C_error: np.ndarray | None = None) -> Path:
+    """Write a capture folder of the sphere object; returns its path.
+
+    T_W_C_error: a calibration error: the capture records ``T_W_C @ T_W_C_error`` while the
+    images are rendered from the true ``T_W_C`` (what a wrong hand-eye calibration does).
+    """
     rng = np.random.default_rng(seed)
     f = 1.2 * width
     intr = Intrinsics(width, height, f, f, width / 2, height / 2)
     T_W_C = _camera_pose()
     info = {"object": "synthetic spheres", "parts": ["head", "stem", "leaf"]}
-    w = CaptureWriter(root, intr, T_W_C, labels_info=info, sources={"camera": {"plugin": "synthetic"}})
+    reported = T_W_C if T_W_C_error is None else T_W_C @ np.asarray(T_W_C_error, np.float64)
+    w = CaptureWriter(root, intr, reported, labels_info=info, sources={"camera": {"plugin": "synthetic"}})
     for i in range(n_frames):
         angle = 2 * np.pi * i / n_frames
         tilt = 0.35 * np.sin(4 * np.pi * i / n_frames)
@@ -118,9 +124,8 @@ def write_synthetic_preprocess(capture_root: str | Path, out: str | Path, *, str
     Features: per pixel the unit vector of its part (levels use different seeds; "whole" is one
     vector for the whole object), zeros outside the mask, at image size / ``stride``.
     """
-    import cv2
-
     from ..capture import read_capture
+    from ..preprocess.features import downsample_index
 
     cap = read_capture(capture_root)
     out = Path(out)
@@ -132,8 +137,7 @@ def write_synthetic_preprocess(capture_root: str | Path, out: str | Path, *, str
         labels = cap.load_labels(i)
         mask = labels > 0
         atomic_write_png(out / "masks" / f"{fr.name}.png", (mask * 255).astype(np.uint8))
-        h, w = labels.shape[0] // stride, labels.shape[1] // stride
-        lab = cv2.resize(labels, (w, h), interpolation=cv2.INTER_NEAREST).astype(int)
+        lab = downsample_index(labels, stride).astype(int)  # as the preprocess stage samples its index maps
         arrays = {}
         for lvl, feats in level_feats.items():
             arrays[f"clip_{lvl}"] = np.where((lab > 0)[..., None], feats[np.clip(lab - 10, 0, 2)], 0).astype(np.float16)

@@ -56,7 +56,7 @@ def built_scene(tiny_run, tiny_capture, registry):
 
     cfg = load_config(data={"stages": ["reconstruct"], "capture": {"input": str(tiny_capture)},
                             "reconstruct": {"iterations": 80, "splatter": {"plugin": "cpu", "threads": 1}, "fit": {"checkpoint_every": 40},
-                                            "lift": {"mode": "both", "ae_iterations": 150, "latent_iterations": 60}}})
+                                            "lift": {"mode": "both", "ae_iterations": 150, "latent_iterations": 120}}})
     logs: list[str] = []
     ctx = run_pipeline(cfg, registry, tiny_run, log=logs.append)
     return ctx, logs

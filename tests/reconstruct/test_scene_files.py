@@ -9,6 +9,7 @@ from gautoao_core.errors import GautoaoError
 from gautoao_core.reconstruct.fit import GaussianModel
 from gautoao_core.reconstruct.scene import (
     PLY_FIELDS,
+    SPEC_FIELDS,
     bytes_per_gaussian,
     feature_arrays,
     load_scene,
@@ -37,8 +38,9 @@ def test_ply_header_is_the_3dgs_layout():
     data = ply_bytes(_model(3, sh_degree=0))
     head = data[: data.index(b"end_header\n")].decode().splitlines()
     assert head[:3] == ["ply", "format binary_little_endian 1.0", "element vertex 3"]
-    assert [ln.split()[-1] for ln in head[3:]] == PLY_FIELDS
-    assert len(data) - data.index(b"end_header\n") - len(b"end_header\n") == 3 * 17 * 4
+    # the INRIA layout, then the two highlight parameters of shading 'phong' (viewers skip extras)
+    assert [ln.split()[-1] for ln in head[3:]] == PLY_FIELDS + SPEC_FIELDS
+    assert len(data) - data.index(b"end_header\n") - len(b"end_header\n") == 3 * 19 * 4
 
 
 def test_save_load_is_bit_identical_and_byte_stable(tmp_path):

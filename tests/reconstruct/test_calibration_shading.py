@@ -1,0 +1,124 @@
+"""Pixel convention at the splatter boundary, the learned extrinsic correction, Blinn-Phong shading."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+
+def _psnr(a, b, m):
+    return 10 * np.log10(1.0 / max(float(((a - b) ** 2)[m].mean()), 1e-12))
+
+
+def test_raster_K_puts_capture_pixels_on_pixel_centres(splatter):
+    """Points back-projected from a capture's depth (OpenCV pixel centres) re-render onto their own
+    pixels only with the principal point shifted half a pixel for the rasteriser."""
+    import torch
+
+    from gautoao_core.geometry import backproject, raster_K
+    from gautoao_core.reconstruct.synthetic import _arm_pose, _camera_pose, render_view
+    from gautoao_core.types import Intrinsics
+
+    W, H = 64, 48
+    intr = Intrinsics(W, H, 80.0, 80.0, (W - 1) / 2, (H - 1) / 2)
+    T_E_C = np.linalg.inv(_arm_pose(0.3, 0.1)) @ _camera_pose()
+    rgb, depth, part = render_view(T_E_C, intr)
+    m = part >= 0
+    pts, _ = backproject(depth, intr.K, m)
+    n = len(pts)
+    quats = torch.zeros(n, 4)
+    quats[:, 0] = 1
+    scales = torch.from_numpy((pts[:, 2:3] / intr.fx * 0.4).repeat(3, 1).astype(np.float32))
+    got = {}
+    for name, K in (("capture K", intr.K), ("raster_K", raster_K(intr.K))):
+        out = splatter.rasterize(torch.from_numpy(pts.astype(np.float32)), quats, scales, torch.full((n,), 0.99),
+                                 torch.from_numpy(rgb[m].astype(np.float32)), torch.eye(4)[None],
+                                 torch.from_numpy(K.astype(np.float32))[None], W, H)
+        got[name] = _psnr(out.colors[0].numpy(), rgb, m)
+    assert got["raster_K"] > got["capture K"] + 1.0, got
+
+
+def test_intrinsics_scaled_keeps_pixel_centres():
+    from gautoao_core.types import Intrinsics
+
+    # pixel centres at integer coordinates: the centre of the image stays the centre
+    i = Intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5).scaled(320, 240)
+    assert (i.cx, i.cy) == (159.5, 119.5)
+
+
+@pytest.fixture(scope="module")
+def miscalibrated(tmp_path_factory):
+    from gautoao_core.geometry import make_T, rotvec_to_matrix
+    from gautoao_core.reconstruct.synthetic import write_synthetic_capture
+
+    err = make_T(rotvec_to_matrix(np.radians([0.0, 2.5, 1.0])), [0.004, -0.002, 0.0])
+    root = write_synthetic_capture(tmp_path_factory.mktemp("miscal") / "capture", 12, 64, 48, T_W_C_error=err)
+    return root, err
+
+
+HELD = [1, 5, 9]
+
+
+def _fit_and_score(root, optimise: bool, splatter):
+    """Fit on all frames but HELD, render HELD from their (corrected) recorded poses: masked PSNR."""
+    from gautoao_core.capture import read_capture
+    from gautoao_core.config import load_config
+    from gautoao_core.reconstruct.data import load_views
+    from gautoao_core.reconstruct.fit import masked_psnr, render
+    from gautoao_core.reconstruct.stage import fit_views
+
+    cap = read_capture(root)
+    views = load_views(cap, [i for i in range(len(cap)) if i not in HELD])
+    held = load_views(cap, HELD)
+    rc = load_config(data={"reconstruct": {"iterations": 300, "poses": {"optimise_extrinsic": optimise,
+                                                                        "extrinsic_from": 50, "extrinsic_lr": 3e-3},
+                                           "fit": {"checkpoint_every": 1000}}}).reconstruct
+    fit, _ = fit_views(views, rc, splatter, log=lambda s: None, T_W_C=cap.T_W_C)
+    T = held.T_E_C if fit.camera_correction is None else held.T_E_C @ fit.camera_correction
+    pred = render(splatter, fit.model, T, held.intrinsics.K, held.width, held.height, shading=fit.shading,
+                  R_W_C=cap.T_W_C[:3, :3]).colors.numpy()
+    return fit, masked_psnr(pred, held.rgb, held.mask)
+
+
+def test_extrinsic_correction_undoes_a_calibration_error(miscalibrated, splatter):
+    """A 2.7 deg / 4.5 mm T_W_C error: with the shared correction the held-out frames, rendered
+    from their recorded poses, match far better (the correction is a calibration, not per frame)."""
+    root, err = miscalibrated
+    off, psnr_off = _fit_and_score(root, False, splatter)
+    on, psnr_on = _fit_and_score(root, True, splatter)
+    assert off.camera_correction is None and on.camera_correction is not None
+    assert psnr_on > psnr_off + 2.0, (psnr_off, psnr_on)
+
+
+def test_phong_highlight_where_the_normal_bisects_light_and_view():
+    import torch
+
+    from gautoao_core.reconstruct.fit import SPECULAR_INIT, rgb_of
+
+    L = np.array([0.0, 0.0, 1.0])
+    cam = torch.tensor([0.0, 0.0, 1.0])  # camera on +z, looking at the origin: view direction +z too
+    normals = torch.tensor([[0.0, 0.0, 1.0], [1.0, 0.0, 0.2]])  # facing the half vector / nearly side-on
+    params = {"means": torch.zeros(2, 3), "sh0": torch.zeros(2, 3), "normals": normals,
+              "specular": torch.tensor([[2.0, np.log(30.0)], list(SPECULAR_INIT)], dtype=torch.float32)}
+    shading = {"light_W": torch.tensor(L, dtype=torch.float32), "ambient": torch.tensor(0.3),
+               "diffuse": torch.tensor(0.7)}
+    lam = rgb_of(params, cam, {**shading, "model": "lambert"}, torch.eye(3))
+    pho = rgb_of(params, cam, {**shading, "model": "phong"}, torch.eye(3))
+    hl = (pho - lam)[:, 0]
+    assert float(hl[0]) == pytest.approx(1 / (1 + np.exp(-2.0)), rel=1e-4)  # n . h = 1: the full strength
+    assert float(hl[1]) < 1e-3
+
+
+def test_specular_parameters_survive_the_ply(tmp_path):
+    from gautoao_core.reconstruct.fit import GaussianModel
+    from gautoao_core.reconstruct.scene import read_ply, write_ply
+
+    rng = np.random.default_rng(0)
+    n = 5
+    q = rng.normal(size=(n, 4)).astype(np.float32)
+    m = GaussianModel(rng.normal(size=(n, 3)).astype(np.float32), q, rng.normal(size=(n, 3)).astype(np.float32),
+                      rng.normal(size=n).astype(np.float32), rng.normal(size=(n, 3)).astype(np.float32),
+                      specular=rng.normal(size=(n, 2)).astype(np.float32))
+    write_ply(tmp_path / "m.ply", m)
+    back = read_ply(tmp_path / "m.ply")
+    np.testing.assert_array_equal(back.specular, m.specular)
