@@ -11,7 +11,10 @@ Protocol (docs/evaluation.md):
   the view and the relevancy of the part phrase is computed per pixel (canonical negatives).
   ``langsplat`` mode: one map per level, the level is chosen by peak relevancy; ``gautoao`` mode:
   the finest level rendered from the Gaussians of the two-stage object set only, weighted by their
-  rendered share of each pixel.
+  rendered share of each pixel. Both modes composite the map over the empty background, whose
+  relevancy is 0: a pixel's relevancy is its rendered coverage times that of its rendered feature
+  (LangSplat's scenes cover every pixel; an object rendered alone does not, and unweighted, the
+  faint fringe of its Gaussians would carry full relevancy).
 * mIoU and localisation accuracy follow :func:`gautoao_core.query.relevancy.evaluate_view`
   (smoothing, min-max normalisation, threshold 0.7, argmax inside a GT box); both in percent.
 * 3D IoU over Gaussians: each Gaussian gets the GT label its centre projects onto, by majority over
@@ -34,7 +37,7 @@ from ..geometry import raster_K
 from .answer import SceneContext, run_query
 from .config import QueryConfig
 from .engine import render_channels
-from .relevancy import CANONICAL_NEGATIVES, evaluate_view, relevancy, scaled_kernel, summarise
+from .relevancy import CANONICAL_NEGATIVES, evaluate_view, relevancy, scaled_kernel, scaled_majority_radius, summarise
 
 #: Corruption strengths of the simulated models: name -> multiplier.
 STRENGTHS = {"ideal": 0.0, "default": 1.0, "doubled": 2.0}
@@ -125,6 +128,7 @@ def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phras
     res = run_query(sc, object_phrase, part, cfg, mode=mode)
     (q,), neg = sc.clip.embed_text([part]), sc.clip.embed_text(list(CANONICAL_NEGATIVES))
     kernel = scaled_kernel(sc.width)
+    radius = scaled_majority_radius(sc.width)
     out = TaskEval(task, part, mode)
     levels = ["subpart", "part", "whole"] if mode == "langsplat" else [res.level]
     for i in views:
@@ -143,14 +147,16 @@ def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phras
                 ind[res.object_set] = 1
                 f = np.zeros_like(feats)
                 f[res.object_set] = feats[res.object_set]
-                img, _, alpha = render_channels(sc.splatter, sc.scene, np.concatenate([f, ind], 1), view, Kr,
-                                                sc.width, sc.height)
-                share = img[..., -1] / np.maximum(alpha, 1e-6)
-                maps.append(relevancy(img[..., :-1], q, neg) * share)
+                img, _, _ = render_channels(sc.splatter, sc.scene, np.concatenate([f, ind], 1), view, Kr,
+                                            sc.width, sc.height)
+                # coverage by the object set: outside it, and over the empty background, relevancy is 0
+                maps.append(relevancy(img[..., :-1], q, neg) * np.clip(img[..., -1], 0, 1))
             else:
-                img, _, _ = render_channels(sc.splatter, sc.scene, feats, view, Kr, sc.width, sc.height)
-                maps.append(relevancy(img, q, neg))
-        score = evaluate_view(np.stack(maps), gt, kernel=kernel)
+                img, _, alpha = render_channels(sc.splatter, sc.scene, feats, view, Kr, sc.width, sc.height)
+                # composited over the empty background (relevancy 0): a faint Gaussian fringe carries
+                # the full direction of its feature, so unweighted it would light up beyond the object
+                maps.append(relevancy(img, q, neg) * np.clip(alpha, 0, 1))
+        score = evaluate_view(np.stack(maps), gt, kernel=kernel, majority_radius=radius)
         out.views.append({"frame": cap.frames[i].name, "iou": score.iou, "hit": bool(score.hit),
                           "level": levels[score.iou_level]})
     if g_labels is not None:

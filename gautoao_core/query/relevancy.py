@@ -18,12 +18,15 @@ The evaluation helpers follow LangSplat's published evaluation script (our own c
 * mIoU: per level, the relevancy map is blended with its mean-filtered self,
   ``0.5 * (mean_filter(r) + r)``; min-max normalised; thresholded (LangSplat maps to [-1, 1],
   clips to [0, 1] and keeps > 0.4, i.e. > 0.7 of the normalised range); the mask is cleaned by a
-  7x7 majority filter; the level whose blended map has the highest peak is the one scored.
+  7x7 majority filter (both filters scaled with the image width, :func:`scaled_kernel` and
+  :func:`scaled_majority_radius`); the level whose blended map has the highest peak is scored.
 * Localisation: per level, the mean-filtered map; the level with the highest peak is used; a hit
   when an argmax pixel lies inside a ground-truth box (inclusive).
 
 LangSplat's filter is 30 x 30 px at about 1264 x 832; we use an odd kernel (29 by default) so the
-filter has a centre pixel, and :func:`scaled_kernel` scales it for other resolutions.
+filter has a centre pixel, and :func:`scaled_kernel` scales it for other resolutions. Its 7x7
+majority window is scaled the same way: unscaled at 320 px it would be four times as wide relative
+to the object and erase thin parts (a knife blade, a screwdriver tip) from every prediction.
 """
 
 from __future__ import annotations
@@ -43,6 +46,8 @@ CANONICAL_NEGATIVES: tuple[str, ...] = ("object", "things", "stuff", "texture")
 TEMPERATURE = 10.0
 #: Mean-filter size (px) used at LangSplat's full evaluation resolution.
 DEFAULT_KERNEL = 29
+#: Radius of LangSplat's majority ("smooth") filter at that resolution: a 7x7 window.
+DEFAULT_MAJORITY_RADIUS = 3
 #: Width (px) of the images that kernel was chosen for.
 REFERENCE_WIDTH = 1264
 #: Threshold on the min-max normalised map equivalent to LangSplat's 0.4 after mapping to [-1, 1].
@@ -152,6 +157,13 @@ def scaled_kernel(width: int, kernel: int = DEFAULT_KERNEL, reference_width: int
     """The mean-filter size for images ``width`` px wide: ``kernel`` scaled, odd, at least 1."""
     k = int(round(kernel * width / reference_width))
     return max(1, k if k % 2 == 1 else k + 1)
+
+
+def scaled_majority_radius(width: int, radius: int = DEFAULT_MAJORITY_RADIUS,
+                           reference_width: int = REFERENCE_WIDTH) -> int:
+    """The majority-filter radius for images ``width`` px wide: LangSplat's 3 (a 7x7 window at
+    about 1264 px) scaled like the mean filter, so thin parts survive at low resolution; >= 0."""
+    return max(0, int(round(radius * width / reference_width)))
 
 
 def _as_maps(x: Any, name: str) -> np.ndarray:

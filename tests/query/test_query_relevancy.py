@@ -122,6 +122,20 @@ def test_scaled_kernel():
     assert rel.scaled_kernel(10) == 1
 
 
+def test_scaled_majority_radius_keeps_thin_parts_at_low_resolution():
+    assert rel.scaled_majority_radius(1264) == 3 and rel.scaled_majority_radius(320) == 1
+    assert rel.scaled_majority_radius(160) == 0
+    # A 3 px wide part (a knife blade at 320 px) with a clean relevancy map: LangSplat's 7x7
+    # window erases it, the scaled window keeps it.
+    r = np.zeros((60, 80), np.float32)
+    r[28:31, 10:70] = 1.0
+    gt = r > 0.5
+    k = rel.scaled_kernel(80)
+    kept = rel.predict_mask(r, k, majority_radius=rel.scaled_majority_radius(320))
+    erased = rel.predict_mask(r, k, majority_radius=3)
+    assert rel.mask_iou(kept, gt) > 0.8 and rel.mask_iou(erased, gt) < 0.1
+
+
 def test_minmax_and_threshold():
     n = rel.minmax_normalise(np.array([[2.0, 4.0], [6.0, 10.0]]))
     np.testing.assert_allclose(n, [[0, 0.25], [0.5, 1.0]], atol=1e-6)
