@@ -356,9 +356,7 @@ def se3_exp(xi: Any) -> Any:
     Kx = torch.zeros(3, 3, dtype=xi.dtype)
     Kx[0, 1], Kx[0, 2], Kx[1, 0], Kx[1, 2], Kx[2, 0], Kx[2, 1] = -k[2], k[1], k[2], -k[0], -k[1], k[0]
     R = torch.eye(3, dtype=xi.dtype) + torch.sin(th) * Kx + (1 - torch.cos(th)) * (Kx @ Kx)
-    T = torch.eye(4, dtype=xi.dtype)
-    T = torch.cat([torch.cat([R, t[:, None]], 1), T[3:]], 0)
-    return T
+    return torch.cat([torch.cat([R, t[:, None]], 1), torch.eye(4, dtype=xi.dtype)[3:]], 0)
 
 
 def _quat_of_matrix(R: Any) -> Any:
@@ -448,6 +446,7 @@ class Fitter:
             self.cam_xi = torch.nn.Parameter(torch.zeros(6, dtype=torch.float32))
             self.copt = torch.optim.Adam([self.cam_xi], lr=self.cfg.poses.extrinsic_lr)
             self.T_C_E = torch.from_numpy(world_to_camera(views.T_E_C).astype(np.float32))
+            self.T_E_C = torch.from_numpy(np.asarray(views.T_E_C, np.float32))
 
     # -- parameters and optimisers (one Adam per parameter, the strategy's convention)
     def _lrs(self) -> dict[str, float]:
@@ -491,8 +490,7 @@ class Fitter:
         if self.cam_xi is not None and self.step >= self.cfg.poses.extrinsic_from:
             # extrinsic lr is in (rad, extent units): scale the translation by the object's extent
             xi = torch.cat([self.cam_xi[:3], self.cam_xi[3:] * self.extent])
-            T_E_C = torch.linalg.inv(self.T_C_E[k])
-            M = T_E_C @ torch.linalg.inv(se3_exp(xi)) @ self.T_C_E[k]
+            M = self.T_E_C[k] @ torch.linalg.inv(se3_exp(xi)) @ self.T_C_E[k]
             mp = moved_params(mp, M)
             R_E_W = None if R_E_W is None else M[:3, :3] @ R_E_W
         means, quats, scales, opac = activated(mp)
