@@ -346,8 +346,8 @@ class FitResult:
 
 
 def se3_exp(xi: Any) -> Any:
-    """4x4 rigid transform (torch) of a 6-vector (rotation vector, translation); first order in
-    the translation, exact (Rodrigues) in the rotation: corrections here are small."""
+    """4x4 rigid transform (torch) of a 6-vector (rotation vector, translation): Rodrigues for the
+    rotation, the translation taken as it is (a parametrisation, not SE(3)'s exponential map)."""
     import torch
 
     w, t = xi[:3], xi[3:]

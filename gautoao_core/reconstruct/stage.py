@@ -23,7 +23,7 @@ from .config import ReconstructConfig
 from .data import Views, load_views, preprocess_frames, used_indices
 from .fit import FitResult, Fitter, GaussianModel, torch_threads
 from .init import fused_cloud
-from .poses import PoseCorrection, poses_from_capture, refine_icp
+from .poses import PoseCorrection, correction_of, poses_from_capture, refine_icp
 from .scene import CKPT_NAME, bytes_per_gaussian, feature_arrays, save_scene
 
 SCENE_FORMAT = 1
@@ -80,8 +80,8 @@ def correction_summary(T: np.ndarray | None) -> dict[str, float] | None:
     """Size of an extrinsic correction: translation (mm) and rotation angle (degrees)."""
     if T is None:
         return None
-    ang = np.degrees(np.arccos(np.clip((np.trace(T[:3, :3]) - 1) / 2, -1.0, 1.0)))
-    return {"translation_mm": round(float(np.linalg.norm(T[:3, 3]) * 1000), 3), "rotation_deg": round(float(ang), 4)}
+    mm, deg = correction_of(np.eye(4), T)
+    return {"translation_mm": round(mm, 3), "rotation_deg": round(deg, 4)}
 
 
 def _versions(splatter_ref: Any) -> dict[str, str]:
