@@ -129,7 +129,8 @@ def depth_from_png(raw: np.ndarray, depth_scale: float = 0.001) -> np.ndarray:
 class CaptureFrame:
     """One frame of a capture: file paths (absolute), poses and timestamps.
 
-    T_E_C: 4x4 camera pose in the object/end-effector frame, OpenCV axes.
+    T_E_C: 4x4 camera pose in the object/end-effector frame, OpenCV axes; None only for a frame
+    without a pose, read with ``read_capture(..., require_poses=False)``.
     T_W_E, joints, t_cam, t_arm: from the sidecar (None for plain nerfstudio folders).
     """
 
@@ -137,7 +138,7 @@ class CaptureFrame:
     name: str
     rgb_path: Path
     depth_path: Path | None
-    T_E_C: np.ndarray
+    T_E_C: np.ndarray | None
     mask_path: Path | None = None
     label_path: Path | None = None
     T_W_E: np.ndarray | None = None
@@ -165,6 +166,11 @@ class Capture:
     @property
     def has_arm_poses(self) -> bool:
         return self.sidecar is not None
+
+    @property
+    def has_poses(self) -> bool:
+        """Every frame has a camera pose (always true for a capture read with require_poses=True)."""
+        return all(f.T_E_C is not None for f in self.frames)
 
     def load_rgb(self, i: int) -> np.ndarray:
         return read_png(self.frames[i].rgb_path, color=True)
@@ -342,11 +348,15 @@ def _intrinsics(tf: dict[str, Any], where: Path) -> Intrinsics:
     return Intrinsics(w, h, fx, fy, cx, cy, dist)  # type: ignore[arg-type]
 
 
-def read_capture(root: str | Path, *, verify: str = "full") -> Capture:
+def read_capture(root: str | Path, *, verify: str = "full", require_poses: bool = True) -> Capture:
     """Read and validate a capture folder (ours, or a plain nerfstudio RGB-D folder).
 
     verify: ``"full"`` decodes every image (catches corrupt files), ``"header"`` checks files exist
     and their PNG headers give the right size, ``"none"`` checks the JSON only.
+    require_poses: ``False`` accepts frames without ``transform_matrix`` (and sidecar entries
+    without ``T_W_E``): their ``T_E_C`` is None, or ``inv(T_W_E) @ T_W_C`` when the sidecar has the
+    arm pose. Only for tools that estimate poses (``gautoao capture poses``); every stage reads
+    strictly.
     Raises CaptureError naming the frame and the problem.
     """
     root = Path(root)
@@ -368,10 +378,14 @@ def read_capture(root: str | Path, *, verify: str = "full") -> Capture:
     frames: list[CaptureFrame] = []
     for i, entry in enumerate(tf["frames"]):
         where = f"{root.name}: frame {i}"
-        if not isinstance(entry, dict) or "file_path" not in entry or "transform_matrix" not in entry:
+        if not isinstance(entry, dict) or "file_path" not in entry:
             raise CaptureError(f"{where}: entry needs 'file_path' and 'transform_matrix'")
+        if require_poses and "transform_matrix" not in entry:
+            raise CaptureError(f"{where}: entry needs 'transform_matrix' (the camera pose); a capture without "
+                               "poses can get them from its images: gautoao capture poses SRC --out DST")
         where = f"{root.name}: frame {i} ({entry['file_path']})"
-        T_E_C = _matrix(entry["transform_matrix"], f"{where}: transform_matrix") @ CV_TO_GL
+        T_E_C = (_matrix(entry["transform_matrix"], f"{where}: transform_matrix") @ CV_TO_GL
+                 if "transform_matrix" in entry else None)
         rgb_path = root / entry["file_path"]
         depth_path = root / entry["depth_file_path"] if entry.get("depth_file_path") else None
         mask_path = root / entry["mask_path"] if entry.get("mask_path") else None
@@ -381,13 +395,16 @@ def read_capture(root: str | Path, *, verify: str = "full") -> Capture:
                           mask_path=mask_path, label_path=label_path if label_path.exists() else None)
         if sidecar is not None:
             raw = raw_frames[i]
-            cf.T_W_E = _matrix(raw.get("T_W_E"), f"{where}: sidecar T_W_E")
+            if require_poses or raw.get("T_W_E") is not None:
+                cf.T_W_E = _matrix(raw.get("T_W_E"), f"{where}: sidecar T_W_E")
             cf.joints = np.asarray(raw.get("joints", []), dtype=np.float64)
             cf.t_cam, cf.t_arm = raw.get("t_cam"), raw.get("t_arm")
             cf.extra = {k: v for k, v in raw.items() if k not in {"T_W_E", "joints", "t_cam", "t_arm", "name"}}
-            if T_W_C is not None:
+            if T_W_C is not None and cf.T_W_E is not None:
                 expected = T_E_C_from_arm(cf.T_W_E, T_W_C)
-                if np.abs(expected - T_E_C).max() > CONSISTENCY_TOL:
+                if T_E_C is None:
+                    cf.T_E_C = expected
+                elif np.abs(expected - T_E_C).max() > CONSISTENCY_TOL:
                     raise CaptureError(f"{where}: transform_matrix disagrees with inv(T_W_E) @ T_W_C from the "
                                        "sidecar; one of the two files was changed")
         _check_files(cf, intr, verify, where)
@@ -421,3 +438,85 @@ def _check_files(cf: CaptureFrame, intr: Intrinsics, verify: str, where: str) ->
         if size != want:
             raise CaptureError(f"{where}: {label} file {path.name} is {size[0]}x{size[1]}, the capture is "
                                f"{want[0]}x{want[1]}")
+
+
+# ----------------------------------------------------------------------------- posed copy
+#: Key of transforms.json that records where the poses of a ``gautoao capture poses`` output came from.
+POSE_SOURCE_KEY = "gautoao_pose_source"
+
+
+def write_posed_capture(src: Capture, T_E_C: np.ndarray, keep: np.ndarray, dst: str | Path,
+                        pose_source: dict[str, Any]) -> Path:
+    """Write a new complete capture at ``dst``: the frames of ``src`` where ``keep`` is true, with
+    the camera poses ``T_E_C`` (float64 (V, 4, 4), OpenCV axes, one per frame of ``src``).
+
+    Image, depth, mask and label files are copied (``src`` is never modified) and the frames keep
+    their names and every other key of their ``transforms.json`` entry. ``pose_source`` (JSON-able:
+    estimator, options, report) is stored under ``transforms.json[POSE_SOURCE_KEY]``. The source
+    sidecar is not carried over: its arm data, if any, would contradict the new poses.
+    Everything is written into a hidden temporary folder beside ``dst``, read back strictly and only
+    then renamed to ``dst``, so a failure leaves no partial capture. Raises CaptureError when
+    ``dst`` exists and is not an empty folder, or is inside ``src``.
+    """
+    import shutil
+
+    dst = Path(dst)
+    V = len(src.frames)
+    T_E_C = np.asarray(T_E_C, dtype=np.float64)
+    keep = np.asarray(keep, dtype=bool)
+    if T_E_C.shape != (V, 4, 4) or keep.shape != (V,):
+        raise CaptureError(f"write_posed_capture: expected poses ({V}, 4, 4) and keep ({V},), got "
+                           f"{T_E_C.shape} and {keep.shape}")
+    if not keep.any():
+        raise CaptureError("write_posed_capture: no frame to write")
+    if dst.exists() and (not dst.is_dir() or any(dst.iterdir())):
+        raise CaptureError(f"{dst} already exists and is not empty; choose a new output folder "
+                           "(the source capture is never overwritten)")
+    src_root, dst_abs = src.root.resolve(), dst.resolve()
+    if dst_abs == src_root or src_root in dst_abs.parents:
+        raise CaptureError(f"{dst} is inside the source capture {src.root}; write the output elsewhere")
+    tf_src = _load_json(src.root / TRANSFORMS)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{dst.name}.", suffix=".tmp", dir=dst.parent))
+    try:
+        frames_out = []
+        for i, f in enumerate(src.frames):
+            if not keep[i]:
+                continue
+            where = f"{src.root.name}: frame {i} ({f.name})"
+            if rigidity_error(T_E_C[i]) > RIGID_TOL:
+                raise CaptureError(f"{where}: the estimated pose is not a rigid transform")
+            entry = dict(tf_src["frames"][i])
+            for key in ("file_path", "depth_file_path", "mask_path"):
+                if entry.get(key):
+                    _copy_into(src.root, tmp, entry[key])
+            if f.label_path is not None:
+                _copy_into(src.root, tmp, str(f.label_path.relative_to(src.root)))
+            entry["transform_matrix"] = (T_E_C[i] @ CV_TO_GL).tolist()
+            frames_out.append(entry)
+        if (src.root / LABELS_INFO).exists():
+            shutil.copy2(src.root / LABELS_INFO, tmp / LABELS_INFO)
+        tf = {k: v for k, v in tf_src.items() if k not in ("frames", POSE_SOURCE_KEY)}
+        tf["depth_unit_scale_factor"] = src.depth_scale  # the sidecar's value when the source had one
+        tf[POSE_SOURCE_KEY] = pose_source
+        tf["frames"] = frames_out
+        atomic_write_json(tmp / TRANSFORMS, tf)
+        read_capture(tmp, verify="header")  # what we wrote must pass the strict reader
+        if dst.exists():
+            dst.rmdir()  # empty (checked above)
+        os.rename(tmp, dst)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return dst
+
+
+def _copy_into(src_root: Path, dst_root: Path, rel: str) -> None:
+    import shutil
+
+    rel_path = Path(rel)
+    if rel_path.is_absolute() or ".." in rel_path.parts:
+        raise CaptureError(f"{src_root}: file path {rel!r} leaves the capture folder; it cannot be copied")
+    target = dst_root / rel_path
+    target.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy2(src_root / rel_path, target)

@@ -60,5 +60,9 @@ class ArmFaultError(HardwareError):
     """The arm stopped (protective stop, emergency stop, lost connection) during a motion."""
 
 
+class PoseEstimationError(GautoaoError):
+    """Camera poses could not be estimated from the images (too few frames registered, no scale)."""
+
+
 class SelectionError(GautoaoError):
     """A part selector gave no usable answer (after retries and fallbacks)."""

@@ -28,8 +28,8 @@ def gautoao_components() -> list[ComponentSpec]:
     """Return the components this plugin contributes.
 
     Returns a list of :class:`gautoao_core.registry.ComponentSpec`, each naming a kind
-    (camera, arm, segmenter, feature_extractor, splatter, part_selector), a name unique within the
-    kind, a pydantic options model and a factory ``factory(options) -> instance``.
+    (camera, arm, segmenter, feature_extractor, splatter, part_selector, pose_estimator), a name unique
+    within the kind, a pydantic options model and a factory ``factory(options) -> instance``.
 
     Called once per plugin when the registry is built; all answers are collected (not first-wins).
     The implementation must be cheap: import heavy packages inside the factory, not here.

@@ -1,4 +1,4 @@
-"""The six component interfaces, each with its contract. Plugins implement these.
+"""The seven component interfaces, each with its contract. Plugins implement these.
 
 Frames and units everywhere: metres, radians, seconds; ``T_a_b`` maps frame-b points to frame a;
 W robot base, E end-effector (TCP), C camera (OpenCV axes), O part frame.
@@ -17,11 +17,13 @@ from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
 
-from .errors import JointLimitError, NotConnectedError
-from .types import ArmState, Frame, ImageInput, Intrinsics, MaskSet, PartAnswer, Prompts
+from .errors import JointLimitError, NotConnectedError, ShapeError
+from .types import ArmState, Frame, ImageInput, Intrinsics, MaskSet, PartAnswer, Prompts, check_shape
 
 if TYPE_CHECKING:  # torch stays a lazy import: importing gautoao_core must not load it
     import torch
+
+    from .capture import Capture
 
 
 class Device(abc.ABC):
@@ -266,3 +268,45 @@ class PartSelector(abc.ABC):
 
     @abc.abstractmethod
     def select(self, object_phrase: str, task: str, vocabulary: Sequence[str] | None = None) -> PartAnswer: ...
+
+
+@dataclass
+class PoseEstimate:
+    """A pose estimator's answer for V frames.
+
+    T_E_C: float64 (V, 4, 4) camera-to-object transforms, OpenCV camera axes, metres (metric scale).
+    Without arm data "E" is the estimator's own object-fixed frame, not the end-effector frame;
+    ``report["frame"]`` says how its gauge was fixed. Rows of unregistered frames are NaN.
+    registered: bool (V,). report: short JSON-able summary (counts, errors, scale, timings).
+    """
+
+    T_E_C: np.ndarray
+    registered: np.ndarray
+    report: dict[str, Any] = field(default_factory=dict)
+
+    def validate(self, n_frames: int | None = None) -> PoseEstimate:
+        """Check the documented layout (and that registered rows are finite); return self."""
+        check_shape("PoseEstimate.T_E_C", self.T_E_C, (n_frames, 4, 4), np.float64)
+        check_shape("PoseEstimate.registered", self.registered, (self.T_E_C.shape[0],), np.bool_)
+        if not np.all(np.isfinite(self.T_E_C[self.registered])):
+            raise ShapeError("PoseEstimate.T_E_C: a registered frame has a NaN or inf pose")
+        return self
+
+
+class PoseEstimator(abc.ABC):
+    """Camera poses from the images of a capture that has no arm poses (structure from motion).
+
+    ``estimate(capture, indices)`` poses the frames ``indices`` (default all) of a
+    :class:`~gautoao_core.capture.Capture` read with ``require_poses=False``, using its images, its
+    depth (for metric scale) and its masks (or depth validity) to ignore the static background,
+    which moves relative to the held object. Returns a :class:`PoseEstimate` with one row per
+    requested frame, in their order. Raises PoseEstimationError when too few frames register,
+    MissingDependencyError when its package is missing.
+    """
+
+    @abc.abstractmethod
+    def estimate(self, capture: Capture, indices: Sequence[int] | None = None) -> PoseEstimate: ...
+
+    def identity(self) -> str:
+        """A string that changes whenever outputs could change (package version, options)."""
+        return type(self).__name__

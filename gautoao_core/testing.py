@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from .errors import GautoaoError, JointLimitError, NotConnectedError
-from .interfaces import Arm, Camera, FeatureExtractor, PartSelector, Segmenter, Splatter
+from .interfaces import Arm, Camera, FeatureExtractor, PartSelector, PoseEstimate, PoseEstimator, Segmenter, Splatter
 from .types import LEVELS, Frame, ImageInput, Intrinsics, MaskSet, PartAnswer
 
 
@@ -189,3 +189,28 @@ def check_part_selector(selector: PartSelector) -> None:
     ans = selector.select("a mug", "pour from it", vocabulary=["handle", "body"])
     _expect(isinstance(ans, PartAnswer), "select() must return gautoao_core.types.PartAnswer")
     _expect(isinstance(ans.part, str) and ans.part.strip() != "", "select() returned an empty part")
+
+
+def check_pose_estimator(estimator: PoseEstimator, capture: Any, indices: list[int] | None = None) -> PoseEstimate:
+    """On a capture read with ``require_poses=False`` (and enough texture to register): one row per
+    requested frame, float64 rigid T_E_C for the registered rows, NaN rows otherwise, a JSON-able report."""
+    import json
+
+    from .geometry import rigidity_error
+
+    idx = list(range(len(capture.frames))) if indices is None else list(indices)
+    est = estimator.estimate(capture, idx)
+    _expect(isinstance(est, PoseEstimate), "estimate() must return gautoao_core.interfaces.PoseEstimate")
+    try:
+        est.validate(len(idx))
+    except GautoaoError as exc:
+        raise ContractError(str(exc)) from None
+    _expect(bool(est.registered.any()), "estimate() registered no frame")
+    for k in np.flatnonzero(est.registered):
+        _expect(rigidity_error(est.T_E_C[k]) < 1e-6, f"frame {idx[k]}: T_E_C is not a rigid transform")
+    _expect(bool(np.all(np.isnan(est.T_E_C[~est.registered]))), "unregistered frames must have NaN poses")
+    try:
+        json.dumps(est.report)
+    except (TypeError, ValueError) as exc:
+        raise ContractError(f"report is not JSON-serialisable: {exc}") from None
+    return est

@@ -14,8 +14,9 @@ import numpy as np
 
 from .errors import ShapeError
 
-Kind = Literal["camera", "arm", "segmenter", "feature_extractor", "splatter", "part_selector"]
-KINDS: tuple[Kind, ...] = ("camera", "arm", "segmenter", "feature_extractor", "splatter", "part_selector")
+Kind = Literal["camera", "arm", "segmenter", "feature_extractor", "splatter", "part_selector", "pose_estimator"]
+KINDS: tuple[Kind, ...] = ("camera", "arm", "segmenter", "feature_extractor", "splatter", "part_selector",
+                           "pose_estimator")
 
 Level = Literal["subpart", "part", "whole"]
 #: The three LangSplat mask granularities, finest first.
