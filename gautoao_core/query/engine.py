@@ -10,9 +10,21 @@ GauTOAO mode, for an object phrase and a part phrase:
    (the sign is chosen automatically, no image-coverage rule needed);
 3. the seed is the most relevant pixel inside that mask, back-projected with the rendered depth,
    then snapped to the most object-relevant Gaussian near that point;
-4. a flood fill over a k-nearest-neighbour graph of Gaussians (edges no longer than
-   ``fill_radius_m``), accepting a neighbour whose DINO feature has cosine similarity at least
-   ``fill_similarity`` with the seed's, gives the whole object;
+4. a flood fill from the seed over a k-nearest-neighbour graph of Gaussians (edges no longer than
+   ``fill_radius_m``) gives the whole object. Which Gaussians it may enter is set by
+   ``fill_reference``:
+
+   * ``contrast`` (default): DINO prototypes, the mean features of the clearly object-like
+     Gaussians (normalised object relevancy >= ``object_relevancy_min``) and of the clearly
+     other ones (<= ``other_relevancy_max``: for an object in a gripper, mostly the gripper). A
+     Gaussian may join when it is closer to the object prototype than to the other one (cosine,
+     by ``fill_margin``).
+     The criterion does not hang on one seed, so parts whose DINO features differ from the
+     seed's (a knife's handle from its blade) stay in the object. With too few clearly other
+     Gaussians, or prototypes that are nearly the same, there is nothing to contrast and the
+     fill keeps everything connected to the seed;
+   * ``seed``: LERF-TOGO's criterion, cosine similarity to the seed's DINO feature of at least
+     ``fill_similarity``;
 5. part relevancy at the finest level (``part_level``, default ``subpart``) with the part phrase,
    min-max normalised inside the object and thresholded at ``part_threshold``, restricted to the
    pieces of the graph that hold at least ``part_min_piece`` of the largest one, gives the part.
@@ -25,7 +37,7 @@ relevancy; no object grouping.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -47,11 +59,30 @@ class TwoStageOptions(BaseModel):
         "Neighbours per Gaussian in the flood-fill graph (densification leaves clumps of near-identical clones: "
         "with too few neighbours the graph falls apart into islands)."))
     fill_radius_m: float = Field(0.015, gt=0, description="Longest graph edge (m) the flood fill may cross.")
+    fill_reference: Literal["contrast", "seed"] = Field("contrast", description=(
+        "What a Gaussian's DINO feature is compared with to join the object in the flood fill. 'contrast': the "
+        "object prototype against the prototype of the clearly-not-object Gaussians (see object_relevancy_min, "
+        "other_relevancy_max, fill_margin); 'seed': the seed's feature, with fill_similarity (LERF-TOGO). On the "
+        "simulated library 'seed' either kept the gripper or cut parts whose DINO differs from the seed's "
+        "(docs/results.md)."))
+    object_relevancy_min: float = Field(0.9, ge=0, le=1, description=(
+        "contrast fill: Gaussians whose object relevancy, min-max normalised over the solid model, is at least "
+        "this make the object prototype."))
+    other_relevancy_max: float = Field(0.5, ge=0, le=1, description=(
+        "contrast fill: Gaussians at or below this normalised object relevancy make the not-object prototype."))
+    fill_margin: float = Field(0.0, ge=-1, le=1, description=(
+        "contrast fill: a Gaussian may join when (cos to the object prototype - cos to the other prototype) / "
+        "(1 - cos between the prototypes) is at least this: 1 at the object prototype, -1 at the other one, 0 "
+        "equidistant."))
+    contrast_min_gaussians: int = Field(20, ge=1, description=(
+        "contrast fill: with fewer clearly-not-object Gaussians than this there is nothing to contrast against and "
+        "every Gaussian connected to the seed joins."))
+    contrast_max_cosine: float = Field(0.98, ge=-1, le=1, description=(
+        "contrast fill: prototypes more alike than this (cosine) are not told apart; every Gaussian connected to "
+        "the seed joins."))
     fill_similarity: float = Field(0.0, ge=-1, le=1, description=(
-        "Cosine similarity to the seed's DINO feature a Gaussian needs to join the object (0: not pointing away "
-        "from it). The object set only has to exclude what is clearly not the object (background leaks, "
-        "distractors); the part query inside it does the fine work, so a permissive value is safer: on the "
-        "simulated library 0.5 cut whole parts (blossoms) out of the object (docs/results.md)."))
+        "seed fill: cosine similarity to the seed's DINO feature a Gaussian needs to join the object (0: not "
+        "pointing away from it)."))
     part_threshold: float = Field(0.5, ge=0, le=1, description=(
         "Part = object Gaussians whose min-max normalised part relevancy (within the object) exceeds this."))
     part_min_piece: float = Field(0.2, gt=0, le=1, description=(
@@ -264,6 +295,35 @@ def dino_foreground(splatter: Any, scene: QueryScene, obj_rel: np.ndarray, keep:
             "alpha": alpha, "sign": sign, "coverage": float(mask.sum() / covered.sum())}
 
 
+def contrast_members(dino: np.ndarray, obj_rel: np.ndarray, solid: np.ndarray, opts: TwoStageOptions
+                     ) -> tuple[np.ndarray, dict[str, Any]]:
+    """(N,) bool: Gaussians whose DINO feature is closer to the object prototype than to the other one.
+
+    The prototypes are the mean unit DINO features of the ``solid`` Gaussians whose object relevancy
+    (min-max normalised over ``solid``) is >= ``object_relevancy_min`` (object-like) or
+    <= ``other_relevancy_max`` (other). One mean per side: k-means centroids were tried and are less
+    robust, since a few gripper Gaussians pass the object-like bar and get a centroid of their own
+    (docs/results.md). Everything passes when there is nothing to contrast. Also returns a summary.
+    """
+    n = len(dino)
+    r = _normalise(obj_rel[solid])
+    objlike, other = solid[r >= opts.object_relevancy_min], solid[r <= opts.other_relevancy_max]
+    info: dict[str, Any] = {"used": False, "n_object_like": int(len(objlike)), "n_other": int(len(other))}
+    if len(other) < opts.contrast_min_gaussians or len(objlike) == 0:
+        info["reason"] = "too few clearly-not-object Gaussians"
+        return np.ones(n, bool), info
+    d = _unit(np.asarray(dino, np.float64))
+    p_obj, p_other = _unit(d[objlike].mean(0)), _unit(d[other].mean(0))
+    info["prototype_cosine"] = float(p_obj @ p_other)
+    if info["prototype_cosine"] > opts.contrast_max_cosine:
+        info["reason"] = "object and not-object prototypes are alike"
+        return np.ones(n, bool), info
+    info["used"] = True
+    # in units of the prototypes' own separation: 1 at the object prototype, -1 at the other one
+    score = (d @ p_obj - d @ p_other) / max(1.0 - info["prototype_cosine"], 1e-6)
+    return score >= opts.fill_margin, info
+
+
 def text_embeddings(clip: Any, phrases: list[str], negatives: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
     emb = clip.embed_text(list(phrases) + list(negatives))
     return emb[: len(phrases)], emb[len(phrases):]
@@ -300,13 +360,18 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
     d = np.linalg.norm(scene.means[solid] - p_E, axis=1)
     near = solid[d <= max(opts.fill_radius_m, float(d.min()) + 1e-6)]
     seed = int(near[np.argmax(obj_rel[near])])
-    obj = flood_fill(seed, graph, scene.dino, opts.fill_similarity, allowed, reference=fg["dino"][v, u])
+    if opts.fill_reference == "contrast":
+        join, contrast = contrast_members(scene.dino, obj_rel, solid, opts)
+        obj = flood_fill(seed, graph, scene.dino, -1.0, allowed & join)
+    else:
+        contrast = {"used": False}
+        obj = flood_fill(seed, graph, scene.dino, opts.fill_similarity, allowed, reference=fg["dino"][v, u])
     part_rel = relevancy(scene.clip[opts.part_level], q_part, negatives).astype(np.float32)
     norm = _normalise(part_rel[obj])
     cand = obj[norm > opts.part_threshold]
     part = largest_component(cand, graph, opts.part_min_piece) if len(cand) else cand
     info = {"seed_E": scene.means[seed].tolist(), "dino_mask_coverage": fg["coverage"], "dino_sign": fg["sign"],
-            "n_candidates": int(len(cand)), "n_solid": int(len(solid))}
+            "n_candidates": int(len(cand)), "n_solid": int(len(solid)), "fill": opts.fill_reference, "contrast": contrast}
     return QueryResult("gautoao", obj, part, part_rel, obj_rel, opts.part_level, seed, info)
 
 

@@ -111,3 +111,58 @@ def test_virtual_view_sees_the_cloud():
     assert (pc[:, 2] > 0).all()
     uv = pc[:, :2] / pc[:, 2:] * K[0, 0] + K[0, 2]
     assert (uv > 0).all() and (uv < 64).all()
+
+
+def _knife_scene(seed=0):
+    """A knife held by its handle end: blade and handle differ in DINO more than handle and gripper do."""
+    rng = np.random.default_rng(seed)
+    c = _concepts()  # 'rod' plays the knife, 'tip' the blade, 'shaft' the handle
+    blade = np.stack([rng.normal(0, 0.004, 300), rng.normal(0, 0.004, 300), rng.uniform(0.10, 0.18, 300)], 1)
+    handle = np.stack([rng.normal(0, 0.004, 250), rng.normal(0, 0.004, 250), rng.uniform(0.025, 0.10, 250)], 1)
+    grip = np.stack([rng.uniform(-0.03, 0.03, 300), rng.uniform(-0.01, 0.01, 300), rng.uniform(-0.02, 0.03, 300)], 1)
+    means = np.concatenate([blade, handle, grip]).astype(np.float32)
+    n = len(means)
+    label = np.repeat([0, 1, 2], [300, 250, 300])  # blade, handle, gripper
+    e = np.eye(4)
+    protos = np.stack([e[0], e[0] * 0.2 + e[1], (e[0] + e[1]) * 0.25 + e[2]])
+    protos /= np.linalg.norm(protos, axis=1, keepdims=True)
+    dino = protos[label] + rng.normal(0, 0.05, (n, 4))
+    whole = np.where((label < 2)[:, None], c["rod"], c["gripper"]) + rng.normal(0, 0.05, (n, D))
+    sub = np.stack([c["tip"], c["shaft"], c["gripper"]])[label] + rng.normal(0, 0.05, (n, D))
+    scene = QueryScene(means, np.tile(np.float32([1, 0, 0, 0]), (n, 1)), np.full((n, 3), 0.004, np.float32),
+                       np.full(n, 0.9, np.float32), np.full((n, 3), 0.5, np.float32),
+                       {"whole": whole.astype(np.float32), "part": whole.astype(np.float32), "subpart": sub.astype(np.float32)},
+                       dino.astype(np.float32))
+    return scene, label, protos, c
+
+
+def test_contrast_fill_keeps_parts_unlike_the_seed_and_drops_the_gripper(splatter):
+    scene, label, protos, c = _knife_scene()
+    # the construction: seen from either part, the gripper looks more like it than the other part does,
+    # so no threshold on similarity to one seed keeps both parts and drops the gripper
+    assert protos[0] @ protos[1] < protos[0] @ protos[2] and protos[1] @ protos[0] < protos[1] @ protos[2]
+    neg = np.stack([c[k] for k in ("object", "things", "stuff", "texture")])
+    res = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions())
+    in_obj = np.isin(np.arange(len(label)), res.object_set)
+    assert in_obj[label == 0].mean() > 0.95 and in_obj[label == 1].mean() > 0.95
+    assert in_obj[label == 2].mean() < 0.05
+    assert res.info["contrast"]["used"] and res.info["contrast"]["prototype_cosine"] < 0.9
+    assert _iou(res.part_set, label == 1) > 0.85
+    # the seed criterion either cuts a part or keeps the gripper
+    for sim in (-1.0, 0.0, 0.2, 0.3, 0.5, 0.9):
+        seeded = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg,
+                               TwoStageOptions(fill_reference="seed", fill_similarity=sim))
+        kept = np.isin(np.arange(len(label)), seeded.object_set)
+        assert min(kept[label == 0].mean(), kept[label == 1].mean()) < 0.5 or kept[label == 2].mean() > 0.5
+
+
+def test_contrast_fill_without_anything_to_contrast_keeps_the_connected_object(splatter):
+    scene, label, protos, c = _knife_scene()
+    obj = label < 2
+    sub = QueryScene(scene.means[obj], scene.quats[obj], scene.scales[obj], scene.opacities[obj], scene.rgb[obj],
+                     {k: v[obj] for k, v in scene.clip.items()}, scene.dino[obj])
+    neg = np.stack([c[k] for k in ("object", "things", "stuff", "texture")])
+    res = query_gautoao(sub, splatter, c["rod"], c["shaft"], neg, TwoStageOptions())
+    # relevancy is flat over a lone object: no clearly-other Gaussians, so nothing is cut away
+    assert not res.info["contrast"]["used"]
+    assert len(res.object_set) >= 0.98 * obj.sum()
