@@ -38,6 +38,8 @@ from .types import ArmState, Frame, Intrinsics
 TRANSFORMS = "transforms.json"
 SIDECAR = "gautoao_capture.json"
 LABELS_INFO = "labels.json"
+#: Key of transforms.json that records where the poses of a ``gautoao capture poses`` output came from.
+POSE_SOURCE_KEY = "gautoao_pose_source"
 FORMAT_VERSION = 1
 #: Allowed deviation from a rigid transform (rotation orthonormality, det, last row).
 RIGID_TOL = 1e-4
@@ -159,6 +161,9 @@ class Capture:
     T_W_C: np.ndarray | None = None
     sidecar: dict[str, Any] | None = None
     labels_info: dict[str, Any] | None = None
+    #: ``transforms.json[POSE_SOURCE_KEY]`` of a capture posed by ``gautoao capture poses`` (its poses
+    #: are in the estimator's object frame, not E), else None.
+    pose_source: dict[str, Any] | None = None
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -411,8 +416,10 @@ def read_capture(root: str | Path, *, verify: str = "full", require_poses: bool 
         frames.append(cf)
     if not frames:
         raise CaptureError(f"{root}: the capture has no frames")
+    pose_source = tf.get(POSE_SOURCE_KEY)
     return Capture(root=root, intrinsics=intr, frames=frames, depth_scale=depth_scale, T_W_C=T_W_C,
-                   sidecar=sidecar, labels_info=labels_info)
+                   sidecar=sidecar, labels_info=labels_info,
+                   pose_source=pose_source if isinstance(pose_source, dict) else None)
 
 
 def _check_files(cf: CaptureFrame, intr: Intrinsics, verify: str, where: str) -> None:
@@ -441,8 +448,6 @@ def _check_files(cf: CaptureFrame, intr: Intrinsics, verify: str, where: str) ->
 
 
 # ----------------------------------------------------------------------------- posed copy
-#: Key of transforms.json that records where the poses of a ``gautoao capture poses`` output came from.
-POSE_SOURCE_KEY = "gautoao_pose_source"
 
 
 def write_posed_capture(src: Capture, T_E_C: np.ndarray, keep: np.ndarray, dst: str | Path,

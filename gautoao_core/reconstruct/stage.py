@@ -133,7 +133,9 @@ def build_scene(cap: Capture, rc: ReconstructConfig, registry: Any, *, scene_dir
                 for f in (pre_meta or {}).get("frames", []) if not f.get("used", True)]
     intr = cap.intrinsics
     meta = {
-        "format": "gautoao-scene", "version": SCENE_FORMAT, "frame": "E (end-effector); camera axes OpenCV",
+        "format": "gautoao-scene", "version": SCENE_FORMAT, "frame": _frame_label(cap),
+        "pose_source": None if cap.pose_source is None else {k: cap.pose_source.get(k) for k in ("estimator", "source_capture")}
+        | {"frame": (cap.pose_source.get("report") or {}).get("frame")},
         "n_gaussians": len(model), "extent_m": round(fit.extent, 5),
         "capture": str(cap.root), "frames_used": views.names, "frame_indices": views.indices,
         "frames_excluded": excluded, "T_E_C": views.T_E_C.tolist(),
@@ -188,6 +190,14 @@ def _lift_all(splatter: Any, model: GaussianModel, views: Views, cap: Capture, r
     lift_info["feature_size"] = [inputs.intrinsics.width, inputs.intrinsics.height]
     lift_info["sets"] = sorted(features) + ([f"langsplat_clip_{lv}" for lv in langsplat.levels] if langsplat else [])
     return features, weights, langsplat
+
+
+def _frame_label(cap: Capture) -> str:
+    """What the scene's frame is: E, or the object frame of a pose estimator (captures without an arm)."""
+    if cap.pose_source is None:
+        return "E (end-effector); camera axes OpenCV"
+    return (f"object frame of pose estimator {cap.pose_source.get('estimator', '?')} (not the end-effector frame); "
+            "camera axes OpenCV")
 
 
 def save_scene_meta(scene_dir: Path, meta: dict[str, Any]) -> None:
