@@ -10,10 +10,11 @@ Protocol (docs/evaluation.md):
 * Relevancy maps are computed on renders, as LangSplat does: lifted CLIP features are rendered at
   the view and the relevancy of the part phrase is computed per pixel (canonical negatives).
   ``langsplat`` mode: one map per level, the level is chosen by peak relevancy; ``gautoao`` mode:
-  the finest level rendered from the Gaussians of the two-stage object set only, weighted by their
-  rendered share of each pixel. Both modes composite the map over the empty background, whose
-  relevancy is 0: a pixel's relevancy is its rendered coverage times that of its rendered feature
-  (LangSplat's scenes cover every pixel; an object rendered alone does not, and unweighted, the
+  the finest level rendered from the Gaussians of the two-stage object set only, min-max
+  normalised over the object's pixels (:func:`normalise_inside`: the part is looked for inside the
+  object, as the 3D query does), weighted by their rendered share of each pixel. Both modes
+  composite the map over the empty background, whose relevancy is 0: a pixel's relevancy is its
+  rendered coverage times that of its rendered feature (LangSplat's scenes cover every pixel; an object rendered alone does not, and unweighted, the
   faint fringe of its Gaussians would carry full relevancy).
 * mIoU and localisation accuracy follow :func:`gautoao_core.query.relevancy.evaluate_view`
   (smoothing, min-max normalisation, threshold 0.7, argmax inside a GT box); both in percent.
@@ -75,6 +76,19 @@ def _resize_labels(labels: np.ndarray, width: int, height: int) -> np.ndarray:
     import cv2
 
     return cv2.resize(labels, (width, height), interpolation=cv2.INTER_NEAREST_EXACT)
+
+
+def normalise_inside(rel: np.ndarray, cover: np.ndarray, min_cover: float = 0.5) -> np.ndarray:
+    """The GauTOAO part map of one view: relevancy min-max normalised over the object's pixels
+    (``cover`` > ``min_cover``), then weighted by the coverage (empty background and the rest of the
+    scene: 0). The part is looked for *inside the object*, as the 3D query does (it normalises
+    the part relevancy over the object set), and as the report's heat maps show it.
+    rel, cover: (H, W). Returns (H, W) in [0, 1]."""
+    inside = cover > min_cover
+    if not inside.any():
+        return np.zeros_like(rel)
+    lo, hi = float(rel[inside].min()), float(rel[inside].max())
+    return np.clip((rel - lo) / max(hi - lo, 1e-12), 0, 1) * cover
 
 
 def gaussian_labels(sc: SceneContext, cap: Capture, views: list[int], tol_m: float = 0.01) -> np.ndarray:
@@ -150,7 +164,7 @@ def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phras
                 img, _, _ = render_channels(sc.splatter, sc.scene, np.concatenate([f, ind], 1), view, Kr,
                                             sc.width, sc.height)
                 # coverage by the object set: outside it, and over the empty background, relevancy is 0
-                maps.append(relevancy(img[..., :-1], q, neg) * np.clip(img[..., -1], 0, 1))
+                maps.append(normalise_inside(relevancy(img[..., :-1], q, neg), np.clip(img[..., -1], 0, 1)))
             else:
                 img, _, alpha = render_channels(sc.splatter, sc.scene, feats, view, Kr, sc.width, sc.height)
                 # composited over the empty background (relevancy 0): a faint Gaussian fringe carries

@@ -211,3 +211,22 @@ def test_encode_query_splits_and_normalises():
     qs, _ = rel.encode_query(_ToyTextEncoder(), ["stem", "stuff"])
     assert qs.shape == (2, 4)
     assert rel.relevancy(np.array([[1.0, 0, 0, 0]]), q, n)[0] > 0.99
+
+
+def test_gautoao_map_is_normalised_inside_the_object():
+    from gautoao_core.query.evaluate import normalise_inside
+
+    r = np.full((6, 8), 0.9)  # outside the object: high raw relevancy, which must not count
+    r[1:5, 1:4] = 0.5  # object, not the part
+    r[1:5, 4:7] = [0.55, 0.6, 0.7]  # object, the part gets stronger to the right
+    cover = np.zeros((6, 8))
+    cover[1:5, 1:7] = 1.0
+    cover[1, 1] = 0.6  # a fringe pixel of the object: kept, weighted by its coverage
+    m = normalise_inside(r, cover)
+    assert m[~(cover > 0)].max() == 0  # outside the object nothing is relevant
+    assert m[2, 1:4] == pytest.approx([0, 0, 0]) and m[2, 6] == pytest.approx(1.0)
+    assert m[2, 4] == pytest.approx(0.25) and m[1, 1] == pytest.approx(0.0)
+    # thresholded at 0.7 as LangSplat's protocol does, the raw map (over the image) would take the
+    # whole object, since 0.5 / 0.7 of the image's range is above it; inside the object it is the part
+    assert (m >= 0.7).sum() == 4 and ((r * cover) / (r * cover).max() >= 0.7).sum() > 20
+    assert not normalise_inside(r, np.zeros_like(cover)).any()
