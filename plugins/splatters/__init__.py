@@ -80,6 +80,9 @@ def _cpu_blended(backend: str):
             if threads:
                 import numba
 
+                # sets numba's threading-layer order; it must run before get_num_threads starts a layer
+                import gautoao_core.splat._numba_kernels  # noqa: F401
+
                 old = numba.get_num_threads()
                 numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
             try:
