@@ -324,6 +324,16 @@ def contrast_members(dino: np.ndarray, obj_rel: np.ndarray, solid: np.ndarray, o
     return score >= opts.fill_margin, info
 
 
+def snap_seed(seed: int, means: np.ndarray, members: np.ndarray) -> int:
+    """The seed itself when it is one of ``members`` (indices), else the member nearest to it in E.
+
+    A fill that may only enter ``members`` must start on one: a seed on the wrong side of the
+    criterion (a blended Gaussian where the object touches the gripper) would grow nothing."""
+    if len(members) == 0 or np.isin(seed, members):
+        return int(seed)
+    return int(members[np.argmin(np.linalg.norm(means[members] - means[seed], axis=1))])
+
+
 def text_embeddings(clip: Any, phrases: list[str], negatives: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
     emb = clip.embed_text(list(phrases) + list(negatives))
     return emb[: len(phrases)], emb[len(phrases):]
@@ -362,6 +372,7 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
     seed = int(near[np.argmax(obj_rel[near])])
     if opts.fill_reference == "contrast":
         join, contrast = contrast_members(scene.dino, obj_rel, solid, opts)
+        seed = snap_seed(seed, scene.means, solid[join[solid]])
         obj = flood_fill(seed, graph, scene.dino, -1.0, allowed & join)
     else:
         contrast = {"used": False}

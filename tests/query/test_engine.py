@@ -17,6 +17,7 @@ from gautoao_core.query.engine import (
     largest_component,
     query_gautoao,
     query_langsplat,
+    snap_seed,
     virtual_view,
 )
 from gautoao_core.registry import load_registry
@@ -166,3 +167,10 @@ def test_contrast_fill_without_anything_to_contrast_keeps_the_connected_object(s
     # relevancy is flat over a lone object: no clearly-other Gaussians, so nothing is cut away
     assert not res.info["contrast"]["used"]
     assert len(res.object_set) >= 0.98 * obj.sum()
+
+
+def test_a_seed_outside_the_fill_criterion_moves_to_the_nearest_member():
+    means = np.array([[0, 0, 0], [0.01, 0, 0], [0.05, 0, 0], [0.002, 0.001, 0]], float)
+    assert snap_seed(1, means, np.array([1, 2])) == 1  # already a member
+    assert snap_seed(0, means, np.array([1, 2, 3])) == 3  # nearest member
+    assert snap_seed(0, means, np.array([], int)) == 0  # nothing to move to
