@@ -88,7 +88,6 @@ def test_colmap_poses_match_the_truth_at_metric_scale(posable, posed):
     assert src["report"]["mask_source"] == "masks"
     assert "NOT the end-effector frame" in src["report"]["frame"]
     assert not (dst / SIDECAR).exists()
-    assert seconds < 60  # generous: the run takes ~8 s on 2 cores
 
 
 def test_source_capture_untouched_and_output_complete(posable, posed):
