@@ -373,7 +373,7 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
     if opts.fill_reference == "contrast":
         join, contrast = contrast_members(scene.dino, obj_rel, solid, opts)
         seed = snap_seed(seed, scene.means, solid[join[solid]])
-        obj = flood_fill(seed, graph, scene.dino, -1.0, allowed & join)
+        obj = flood_fill(seed, graph, scene.dino, -np.inf, allowed & join)  # membership alone decides
     else:
         contrast = {"used": False}
         obj = flood_fill(seed, graph, scene.dino, opts.fill_similarity, allowed, reference=fg["dino"][v, u])
