@@ -450,6 +450,14 @@ def _check_files(cf: CaptureFrame, intr: Intrinsics, verify: str, where: str) ->
 # ----------------------------------------------------------------------------- posed copy
 
 
+def require_new_output(dst: str | Path) -> None:
+    """Raise CaptureError unless ``dst`` is absent or an empty folder (outputs never overwrite)."""
+    dst = Path(dst)
+    if dst.exists() and (not dst.is_dir() or any(dst.iterdir())):
+        raise CaptureError(f"{dst} already exists and is not empty; choose a new output folder "
+                           "(the source capture is never overwritten)")
+
+
 def write_posed_capture(src: Capture, T_E_C: np.ndarray, keep: np.ndarray, dst: str | Path,
                         pose_source: dict[str, Any]) -> Path:
     """Write a new complete capture at ``dst``: the frames of ``src`` where ``keep`` is true, with
@@ -474,9 +482,7 @@ def write_posed_capture(src: Capture, T_E_C: np.ndarray, keep: np.ndarray, dst: 
                            f"{T_E_C.shape} and {keep.shape}")
     if not keep.any():
         raise CaptureError("write_posed_capture: no frame to write")
-    if dst.exists() and (not dst.is_dir() or any(dst.iterdir())):
-        raise CaptureError(f"{dst} already exists and is not empty; choose a new output folder "
-                           "(the source capture is never overwritten)")
+    require_new_output(dst)
     src_root, dst_abs = src.root.resolve(), dst.resolve()
     if dst_abs == src_root or src_root in dst_abs.parents:
         raise CaptureError(f"{dst} is inside the source capture {src.root}; write the output elsewhere")

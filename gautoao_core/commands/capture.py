@@ -82,29 +82,18 @@ def _run_poses(args: argparse.Namespace) -> int:
 
     import numpy as np
     import pydantic
-    import yaml
 
-    from gautoao_core.capture import POSE_SOURCE_KEY, read_capture, write_posed_capture
+    from gautoao_core.capture import POSE_SOURCE_KEY, read_capture, require_new_output, write_posed_capture
+    from gautoao_core.config import apply_overrides
     from gautoao_core.errors import ConfigError
 
     if args.src is None:
         raise ConfigError("usage: gautoao capture poses SRC --out DST [--estimator NAME] [--set KEY=VALUE ...]")
     if args.resume or args.override:
         raise ConfigError("--resume and -o apply to capturing; `capture poses` takes estimator options as --set KEY=VALUE")
-    options: dict = {}
-    for item in args.estimator_options:
-        key, sep, text = item.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError(f"--set {item!r}: expected KEY=VALUE")
-        try:
-            options[key.strip()] = yaml.safe_load(text) if text.strip() else None
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"--set {item!r}: value is not valid YAML ({exc})") from None
-    # Refuse a used DST before the (long) estimation, not after it.
-    if args.out.exists() and (not args.out.is_dir() or any(args.out.iterdir())):
-        from gautoao_core.errors import CaptureError
-
-        raise CaptureError(f"{args.out} already exists and is not empty; choose a new output folder")
+    # Same KEY=VALUE (YAML value) rules as -o; here the keys are the estimator's options.
+    options = apply_overrides({}, args.estimator_options)
+    require_new_output(args.out)  # before the (long) estimation, not after it
     cap = read_capture(args.src, verify="full", require_poses=False)
     reg = registry()
     spec = reg.get("pose_estimator", args.estimator)
