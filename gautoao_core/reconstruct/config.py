@@ -64,6 +64,16 @@ class FitConfig(BaseModel):
     ssim_weight: float = Field(0.2, ge=0, le=1, description="Loss = (1-w) L1 + w (1-SSIM) on masked pixels (3DGS: 0.2).")
     depth_weight: float = Field(0.2, ge=0, description="Weight of the depth L1 on masked pixels with valid depth (depth in units of the object extent).")
     alpha_weight: float = Field(0.2, ge=0, description="Weight of |alpha - mask|: pushes pixels outside the mask to transparency.")
+    background: Literal["static", "black"] = Field("static", description=(
+        "What the renders are composited over in the loss. 'static': the camera does not move, so the scene "
+        "behind the object is the same in every frame; it is estimated per pixel (median over the frames in "
+        "which the pixel is well outside the mask) and the loss also covers a band of background_band_px "
+        "around the mask, so edge pixels that mix object and background are explained instead of fought. "
+        "Pixels the object covers in most frames have no estimate and stay out of the band. 'black': renders "
+        "over black, compared on mask pixels only."))
+    background_band_px: int = Field(2, ge=0, le=16, description=(
+        "Width of the band around each mask that the loss compares with background 'static' (pixels at fit "
+        "resolution); the alpha loss leaves the band alone."))
     densify_from: int = Field(100, ge=0, description="First step of densification.")
     densify_until_frac: float = Field(0.75, ge=0, le=1, description="Densification stops at this fraction of the iterations.")
     densify_every: int = Field(100, ge=1, description="Steps between densification rounds.")
@@ -97,7 +107,9 @@ class ReconstructConfig(BaseModel):
 
     splatter: SplatterRef = Field(default_factory=lambda: SplatterRef(plugin="cpu"),
                                   description="Gaussian rasteriser backend (cpu, torch-ref, gsplat).")
-    iterations: int = Field(600, ge=1, description="Optimisation steps of the RGB-D fit.")
+    iterations: int = Field(1200, ge=1, description=(
+        "Optimisation steps of the RGB-D fit (1200: about 60 s for the demo capture on 2 cores with the cpu "
+        "splatter; 600 gave 1 dB less held-out PSNR, 3000 gave 0.35 dB more)."))
     poses: PoseConfig = Field(default_factory=PoseConfig, description="Camera poses in E and their refinement.")
     fit: FitConfig = Field(default_factory=FitConfig, description="Initialisation, losses, densification.")
     lift: LiftConfig = Field(default_factory=LiftConfig, description="Feature lifting and storage.")

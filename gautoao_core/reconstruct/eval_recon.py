@@ -4,7 +4,10 @@ Every k-th used frame (positions 0, k, 2k, ... of the used frames) is held out; 
 fitted on the others exactly as the reconstruct stage does (no lifting), the held-out views are
 rendered at the fit resolution from their (unrefined) arm poses, and we report:
 
-* ``psnr``: PSNR in dB over the pixels of the held-out masks (object + gripper), all views pooled;
+* ``psnr``: PSNR in dB over the pixels of the held-out masks (object + gripper), all views pooled,
+  of the renders composited over the fit's static background (``fit.background: static``; it is
+  estimated from the training frames only, and only changes pixels the render leaves partly
+  transparent, i.e. edges); ``psnr_over_black`` is the same for the bare renders;
 * ``depth_abs_err_m``: mean |rendered expected depth - sensor depth| over masked pixels that have a
   depth reading, in metres.
 
@@ -54,22 +57,28 @@ def evaluate_capture(capture_dir: Path, rc: ReconstructConfig, registry: Any, *,
     if fit.camera_correction is not None:  # the learned extrinsic correction holds for every frame
         held.T_E_C = held.T_E_C @ fit.camera_correction
     per_frame = []
-    preds, depth_err = [], []
+    preds, blacks, depth_err = [], [], []
     for k in range(len(held)):
         out = render(splatter, fit.model, held.T_E_C[k:k + 1], held.intrinsics.K, held.width, held.height,
                      shading=fit.shading, R_W_C=None if cap.T_W_C is None else cap.T_W_C[:3, :3])
-        pred = out.colors.numpy()[0]
+        black = out.colors.numpy()[0]
+        # The background estimated from the training frames (static camera) completes the edge pixels.
+        pred = black if fit.background is None else fit.background.composite(black, out.alphas.numpy()[0])
         d = out.depths.numpy()[0, ..., 0]
         m = held.mask[k]
         dv = m & (held.depth[k] > 0)
         err = np.abs(d - held.depth[k])[dv]
         depth_err.append(err)
         preds.append(pred)
+        blacks.append(black)
         per_frame.append({"name": held.names[k], "psnr": round(masked_psnr(pred, held.rgb[k], m), 3),
                           "depth_abs_err_m": round(float(err.mean()), 5) if err.size else None})
     psnr = masked_psnr(np.stack(preds), held.rgb, held.mask)
     errs = np.concatenate(depth_err)
     return {"psnr": round(psnr, 3), "depth_abs_err_m": round(float(errs.mean()), 5) if errs.size else None,
+            "psnr_over_black": round(masked_psnr(np.stack(blacks), held.rgb, held.mask), 3),
+            "background": "black" if fit.background is None else
+            f"static (median of {fit.background.n_frames} training frames)",
             "capture": str(capture_dir), "every": every, "n_train": len(train), "n_test": len(test),
             "fit_size": [held.width, held.height], "n_gaussians": len(fit.model), "iterations": fit.steps,
             "splatter": rc.splatter.plugin,

@@ -330,6 +330,52 @@ def union_box(boxes: np.ndarray) -> tuple[int, int, int, int]:
     return int(b[:, 0].min()), int(b[:, 1].min()), int(b[:, 2].max()), int(b[:, 3].max())
 
 
+def dilate_masks(mask: np.ndarray, px: int) -> np.ndarray:
+    """bool (V, H, W): each mask grown by ``px`` pixels (square structuring element)."""
+    if px <= 0:
+        return mask.astype(bool)
+    import cv2
+
+    ker = np.ones((2 * px + 1, 2 * px + 1), np.uint8)
+    return np.stack([cv2.dilate(m.astype(np.uint8), ker) > 0 for m in mask])
+
+
+@dataclass
+class StaticBackground:
+    """The scene behind the held object as a static camera sees it: rgb (H, W, 3) float32 and
+    valid (H, W) bool (pixels seen clear of the object in enough frames to take a median)."""
+
+    rgb: np.ndarray
+    valid: np.ndarray
+    n_frames: int
+
+    @classmethod
+    def estimate(cls, rgb: np.ndarray, mask: np.ndarray, clearance_px: int, min_frac: float = 0.25) -> StaticBackground:
+        """Per-pixel median of ``rgb`` (V, H, W, 3) over the frames whose mask, grown by
+        ``clearance_px``, leaves the pixel clear; valid where at least ``min_frac`` of the frames
+        (and 3) do. The object moves and the camera does not, so each pixel of the scene behind
+        it is clear in most frames."""
+        clear = ~dilate_masks(mask, clearance_px)
+        vals = np.where(clear[..., None], rgb, np.nan).astype(np.float32)
+        n = clear.sum(0)
+        valid = n >= max(3, int(np.ceil(min_frac * len(rgb))))
+        bg = np.zeros(rgb.shape[1:], np.float32)
+        if valid.any():
+            import warnings
+
+            with warnings.catch_warnings():  # all-NaN columns are the invalid pixels, masked below
+                warnings.simplefilter("ignore", RuntimeWarning)
+                med = np.nanmedian(vals[:, valid], axis=0)
+            bg[valid] = med
+        return cls(bg, valid, len(rgb))
+
+    def composite(self, colors: np.ndarray, alphas: np.ndarray) -> np.ndarray:
+        """Renders over black (..., H, W, 3) with alphas (..., H, W, 1) composited over the
+        background where it is known (unchanged elsewhere)."""
+        v = self.valid[..., None]
+        return np.where(v, colors + (1.0 - alphas) * self.rgb, colors)
+
+
 # ----------------------------------------------------------------------------- optimiser
 @dataclass
 class FitResult:
@@ -343,6 +389,8 @@ class FitResult:
     shading: dict[str, Any] | None = None
     #: learned camera correction (4x4, T_E_C corrected = T_E_C @ this, the same for every frame) or None
     camera_correction: np.ndarray | None = None
+    #: the static background the renders were composited over in the loss (fit.background 'static') or None
+    background: StaticBackground | None = None
 
 
 def se3_exp(xi: Any) -> Any:
@@ -424,6 +472,16 @@ class Fitter:
         self.mask = torch.from_numpy(views.mask)[..., None].float()
         self.vm, self.Ks = camera_tensors(views.T_E_C, views.intrinsics.K)
         self.boxes = mask_boxes(views.mask, self.fc.crop_margin) if self.fc.crop else None
+        # Static background: edge pixels mix object and scene, so the loss composites renders over
+        # the scene and also covers a band around the mask (where the alpha loss is lifted).
+        self.background: StaticBackground | None = None
+        self.bg = self.band = None
+        if self.fc.background == "static" and len(views) >= 3:
+            band_px = self.fc.background_band_px
+            self.background = StaticBackground.estimate(views.rgb, views.mask, band_px + 2)
+            self.bg = torch.from_numpy(self.background.rgb)[None]
+            band = dilate_masks(views.mask, band_px) & ~views.mask.astype(bool) & self.background.valid[None]
+            self.band = torch.from_numpy(band)[..., None].float()
         self.centres = torch.from_numpy(views.T_E_C[:, :3, 3].astype(np.float32))
         # Shading with a light fixed in W needs the camera's rotation in W (static camera captures).
         self.R_E_W = None
@@ -499,18 +557,25 @@ class Fitter:
         gt, m, dgt = (t[k:k + 1, y0:y1, x0:x1] for t in (self.rgb, self.mask, self.depth))
         msum = m.sum().clamp_min(1.0)
         pred = out.colors
-        l1 = ((pred - gt).abs() * m).sum() / (3 * msum)
+        band = None
+        if self.bg is not None:
+            band = self.band[k:k + 1, y0:y1, x0:x1]
+            pred = pred + (1 - out.alphas) * self.bg[:, y0:y1, x0:x1]
+        r = m if band is None else m + band  # the pixels the photometric loss compares
+        rsum = r.sum().clamp_min(1.0)
+        l1 = ((pred - gt).abs() * r).sum() / (3 * rsum)
         loss = (1 - self.fc.ssim_weight) * l1
         if self.fc.ssim_weight > 0:
-            s = ssim_map(pred * m, gt * m)
-            loss = loss + self.fc.ssim_weight * (((1 - s) * m).sum() / (3 * msum))
+            s = ssim_map(pred * r, gt * r)
+            loss = loss + self.fc.ssim_weight * (((1 - s) * r).sum() / (3 * rsum))
         if self.fc.depth_weight > 0:
             dv = m * (dgt > 0).float()
             if float(dv.sum()) > 0:
                 dl = ((out.depths - dgt).abs() * dv).sum() / dv.sum().clamp_min(1.0) / self.extent
                 loss = loss + self.fc.depth_weight * dl
         if self.fc.alpha_weight > 0:
-            loss = loss + self.fc.alpha_weight * (out.alphas - m).abs().mean()
+            a_err = (out.alphas - m).abs()
+            loss = loss + self.fc.alpha_weight * (a_err.mean() if band is None else (a_err * (1 - band)).mean())
         with torch.no_grad():
             mse = float((((pred.clamp(0, 1) - gt) ** 2) * m).sum() / (3 * msum))
         return loss, 10 * math.log10(1.0 / max(mse, 1e-12)), out.meta, float(msum) / float(m[..., 0].numel())
@@ -634,7 +699,8 @@ class Fitter:
         self.log(f"[reconstruct] fit: {self.step} steps, {self.params['means'].shape[0]} Gaussians, "
                  f"last loss {loss_f:.4f}, batch PSNR {psnr:.2f} dB, {seconds:.1f} s")
         return FitResult(GaussianModel.from_torch(self.model_params()), self.extent, self.step, seconds,
-                         self.history, self.densify_log, self.shading_dict(), self.camera_correction())
+                         self.history, self.densify_log, self.shading_dict(), self.camera_correction(),
+                         self.background)
 
     def camera_correction(self) -> np.ndarray | None:
         """The learned extrinsic correction as a 4x4 float64 array (T_E_C corrected = T_E_C @ it), or None."""

@@ -77,14 +77,18 @@ def render_view(T_E_C: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.nda
     p = o + d_e[hit] * best[hit, None]
     rgb[hit] = _texture(p, part[hit])
     # A textured static background (moves in E, so it must be masked out by the fit).
-    rgb[~hit] = 0.3 + 0.2 * np.sin(0.05 * u.reshape(-1)[~hit, None] + np.array([0.0, 1.0, 2.0]))
+    # (a function of the ray's direction, so it is the same scene at any resolution)
+    rgb[~hit] = 0.3 + 0.2 * np.sin(2.9 * d_c[~hit, :1] + np.array([0.0, 1.0, 2.0]))
     depth = np.where(hit, best, 0.0).astype(np.float32)
     return rgb.reshape(H, W, 3), depth.reshape(H, W), part.reshape(H, W)
 
 
 def write_synthetic_capture(root: str | Path, n_frames: int = 12, width: int = 64, height: int = 48,
-                            seed: int = 0, T_W_C_error: np.ndarray | None = None) -> Path:
+                            seed: int = 0, T_W_C_error: np.ndarray | None = None, supersample: int = 1) -> Path:
     """Write a capture folder of the sphere object; returns its path.
+
+    supersample: odd rays per pixel along each axis; colour is their mean (edges mix the spheres
+    and the background, as a camera's pixels do), depth and labels come from the centre ray.
 
     T_W_C_error: a calibration error: the capture records ``T_W_C @ T_W_C_error`` while the
     images are rendered from the true ``T_W_C`` (what a wrong hand-eye calibration does).
@@ -101,7 +105,14 @@ def write_synthetic_capture(root: str | Path, n_frames: int = 12, width: int = 6
         tilt = 0.35 * np.sin(4 * np.pi * i / n_frames)
         T_W_E = _arm_pose(angle, tilt)
         T_E_C = np.linalg.inv(T_W_E) @ T_W_C
-        rgb, depth, part = render_view(T_E_C, intr)
+        if supersample > 1:
+            s, c = supersample, supersample // 2
+            hi = Intrinsics(width * s, height * s, f * s, f * s, intr.cx * s + c, intr.cy * s + c)
+            rgb, depth, part = render_view(T_E_C, hi)
+            rgb = rgb.reshape(height, s, width, s, 3).mean((1, 3))
+            depth, part = depth[c::s, c::s].copy(), part[c::s, c::s].copy()
+        else:
+            rgb, depth, part = render_view(T_E_C, intr)
         noise = rng.normal(0, 0.004, rgb.shape)
         img = np.clip(np.round((rgb + noise) * 255), 0, 255).astype(np.uint8)
         labels = np.where(part >= 0, 10 + part, 0).astype(np.uint8)

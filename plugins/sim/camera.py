@@ -70,6 +70,22 @@ class SimCameraOptions(PluginOptions):
     edge_dropout: float = Field(0.5, ge=0, le=1, description="... whose pixels lose depth with this probability.")
     speckle_dropout: float = Field(0.002, ge=0, le=1, description="Probability that any pixel loses depth at random.")
     rgb_noise: float = Field(2.0, ge=0, description="Std of Gaussian RGB noise, grey levels (0-255).")
+    pixel_filter_px: float = Field(0.5, ge=0, description=(
+        "Std of the pixel's footprint filter, pixels: textures are averaged over it (a pixel integrates light "
+        "over its area and the lens blurs), so detail finer than the pixels fades instead of aliasing into "
+        "noise that differs from view to view. An optical effect, not a sensor error: noise_strength leaves it "
+        "alone. 0 = point-sampled textures."))
+    supersample: int = Field(3, ge=1, le=7, description=(
+        "Rays per pixel along each axis (odd): a pixel's colour is the mean of supersample^2 rays over its area, "
+        "so the pixels along an edge mix the two surfaces, as a camera's do; depth and labels come from the "
+        "centre ray. 1 = one ray per pixel (aliased edges, 1/9 of the default's casting cost)."))
+
+    @field_validator("supersample")
+    @classmethod
+    def _odd(cls, v: int) -> int:
+        if v % 2 == 0:
+            raise ValueError("must be odd (1, 3, 5, 7): the centre ray gives depth and labels")
+        return v
     fps: float = Field(30.0, gt=0, description="Frame rate: the simulated clock advances 1/fps per read.")
     clock_offset_s: float = Field(1000.0, description="Offset of the camera clock from the world clock, seconds.")
     serial: str = Field("SIM-D435I-0001", description="Reported serial number.")
@@ -155,7 +171,8 @@ class SimCamera(Camera):
         from .render import Renderer
 
         if self._renderer is None:
-            self._renderer = Renderer(self.scene, self._intr, self._T_W_C)
+            self._renderer = Renderer(self.scene, self._intr, self._T_W_C, self.options.pixel_filter_px,
+                                      self.options.supersample)
 
     def _disconnect(self) -> None:
         pass

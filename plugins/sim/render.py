@@ -1,7 +1,9 @@
 """Headless CPU ray casting of a :class:`~.scene.Scene` with open3d's ``RaycastingScene``.
 
-One ray per pixel through the pixel's integer coordinates, direction
-``R @ ((u - cx) / fx, (v - cy) / fy, 1)``: with that un-normalised direction the hit parameter
+Rays through pixel coordinates, direction ``R @ ((u - cx) / fx, (v - cy) / fy, 1)``; with
+``supersample`` s > 1 the image is cast at s times the resolution (subpixel centres spread over
+each pixel, the centre one on the pixel's own ray), colour is the mean of the s x s rays and
+depth and labels are the centre ray's. With the un-normalised direction the hit parameter
 ``t_hit`` is exactly the camera z-depth (open3d measures ``t`` in units of the direction's length;
 a rigid change of frame keeps it), the same convention as
 :func:`gautoao_core.geometry.backproject`. Distortion is not modelled (the camera reports zeros).
@@ -13,7 +15,8 @@ A pixel shows whichever surface is nearer.
 
 Shading: smooth normals (vertex normals interpolated across each triangle, face normals across
 creases), procedural solid textures evaluated at the hit point in the surface's own frame (O for
-the object, E for the gripper, W for the background) so texture sticks to the surface; Lambertian
+the object, E for the gripper, W for the background) so texture sticks to the surface, averaged
+over the pixel's footprint (``pixel_filter_px``, see :meth:`MaterialTable.albedo`); Lambertian
 diffuse light from a fixed direction in W plus ambient light, and a Blinn-Phong highlight on
 specular materials. The sensor model (noise, missing depth) is applied by the camera on top.
 """
@@ -51,11 +54,29 @@ def lin(a: np.ndarray, M: np.ndarray) -> np.ndarray:
     return np.einsum("ij,jk->ik", a, M.astype(a.dtype, copy=False))
 
 
-def solid_noise(p: np.ndarray) -> np.ndarray:
-    """Smooth band-limited noise in about [-1, 1] at points ``p`` (N, 3) (unit = one cycle)."""
+#: Squared frequency (cycles per unit) of each sinusoid of the solid noise.
+_FREQ2 = (np.linalg.norm(_WAVES, axis=1) ** 2).astype(np.float32)
+
+
+def filter_gain(freq2: np.ndarray | float, sigma: np.ndarray | None) -> np.ndarray | float:
+    """Gain of a Gaussian filter of std ``sigma`` on a sinusoid of squared frequency ``freq2``
+    (same length unit): exp(-2 pi^2 sigma^2 f^2). ``sigma`` None = point sampling (gain 1)."""
+    if sigma is None:
+        return 1.0
+    return np.exp(np.float32(-2 * np.pi ** 2) * np.square(sigma) * freq2)
+
+
+def solid_noise(p: np.ndarray, sigma: np.ndarray | None = None) -> np.ndarray:
+    """Smooth band-limited noise in about [-1, 1] at points ``p`` (N, 3) (unit = one cycle).
+
+    ``sigma`` (N,): std of the pixel's footprint in the same unit; each sinusoid is attenuated by
+    the Gaussian filter's gain at its frequency, which is the exact average of a sinusoid over a
+    Gaussian footprint (the footprint is taken as isotropic)."""
     ph = lin(p.astype(np.float32), _WAVES_2PI) + _PHASES32
     np.sin(ph, out=ph)
-    return ph @ _AMPS32
+    if sigma is None:
+        return ph @ _AMPS32
+    return np.einsum("ij,ij->i", ph, filter_gain(_FREQ2[None], sigma[:, None]) * _AMPS32[None])
 
 
 @dataclass
@@ -80,11 +101,17 @@ class MaterialTable:
         return cls(c1, c2, np.array([PATTERNS.index(m.pattern) for m in mats]), np.array([m.scale for m in mats], f32),
                    ax, np.array([m.specular for m in mats], f32), np.array([m.shininess for m in mats], f32))
 
-    def albedo(self, mat: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """RGB albedo (N, 3) in [0, 1] of materials ``mat`` (N,) at local points ``p`` (N, 3) metres."""
+    def albedo(self, mat: np.ndarray, p: np.ndarray, footprint: np.ndarray | None = None) -> np.ndarray:
+        """RGB albedo (N, 3) in [0, 1] of materials ``mat`` (N,) at local points ``p`` (N, 3) metres,
+        averaged over a Gaussian pixel footprint of std ``footprint`` (N,) metres (None = point samples).
+
+        The average is taken per sinusoid (pattern contrast falls with its frequency), so a
+        texture finer than the pixels fades to its mean colour instead of aliasing into noise
+        that differs from view to view, as a camera's pixel area and lens blur make it do."""
         sc = self.scale[mat][:, None]
         ps = p * sc
-        n = solid_noise(ps)
+        s = None if footprint is None else np.asarray(footprint, np.float32) * sc[:, 0]
+        n = solid_noise(ps, s)
         pat = self.pattern[mat]
         ax = self.axis[mat]
         along = np.einsum("ij,ij->i", p, ax)
@@ -92,13 +119,15 @@ class MaterialTable:
         sel = pat == PATTERNS.index("noise")
         mix[sel] = 0.5 + 0.6 * n[sel]
         sel = pat == PATTERNS.index("stripes")
-        mix[sel] = 0.5 + 0.5 * np.sin(2 * np.pi * along[sel] * sc[sel, 0] + 1.5 * n[sel])
+        mix[sel] = 0.5 + 0.5 * np.sin(2 * np.pi * along[sel] * sc[sel, 0] + 1.5 * n[sel]) * (
+            1.0 if s is None else filter_gain(1.0, s[sel]))
         sel = pat == PATTERNS.index("speckle")
         mix[sel] = 0.5 + 1.3 * n[sel]
         sel = pat == PATTERNS.index("grain")
         if sel.any():
             radial = np.linalg.norm(p[sel] - along[sel, None] * ax[sel], axis=1)
-            mix[sel] = 0.5 + 0.5 * np.sin(2 * np.pi * radial * sc[sel, 0] * 3 + 2.5 * n[sel])
+            mix[sel] = 0.5 + 0.5 * np.sin(2 * np.pi * radial * sc[sel, 0] * 3 + 2.5 * n[sel]) * (
+                1.0 if s is None else filter_gain(9.0, s[sel]))
         mix = np.clip(mix, 0.0, 1.0)[:, None]
         return self.c1[mat] * (1 - mix) + self.c2[mat] * mix
 
@@ -151,8 +180,21 @@ def _tensor_mesh(m: Mesh):  # noqa: ANN202 (open3d type)
 class Renderer:
     """Ray-casts a scene for a static pinhole camera at ``T_W_C`` (OpenCV axes)."""
 
-    def __init__(self, scene: Scene, intr: Intrinsics, T_W_C: np.ndarray) -> None:
+    def __init__(self, scene: Scene, intr: Intrinsics, T_W_C: np.ndarray, pixel_filter_px: float = 0.0,
+                 supersample: int = 1) -> None:
         import open3d as o3d
+
+        #: rays per pixel along each axis: colour is the mean of s x s rays spread over the pixel's
+        #: area (edges blend the surfaces they separate); depth and labels come from the centre ray.
+        self.supersample = s = int(supersample)
+        if s < 1 or s % 2 == 0:
+            raise ValueError(f"supersample must be an odd number >= 1 (got {s}): the centre ray gives depth and labels")
+        self.out_intr = intr
+        if s > 1:  # cast at s x the resolution; subpixel centres (s u + j, j < s) average to pixel u
+            intr = Intrinsics(intr.width * s, intr.height * s, intr.fx * s, intr.fy * s,
+                              intr.cx * s + (s - 1) / 2, intr.cy * s + (s - 1) / 2)
+        #: std of the texture filter in (output) pixels (0 = point-sampled texture), see MaterialTable.albedo
+        self.pixel_filter_px = float(pixel_filter_px) * s
 
         self.scene = scene
         self.intr = intr
@@ -208,16 +250,23 @@ class Renderer:
         return (int(np.clip(v0, 0, H)), int(np.clip(v1, 0, H)), int(np.clip(u0, 0, W)), int(np.clip(u1, 0, W)))
 
     # ------------------------------------------------------------------ rendering
-    def _shade(self, mat: np.ndarray, p_local: np.ndarray, n: np.ndarray, view: np.ndarray) -> tuple[np.ndarray, ...]:
+    def _shade(self, mat: np.ndarray, p_local: np.ndarray, n: np.ndarray, view: np.ndarray,
+               z: np.ndarray) -> tuple[np.ndarray, ...]:
         """Shading of N surface points: (rgb (N,3), cos_incidence, albedo luminance, highlight).
 
         mat: (N,) material ids; p_local: (N, 3) texture points; n: (N, 3) normals in W (any sign);
-        view: (N, 3) unit directions towards the camera in W.
+        view: (N, 3) unit directions towards the camera in W; z: (N,) camera z-depth, metres.
         """
         # the interpolated normals from _cast are unit vectors already
         cosv = np.einsum("ij,ij->i", n, view)
         n = np.where((cosv < 0)[:, None], -n, n)  # two-sided surfaces: normal faces the camera
-        alb = self.mats.albedo(mat, p_local)
+        footprint = None
+        if self.pixel_filter_px > 0:
+            # A pixel covers z / f metres facing the camera and 1 / cos as much along the slant;
+            # the isotropic stand-in keeps the footprint's area (geometric mean of the two axes).
+            f = np.float32(np.sqrt(self.intr.fx * self.intr.fy))
+            footprint = self.pixel_filter_px * z / f / np.sqrt(np.maximum(np.abs(cosv), 0.1))
+        alb = self.mats.albedo(mat, p_local, footprint)
         L = self.scene.light_dir_W.astype(np.float32)
         ndl = np.clip(n @ L, 0.0, None)
         half = view + L
@@ -237,7 +286,8 @@ class Renderer:
         if hit.any():
             p_W = self.T_W_C[:3, 3].astype(np.float32) + bg["dir"][hit] * bg["t"][hit, None]
             view = -bg["dir"][hit] / np.linalg.norm(bg["dir"][hit], axis=1, keepdims=True)
-            rgb, cos, lum, spec = self._shade(self.scene.static.material[bg["prim"][hit]], p_W, bg["normal"][hit], view)
+            rgb, cos, lum, spec = self._shade(self.scene.static.material[bg["prim"][hit]], p_W, bg["normal"][hit], view,
+                                              bg["t"][hit])
             out["rgb"][hit], out["cos"][hit], out["lum"][hit], out["spec"][hit] = rgb, cos, lum, spec
         out["rgb"] = out["rgb"].reshape(H, W, 3)
         for k in ("cos", "lum", "spec"):
@@ -269,7 +319,7 @@ class Renderer:
                 p_local = np.where((lab >= 10)[:, None], p_O, p_E)  # object texture sticks to O
                 R = T_W_E[:3, :3].astype(np.float32)
                 view = -lin(d_E, R.T) * self.inv_len[v0:v1, u0:u1].reshape(-1)[nearer][:, None]
-                c, cs, lm, sp = self._shade(mesh.material[prim], p_local, lin(fg["normal"][nearer], R.T), view)
+                c, cs, lm, sp = self._shade(mesh.material[prim], p_local, lin(fg["normal"][nearer], R.T), view, t[nearer])
                 vv, uu = np.divmod(np.flatnonzero(nearer), u1 - u0)
                 vv += v0
                 uu += u0
@@ -277,5 +327,11 @@ class Renderer:
                 labels[vv, uu] = lab
                 rgb[vv, uu] = c
                 cos[vv, uu], lum[vv, uu], spec[vv, uu] = cs, lm, sp
-        return Render(depth=depth, labels=labels, rgb=np.clip(rgb, 0, 1), cos_incidence=cos, albedo_lum=lum,
+        rgb = np.clip(rgb, 0, 1)
+        if self.supersample > 1:
+            s, c = self.supersample, self.supersample // 2
+            H, W = self.out_intr.height, self.out_intr.width
+            rgb = rgb.reshape(H, s, W, s, 3).mean((1, 3), dtype=np.float32)
+            depth, labels, cos, lum, spec = (a[c::s, c::s].copy() for a in (depth, labels, cos, lum, spec))
+        return Render(depth=depth, labels=labels, rgb=rgb, cos_incidence=cos, albedo_lum=lum,
                       highlight=spec, T_E_C=T_E_C, T_W_E=T_W_E)

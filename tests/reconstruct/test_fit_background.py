@@ -1,0 +1,79 @@
+"""fit.background 'static': the scene behind the object, estimated from the frames, completes edge pixels."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gautoao_core.reconstruct.config import ReconstructConfig
+from gautoao_core.reconstruct.fit import Fitter, GaussianModel, StaticBackground, dilate_masks, masked_psnr, render
+from gautoao_core.reconstruct.init import fused_cloud
+
+pytestmark = pytest.mark.filterwarnings("ignore:.*The TBB threading layer:numba.core.errors.NumbaWarning")
+
+
+def test_static_background_is_the_scene_where_it_was_seen_and_unknown_where_never():
+    rng = np.random.default_rng(0)
+    V, H, W = 12, 30, 44
+    scene = rng.uniform(0, 1, (H, W, 3)).astype(np.float32)
+    rgb = np.repeat(scene[None], V, 0) + rng.normal(0, 0.01, (V, H, W, 3)).astype(np.float32)
+    mask = np.zeros((V, H, W), bool)
+    for k in range(V):  # an object sweeping across the image, and a part that never moves
+        x = 2 + 3 * k
+        mask[k, 10:20, x:x + 6] = True
+        rgb[k, 10:20, x:x + 6] = rng.uniform(0, 1, (10, 6, 3))
+        mask[k, 0:6, 0:6] = True
+        rgb[k, 0:6, 0:6] = rng.uniform(0, 1, (6, 6, 3))
+    bg = StaticBackground.estimate(rgb, mask, clearance_px=1)
+    assert not bg.valid[0:6, 0:6].any(), "a pixel the object always covers has no background"
+    assert bg.valid[10:20, 10:30].all(), "the swept pixels are clear in most frames"
+    assert np.abs(bg.rgb[bg.valid] - scene[bg.valid]).max() < 0.03
+    # Compositing: an opaque render stays; a transparent one shows the background where known.
+    colors = np.zeros((H, W, 3), np.float32)
+    out = bg.composite(colors, np.zeros((H, W, 1), np.float32))
+    assert np.allclose(out[bg.valid], bg.rgb[bg.valid]) and np.all(out[~bg.valid] == 0)
+    assert np.all(bg.composite(colors + 0.5, np.ones((H, W, 1), np.float32)) == 0.5)
+
+
+@pytest.fixture(scope="module")
+def blended_views(tmp_path_factory):
+    """A tiny capture whose pixels average 3 x 3 rays: silhouette pixels mix sphere and background."""
+    from gautoao_core.capture import read_capture
+    from gautoao_core.reconstruct.data import load_views
+    from gautoao_core.reconstruct.synthetic import write_synthetic_capture
+
+    root = write_synthetic_capture(tmp_path_factory.mktemp("blend") / "capture", 10, 48, 36, supersample=3)
+    cap = read_capture(root)
+    return load_views(cap, list(range(len(cap))))
+
+
+def _fit(views, splatter, background):
+    train = views.subset([i for i in range(len(views)) if i % 5])
+    test = views.subset([0, 5])
+    cfg = ReconstructConfig(iterations=120, fit={"densify_from": 20, "densify_every": 20, "init_max_points": 600,
+                                                 "background": background})
+    cloud = fused_cloud(train, max_points=cfg.fit.init_max_points)
+    init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)
+    res = Fitter(train, splatter, cfg, init, cloud.extent, seed=0, log=lambda s: None).run()
+    return res, render(splatter, res.model, test.T_E_C, test.intrinsics.K, test.width, test.height), test
+
+
+def test_static_background_explains_mixed_edge_pixels_better_than_black(blended_views, splatter):
+    res_black, out_black, test = _fit(blended_views, splatter, "black")
+    res, out, _ = _fit(blended_views, splatter, "static")
+    assert res_black.background is None and res.background is not None
+    bg = res.background
+    # Held-out pixels on either side of the silhouette whose background was seen in training:
+    # there the pixel mixes sphere and background, which only a model fitted over the background
+    # gets right. Both renders are scored over the same background.
+    m = test.mask.astype(bool)
+    edge = dilate_masks(m, 1) & dilate_masks(~m, 1) & bg.valid[None]
+    assert edge.sum() >= 20
+
+    def psnr(o):
+        return masked_psnr(bg.composite(o.colors.numpy(), o.alphas.numpy()), test.rgb, edge)
+
+    assert psnr(out) > psnr(out_black) + 1.5, (psnr(out_black), psnr(out))
+    # Far from the masks the model stays transparent (the alpha loss still holds outside the band).
+    far = ~dilate_masks(m, 3)
+    assert out.alphas.numpy()[..., 0][far].mean() < 0.05
