@@ -69,7 +69,8 @@ class FitConfig(BaseModel):
         "behind the object is the same in every frame; it is estimated per pixel (median over the frames in "
         "which the pixel is well outside the mask) and the loss also covers a band of background_band_px "
         "around the mask, so edge pixels that mix object and background are explained instead of fought. "
-        "Pixels the object covers in most frames have no estimate and stay out of the band. 'black': renders "
+        "Pixels the object covers in most frames, or whose clear frames disagree (a camera that moved), have no "
+        "estimate and stay out of the band. 'black': renders "
         "over black, compared on mask pixels only."))
     background_band_px: int = Field(2, ge=0, le=16, description=(
         "Width of the band around each mask that the loss compares with background 'static' (pixels at fit "

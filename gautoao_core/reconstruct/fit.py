@@ -350,23 +350,30 @@ class StaticBackground:
     n_frames: int
 
     @classmethod
-    def estimate(cls, rgb: np.ndarray, mask: np.ndarray, clearance_px: int, min_frac: float = 0.25) -> StaticBackground:
+    def estimate(cls, rgb: np.ndarray, mask: np.ndarray, clearance_px: int, min_frac: float = 0.25,
+                 max_spread: float = 0.04) -> StaticBackground:
         """Per-pixel median of ``rgb`` (V, H, W, 3) over the frames whose mask, grown by
         ``clearance_px``, leaves the pixel clear; valid where at least ``min_frac`` of the frames
-        (and 3) do. The object moves and the camera does not, so each pixel of the scene behind
-        it is clear in most frames."""
+        (and 3) do and those frames agree (median absolute deviation <= ``max_spread``, mean over
+        the channels). The object moves and the camera does not, so each pixel of the scene behind
+        it is clear in most frames; where the frames disagree (a camera that moved, as in captures
+        converted from a moving-camera data set) the background is not static and stays unknown."""
         clear = ~dilate_masks(mask, clearance_px)
-        vals = np.where(clear[..., None], rgb, np.nan).astype(np.float32)
         n = clear.sum(0)
         valid = n >= max(3, int(np.ceil(min_frac * len(rgb))))
         bg = np.zeros(rgb.shape[1:], np.float32)
         if valid.any():
             import warnings
 
-            with warnings.catch_warnings():  # all-NaN columns are the invalid pixels, masked below
+            vals = np.where(clear[:, valid, None], rgb[:, valid], np.nan).astype(np.float32)
+            with warnings.catch_warnings():  # NaN = the frames in which the pixel is not clear
                 warnings.simplefilter("ignore", RuntimeWarning)
-                med = np.nanmedian(vals[:, valid], axis=0)
-            bg[valid] = med
+                med = np.nanmedian(vals, axis=0)
+                spread = np.nanmedian(np.abs(vals - med[None]), axis=0).mean(-1)
+            agree = spread <= max_spread
+            idx = np.flatnonzero(valid)
+            valid.flat[idx[~agree]] = False
+            bg[valid] = med[agree]
         return cls(bg, valid, len(rgb))
 
     def composite(self, colors: np.ndarray, alphas: np.ndarray) -> np.ndarray:

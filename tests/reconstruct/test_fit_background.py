@@ -34,6 +34,10 @@ def test_static_background_is_the_scene_where_it_was_seen_and_unknown_where_neve
     assert np.allclose(out[bg.valid], bg.rgb[bg.valid]) and np.all(out[~bg.valid] == 0)
     assert np.all(bg.composite(colors + 0.5, np.ones((H, W, 1), np.float32)) == 0.5)
 
+    # A camera that moved: the scene behind differs from frame to frame, so it is no background.
+    moving = rng.uniform(0, 1, (V, H, W, 3)).astype(np.float32)
+    assert not StaticBackground.estimate(moving, mask, clearance_px=1).valid.any()
+
 
 @pytest.fixture(scope="module")
 def blended_views(tmp_path_factory):
