@@ -76,9 +76,9 @@ class SimCameraOptions(PluginOptions):
         "noise that differs from view to view. An optical effect, not a sensor error: noise_strength leaves it "
         "alone. 0 = point-sampled textures."))
     supersample: int = Field(3, ge=1, le=7, description=(
-        "Rays per pixel along each axis (odd): a pixel's colour is the mean of supersample^2 rays over its area, "
-        "so the pixels along an edge mix the two surfaces, as a camera's do; depth and labels come from the "
-        "centre ray. 1 = one ray per pixel (aliased edges, 1/9 of the default's casting cost)."))
+        "Rays per pixel along each axis (odd) at label and depth edges: such a pixel's colour is the mean of "
+        "supersample^2 rays over its area, so pixels along an edge mix the two surfaces, as a camera's do; depth "
+        "and labels come from the centre ray. Other pixels keep one ray. 1 = one ray everywhere (aliased edges)."))
 
     @field_validator("supersample")
     @classmethod

@@ -1,9 +1,10 @@
 """Headless CPU ray casting of a :class:`~.scene.Scene` with open3d's ``RaycastingScene``.
 
-Rays through pixel coordinates, direction ``R @ ((u - cx) / fx, (v - cy) / fy, 1)``; with
-``supersample`` s > 1 the image is cast at s times the resolution (subpixel centres spread over
-each pixel, the centre one on the pixel's own ray), colour is the mean of the s x s rays and
-depth and labels are the centre ray's. With the un-normalised direction the hit parameter
+One ray per pixel through the pixel's integer coordinates, direction
+``R @ ((u - cx) / fx, (v - cy) / fy, 1)``; depth and labels are that ray's. With ``supersample``
+s > 1, pixels at a label or depth edge (where the pixel's area may straddle two surfaces) get
+s x s - 1 more rays spread over their area and take the mean colour (adaptive supersampling: the
+cost grows with the edge pixels, not with s^2 x the image). With the un-normalised direction the hit parameter
 ``t_hit`` is exactly the camera z-depth (open3d measures ``t`` in units of the direction's length;
 a rigid change of frame keeps it), the same convention as
 :func:`gautoao_core.geometry.backproject`. Distortion is not modelled (the camera reports zeros).
@@ -184,18 +185,18 @@ class Renderer:
                  supersample: int = 1) -> None:
         import open3d as o3d
 
-        #: rays per pixel along each axis: colour is the mean of s x s rays spread over the pixel's
-        #: area (edges blend the surfaces they separate); depth and labels come from the centre ray.
+        #: rays per pixel along each axis at edges: an edge pixel's colour is the mean of s x s rays
+        #: spread over its area (it blends the surfaces it straddles); depth and labels come from the
+        #: centre ray, the pixel's own. Only edge pixels get the extra rays (adaptive supersampling).
         self.supersample = s = int(supersample)
         if s < 1 or s % 2 == 0:
             raise ValueError(f"supersample must be an odd number >= 1 (got {s}): the centre ray gives depth and labels")
-        self.out_intr = intr
-        if s > 1:  # cast at s x the resolution; subpixel centres (s u + j, j < s) average to pixel u
-            intr = Intrinsics(intr.width * s, intr.height * s, intr.fx * s, intr.fy * s,
-                              intr.cx * s + (s - 1) / 2, intr.cy * s + (s - 1) / 2)
-        #: std of the texture filter in (output) pixels (0 = point-sampled texture), see MaterialTable.albedo
-        self.pixel_filter_px = float(pixel_filter_px) * s
-
+        c = s // 2
+        #: (s*s - 1, 2) subpixel offsets (du, dv) of the extra rays, the centre left out
+        self._offsets = np.array([((j - c) / s, (i - c) / s) for i in range(s) for j in range(s) if (i, j) != (c, c)],
+                                 np.float64).reshape(-1, 2)
+        #: std of the texture filter in pixels (0 = point-sampled texture), see MaterialTable.albedo
+        self.pixel_filter_px = float(pixel_filter_px)
         self.scene = scene
         self.intr = intr
         self.T_W_C = np.asarray(T_W_C, np.float64)
@@ -210,23 +211,20 @@ class Renderer:
         self._cn_dynamic = corner_normals(scene.dynamic)
         u, v = np.meshgrid(np.arange(intr.width, dtype=np.float64), np.arange(intr.height, dtype=np.float64))
         self.dirs_C = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], -1).astype(np.float32)
-        #: 1 / |ray direction| per pixel (the same in every frame: a rigid motion keeps lengths).
-        self.inv_len = (1.0 / np.linalg.norm(self.dirs_C, axis=-1)).astype(np.float32)
         used = scene.dynamic.vertices[np.unique(scene.dynamic.triangles)]
         lo, hi = used.min(0), used.max(0)
         self._corners_E = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
         self._bg: dict[str, np.ndarray] | None = None
 
     # ------------------------------------------------------------------ casting
-    def _cast(self, rs, T_S_C: np.ndarray, box: tuple[int, int, int, int]) -> dict[str, np.ndarray]:  # noqa: ANN001
-        """Cast the rays of pixel box (v0, v1, u0, u1) into scene ``rs`` whose frame S sees the camera at T_S_C."""
-        v0, v1, u0, u1 = box
-        d = lin(self.dirs_C[v0:v1, u0:u1].reshape(-1, 3), T_S_C[:3, :3].T)
+    def _cast(self, rs, T_S_C: np.ndarray, dirs_C: np.ndarray) -> dict[str, np.ndarray]:  # noqa: ANN001
+        """Cast rays of camera-frame directions ``dirs_C`` (N, 3) into scene ``rs``, whose frame S sees
+        the camera at ``T_S_C``."""
+        d = lin(np.ascontiguousarray(dirs_C, np.float32), T_S_C[:3, :3].T)
         rays = np.empty((len(d), 6), np.float32)
         rays[:, :3] = T_S_C[:3, 3]
         rays[:, 3:] = d
-        rays = self._o3d.core.Tensor(rays)
-        ans = rs.cast_rays(rays)
+        ans = rs.cast_rays(self._o3d.core.Tensor(rays))
         t = ans["t_hit"].numpy()
         prim = ans["primitive_ids"].numpy()
         hit = np.isfinite(t)
@@ -237,7 +235,7 @@ class Renderer:
             c = cn[prim[hit]]
             n = (1 - uv[:, :1] - uv[:, 1:]) * c[:, 0] + uv[:, :1] * c[:, 1] + uv[:, 1:] * c[:, 2]
             nrm[hit] = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-        return {"t": t, "prim": prim, "normal": nrm, "hit": hit, "dir": d, "origin": T_S_C[:3, 3]}
+        return {"t": t, "prim": prim, "normal": nrm, "hit": hit, "dir": d}
 
     def _box(self, T_E_C: np.ndarray) -> tuple[int, int, int, int]:
         pc = (self._corners_E - T_E_C[:3, 3]) @ T_E_C[:3, :3]  # E corners in camera coordinates
@@ -248,6 +246,14 @@ class Renderer:
         u0, v0 = np.floor(uv.min(0)).astype(int) - 1
         u1, v1 = np.ceil(uv.max(0)).astype(int) + 2
         return (int(np.clip(v0, 0, H)), int(np.clip(v1, 0, H)), int(np.clip(u0, 0, W)), int(np.clip(u1, 0, W)))
+
+    def _subpixel_dirs(self, vv: np.ndarray, uu: np.ndarray) -> np.ndarray:
+        """(P * (s*s - 1), 3) camera-frame directions of the extra rays of pixels (vv, uu), pixel-major."""
+        o = self._offsets
+        u = (uu[:, None] + o[None, :, 0]).ravel()
+        v = (vv[:, None] + o[None, :, 1]).ravel()
+        i = self.intr
+        return np.stack([(u - i.cx) / i.fx, (v - i.cy) / i.fy, np.ones_like(u)], -1).astype(np.float32)
 
     # ------------------------------------------------------------------ rendering
     def _shade(self, mat: np.ndarray, p_local: np.ndarray, n: np.ndarray, view: np.ndarray,
@@ -276,22 +282,82 @@ class Renderer:
         rgb = alb * (AMBIENT + DIFFUSE * ndl)[:, None] + spec[:, None]
         return rgb, np.abs(cosv), alb @ np.array([0.299, 0.587, 0.114], np.float32), spec
 
+    def _shade_static(self, cast: dict[str, np.ndarray], sel: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Shading of the static-scene hits ``sel`` (bool) of a cast from the camera."""
+        d = cast["dir"][sel]
+        p_W = self.T_W_C[:3, 3].astype(np.float32) + d * cast["t"][sel, None]
+        view = -d / np.linalg.norm(d, axis=1, keepdims=True)
+        return self._shade(self.scene.static.material[cast["prim"][sel]], p_W, cast["normal"][sel], view, cast["t"][sel])
+
+    def _shade_dynamic(self, cast: dict[str, np.ndarray], sel: np.ndarray, T_E_C: np.ndarray,
+                       T_W_E: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Shading of the object/gripper hits ``sel`` (bool) of a cast in E: (rgb, cos, lum, spec, labels)."""
+        mesh = self.scene.dynamic
+        prim = cast["prim"][sel]
+        lab = mesh.label[prim]
+        d_E = cast["dir"][sel]
+        t = cast["t"][sel]
+        p_E = T_E_C[:3, 3].astype(np.float32) + d_E * t[:, None]
+        p_O = lin(p_E, self._T_O_E[:3, :3].T) + self._T_O_E[:3, 3].astype(np.float32)
+        p_local = np.where((lab >= 10)[:, None], p_O, p_E)  # object texture sticks to O
+        R = T_W_E[:3, :3].astype(np.float32)
+        d_W = lin(d_E, R.T)
+        view = -d_W / np.linalg.norm(d_W, axis=1, keepdims=True)
+        return (*self._shade(mesh.material[prim], p_local, lin(cast["normal"][sel], R.T), view, t), lab)
+
+    def _supersampled(self, vv: np.ndarray, uu: np.ndarray, centre: np.ndarray, T_E_C: np.ndarray | None,
+                      T_W_E: np.ndarray | None) -> np.ndarray:
+        """(P, 3) mean colour of the s x s rays of pixels (vv, uu) whose centre ray gave ``centre``
+        (unclipped); ``T_E_C`` None = the static scene alone."""
+        dirs = self._subpixel_dirs(vv, uu)
+        rgb = np.zeros((len(dirs), 3), np.float32)
+        st = self._cast(self._rs_static, self.T_W_C, dirs)
+        t_st = np.where(st["hit"], st["t"], np.inf)
+        near = np.zeros(len(dirs), bool)
+        if T_E_C is not None:
+            dy = self._cast(self._rs_dynamic, T_E_C, dirs)
+            near = dy["hit"] & (dy["t"] < t_st)
+            if near.any():
+                rgb[near] = self._shade_dynamic(dy, near, T_E_C, T_W_E)[0]
+        far = st["hit"] & ~near
+        if far.any():
+            rgb[far] = self._shade_static(st, far)[0]
+        k = len(self._offsets)
+        return (rgb.reshape(-1, k, 3).sum(1) + centre) / (k + 1)
+
+    @staticmethod
+    def _edges(depth: np.ndarray, labels: np.ndarray) -> np.ndarray:
+        """bool (H, W): pixels whose 8-neighbourhood holds another label or a depth step of more than
+        1 % (nothing hit counts as far): where a pixel's area may straddle two surfaces."""
+        z = np.where(np.isfinite(depth), depth, np.float32(1e6))
+        H, W = labels.shape
+        edge = np.zeros((H, W), bool)
+        for dv, du in ((0, 1), (1, 0), (1, 1), (1, -1)):
+            a = (slice(0, H - dv), slice(max(-du, 0), W - max(du, 0)))
+            b = (slice(dv, H), slice(max(du, 0), W - max(-du, 0)))
+            step = (labels[a] != labels[b]) | (np.abs(z[a] - z[b]) > 0.01 * np.minimum(z[a], z[b]))
+            edge[a] |= step
+            edge[b] |= step
+        return edge
+
     def _render_background(self) -> dict[str, np.ndarray]:
         H, W = self.intr.height, self.intr.width
-        bg = self._cast(self._rs_static, self.T_W_C, (0, H, 0, W))
+        bg = self._cast(self._rs_static, self.T_W_C, self.dirs_C.reshape(-1, 3))
         hit = bg["hit"]
         out = {"depth": np.where(hit, bg["t"], np.inf).astype(np.float32).reshape(H, W),
                "rgb": np.zeros((H * W, 3), np.float32), "cos": np.zeros(H * W, np.float32),
                "lum": np.zeros(H * W, np.float32), "spec": np.zeros(H * W, np.float32)}
         if hit.any():
-            p_W = self.T_W_C[:3, 3].astype(np.float32) + bg["dir"][hit] * bg["t"][hit, None]
-            view = -bg["dir"][hit] / np.linalg.norm(bg["dir"][hit], axis=1, keepdims=True)
-            rgb, cos, lum, spec = self._shade(self.scene.static.material[bg["prim"][hit]], p_W, bg["normal"][hit], view,
-                                              bg["t"][hit])
+            rgb, cos, lum, spec = self._shade_static(bg, hit)
             out["rgb"][hit], out["cos"][hit], out["lum"][hit], out["spec"][hit] = rgb, cos, lum, spec
         out["rgb"] = out["rgb"].reshape(H, W, 3)
         for k in ("cos", "lum", "spec"):
             out[k] = out[k].reshape(H, W)
+        out["rgb_centre"] = out["rgb"].copy()  # the centre rays alone (what edges near the object start from)
+        if self.supersample > 1:  # the static scene's own edges, once
+            vv, uu = np.nonzero(self._edges(out["depth"], np.zeros((H, W), np.uint8)))
+            if len(vv):
+                out["rgb"][vv, uu] = self._supersampled(vv, uu, out["rgb"][vv, uu], None, None)
         return out
 
     def render(self, T_W_E: np.ndarray) -> Render:
@@ -301,37 +367,29 @@ class Renderer:
         if self._bg is None:
             self._bg = self._render_background()  # static camera, static background: cast once
         bg = self._bg
-        depth, rgb = bg["depth"].copy(), bg["rgb"].copy()
+        depth, rgb, centre = bg["depth"].copy(), bg["rgb"].copy(), bg["rgb_centre"].copy()
         cos, lum, spec = bg["cos"].copy(), bg["lum"].copy(), bg["spec"].copy()
         labels = np.zeros(depth.shape, np.uint8)
         v0, v1, u0, u1 = self._box(T_E_C)
         if v1 > v0 and u1 > u0:
-            fg = self._cast(self._rs_dynamic, T_E_C, (v0, v1, u0, u1))
-            t = np.where(fg["hit"], fg["t"], np.inf)
-            nearer = t < depth[v0:v1, u0:u1].ravel()
+            fg = self._cast(self._rs_dynamic, T_E_C, self.dirs_C[v0:v1, u0:u1].reshape(-1, 3))
+            nearer = fg["hit"] & (fg["t"] < depth[v0:v1, u0:u1].ravel())
             if nearer.any():
-                mesh = self.scene.dynamic
-                prim = fg["prim"][nearer]
-                lab = mesh.label[prim]
-                d_E = fg["dir"][nearer]
-                p_E = T_E_C[:3, 3].astype(np.float32) + d_E * t[nearer, None]
-                p_O = lin(p_E, self._T_O_E[:3, :3].T) + self._T_O_E[:3, 3].astype(np.float32)
-                p_local = np.where((lab >= 10)[:, None], p_O, p_E)  # object texture sticks to O
-                R = T_W_E[:3, :3].astype(np.float32)
-                view = -lin(d_E, R.T) * self.inv_len[v0:v1, u0:u1].reshape(-1)[nearer][:, None]
-                c, cs, lm, sp = self._shade(mesh.material[prim], p_local, lin(fg["normal"][nearer], R.T), view, t[nearer])
+                c, cs, lm, sp, lab = self._shade_dynamic(fg, nearer, T_E_C, T_W_E)
                 vv, uu = np.divmod(np.flatnonzero(nearer), u1 - u0)
                 vv += v0
                 uu += u0
-                depth[vv, uu] = t[nearer]
+                depth[vv, uu] = fg["t"][nearer]
                 labels[vv, uu] = lab
                 rgb[vv, uu] = c
+                centre[vv, uu] = c
                 cos[vv, uu], lum[vv, uu], spec[vv, uu] = cs, lm, sp
-        rgb = np.clip(rgb, 0, 1)
-        if self.supersample > 1:
-            s, c = self.supersample, self.supersample // 2
-            H, W = self.out_intr.height, self.out_intr.width
-            rgb = rgb.reshape(H, s, W, s, 3).mean((1, 3), dtype=np.float32)
-            depth, labels, cos, lum, spec = (a[c::s, c::s].copy() for a in (depth, labels, cos, lum, spec))
-        return Render(depth=depth, labels=labels, rgb=rgb, cos_incidence=cos, albedo_lum=lum,
+            if self.supersample > 1:  # edges inside the object's box (the rest is the cached background)
+                box = (slice(v0, v1), slice(u0, u1))
+                vv, uu = np.nonzero(self._edges(depth[box], labels[box]))
+                vv += v0
+                uu += u0
+                if len(vv):
+                    rgb[vv, uu] = self._supersampled(vv, uu, centre[vv, uu], T_E_C, T_W_E)
+        return Render(depth=depth, labels=labels, rgb=np.clip(rgb, 0, 1), cos_incidence=cos, albedo_lum=lum,
                       highlight=spec, T_E_C=T_E_C, T_W_E=T_W_E)
