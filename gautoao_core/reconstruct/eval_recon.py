@@ -132,5 +132,6 @@ def main(args: Any) -> int:
               f"{res['n_gaussians']} Gaussians, {res['fit_size'][0]}x{res['fit_size'][1]}, {res['seconds']:.1f} s")
         for f in res["per_frame"]:
             print(f"  {f['name']}: PSNR {f['psnr']:.2f} dB, depth error {f['depth_abs_err_m']} m")
-        print(f"PSNR (masked): {res['psnr']:.2f} dB   depth abs error: {res['depth_abs_err_m']} m")
+        print(f"PSNR (masked): {res['psnr']:.2f} dB (over the {res['background']} background; bare renders over "
+              f"black: {res['psnr_over_black']:.2f} dB)   depth abs error: {res['depth_abs_err_m']} m")
     return 0

@@ -153,15 +153,21 @@ def test_resume_of_a_finished_stage_reuses_the_checkpoint(built_scene, tiny_run,
     assert len(after.features) == 0  # lift.mode none: no stale sidecar
 
 
-@pytest.mark.parametrize("json_out", [True])
+@pytest.mark.parametrize("json_out", [True, False])
 def test_eval_recon_cli_json(tiny_capture, capsys, json_out):
     import json
 
     from gautoao_core.cli import main
 
-    rc = main(["eval", "recon", str(tiny_capture), "--json", "--every", "4", "-o", "reconstruct.iterations=40",
-               "-o", "reconstruct.fit.init_max_points=500", "-o", "reconstruct.splatter={plugin: cpu, threads: 1}"])
+    rc = main(["eval", "recon", str(tiny_capture), *(["--json"] if json_out else []), "--every", "4", "-o",
+               "reconstruct.iterations=40", "-o", "reconstruct.fit.init_max_points=500", "-o",
+               "reconstruct.splatter={plugin: cpu, threads: 1}"])
     assert rc == 0
-    res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    out = capsys.readouterr().out.strip()
+    if not json_out:
+        assert "PSNR (masked):" in out and "bare renders over black" in out
+        return
+    res = json.loads(out.splitlines()[-1])
     assert res["n_test"] == 3 and res["n_train"] == 7
     assert 18 < res["psnr"] < 60 and 0 < res["depth_abs_err_m"] < 0.01
+    assert 18 < res["psnr_over_black"] < 60 and res["background"].startswith("static (median of 7")
