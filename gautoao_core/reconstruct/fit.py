@@ -2,6 +2,11 @@
 colours, with masked L1 + SSIM, depth L1, an alpha loss outside the mask, densification/pruning,
 a progress bar (loss, PSNR) and checkpoints that ``--resume`` continues from.
 
+With ``fit.background: static`` (default) the renders are composited over the scene behind the
+object, estimated per pixel from the frames (:class:`StaticBackground`; the camera does not move),
+and the photometric loss also covers a band around each mask: a silhouette pixel mixes object
+and scene, and only a composited render can match it.
+
 Densification is our own simple clone/split/prune in the spirit of 3DGS (no shared strategy
 exists in ``gautoao_core.splat``): every ``densify_every`` steps between ``densify_from`` and
 ``densify_until_frac * iterations``, Gaussians whose mean view-space gradient (NDC units, as
@@ -489,6 +494,8 @@ class Fitter:
             self.bg = torch.from_numpy(self.background.rgb)[None]
             band = dilate_masks(views.mask, band_px) & ~views.mask.astype(bool) & self.background.valid[None]
             self.band = torch.from_numpy(band)[..., None].float()
+            log(f"[reconstruct] static background known at {100 * self.background.valid.mean():.0f} % of the pixels "
+                f"(median of {len(views)} frames)")
         self.centres = torch.from_numpy(views.T_E_C[:, :3, 3].astype(np.float32))
         # Shading with a light fixed in W needs the camera's rotation in W (static camera captures).
         self.R_E_W = None
