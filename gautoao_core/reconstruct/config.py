@@ -70,8 +70,9 @@ class FitConfig(BaseModel):
         "which the pixel is well outside the mask) and the loss also covers a band of background_band_px "
         "around the mask, so edge pixels that mix object and background are explained instead of fought. "
         "Pixels the object covers in most frames, or whose clear frames disagree (a camera that moved), have no "
-        "estimate and stay out of the band. 'black': renders "
-        "over black, compared on mask pixels only."))
+        "estimate and stay out of the band. 'black': renders over black, compared on mask pixels only; use it "
+        "for captures whose camera moved (e.g. converted moving-camera data sets such as the APC frames, where "
+        "'static' measured 0.2 dB worse)."))
     background_band_px: int = Field(2, ge=0, le=16, description=(
         "Width of the band around each mask that the loss compares with background 'static' (pixels at fit "
         "resolution); the alpha loss leaves the band alone."))
