@@ -93,6 +93,8 @@ def write_synthetic_capture(root: str | Path, n_frames: int = 12, width: int = 6
     T_W_C_error: a calibration error: the capture records ``T_W_C @ T_W_C_error`` while the
     images are rendered from the true ``T_W_C`` (what a wrong hand-eye calibration does).
     """
+    if supersample < 1 or supersample % 2 == 0:
+        raise ValueError(f"supersample must be an odd number >= 1 (got {supersample}): the centre ray gives depth and labels")
     rng = np.random.default_rng(seed)
     f = 1.2 * width
     intr = Intrinsics(width, height, f, f, width / 2, height / 2)
