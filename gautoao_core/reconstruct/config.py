@@ -70,12 +70,17 @@ class FitConfig(BaseModel):
         "which the pixel is well outside the mask) and the loss also covers a band of background_band_px "
         "around the mask, so edge pixels that mix object and background are explained instead of fought. "
         "Pixels the object covers in most frames, or whose clear frames disagree (a camera that moved), have no "
-        "estimate and stay out of the band. 'black': renders over black, compared on mask pixels only; use it "
-        "for captures whose camera moved (e.g. converted moving-camera data sets such as the APC frames, where "
-        "'static' measured 0.2 dB worse)."))
+        "estimate and stay out of the band; a capture whose pixels mostly disagree falls back to 'black' (see "
+        "background_min_agreement). 'black': renders over black, compared on mask pixels only (captures whose "
+        "camera moved, e.g. converted moving-camera data sets such as the APC frames)."))
     background_band_px: int = Field(2, ge=0, le=16, description=(
         "Width of the band around each mask that the loss compares with background 'static' (pixels at fit "
         "resolution); the alpha loss leaves the band alone."))
+    background_min_agreement: float = Field(0.8, ge=0, le=1, description=(
+        "background 'static': whether the camera stood still is decided for the capture as a whole. Of the pixels "
+        "clear of the object in enough frames, at least this fraction must look the same in those frames; "
+        "otherwise the camera moved, no background is used (as with 'black') and the log says so. A static "
+        "camera agrees almost everywhere (simulated captures: 100 %); the moving-camera APC frames: 52 %."))
     densify_from: int = Field(100, ge=0, description="First step of densification.")
     densify_until_frac: float = Field(0.75, ge=0, le=1, description="Densification stops at this fraction of the iterations.")
     densify_every: int = Field(100, ge=1, description="Steps between densification rounds.")

@@ -348,21 +348,29 @@ def dilate_masks(mask: np.ndarray, px: int) -> np.ndarray:
 @dataclass
 class StaticBackground:
     """The scene behind the held object as a static camera sees it: rgb (H, W, 3) float32 and
-    valid (H, W) bool (pixels seen clear of the object in enough frames to take a median)."""
+    valid (H, W) bool (pixels seen clear of the object in enough frames to take a median).
+
+    agreement: the fraction of the pixels clear in enough frames whose frames agree; static: False
+    when that fraction is below the capture-level bar (the camera moved), and then nothing is valid."""
 
     rgb: np.ndarray
     valid: np.ndarray
     n_frames: int
+    agreement: float = 1.0
+    static: bool = True
 
     @classmethod
     def estimate(cls, rgb: np.ndarray, mask: np.ndarray, clearance_px: int, min_frac: float = 0.25,
-                 max_spread: float = 0.04) -> StaticBackground:
+                 max_spread: float = 0.04, min_agreement: float = 0.0) -> StaticBackground:
         """Per-pixel median of ``rgb`` (V, H, W, 3) over the frames whose mask, grown by
         ``clearance_px``, leaves the pixel clear; valid where at least ``min_frac`` of the frames
         (and 3) do and those frames agree (median absolute deviation <= ``max_spread``, mean over
         the channels). The object moves and the camera does not, so each pixel of the scene behind
         it is clear in most frames; where the frames disagree (a camera that moved, as in captures
-        converted from a moving-camera data set) the background is not static and stays unknown."""
+        converted from a moving-camera data set) the background is not static and stays unknown.
+        When fewer than ``min_agreement`` of the clear pixels agree, that is taken as the whole
+        camera having moved (a pixel-wise check alone keeps the regions that merely look alike in
+        every frame), and no pixel is valid."""
         clear = ~dilate_masks(mask, clearance_px)
         n = clear.sum(0)
         valid = n >= max(3, int(np.ceil(min_frac * len(rgb))))
@@ -376,9 +384,13 @@ class StaticBackground:
                 med = np.nanmedian(vals, axis=0)
                 spread = np.nanmedian(np.abs(vals - med[None]), axis=0).mean(-1)
             agree = spread <= max_spread
+            agreement = float(agree.mean())
+            if agreement < min_agreement:
+                return cls(bg, np.zeros_like(valid), len(rgb), agreement, static=False)
             idx = np.flatnonzero(valid)
             valid.flat[idx[~agree]] = False
             bg[valid] = med[agree]
+            return cls(bg, valid, len(rgb), agreement)
         return cls(bg, valid, len(rgb))
 
     def composite(self, colors: np.ndarray, alphas: np.ndarray) -> np.ndarray:
@@ -490,12 +502,20 @@ class Fitter:
         self.bg = self.band = None
         if self.fc.background == "static" and len(views) >= 3:
             band_px = self.fc.background_band_px
-            self.background = StaticBackground.estimate(views.rgb, views.mask, band_px + 2)
-            self.bg = torch.from_numpy(self.background.rgb)[None]
-            band = dilate_masks(views.mask, band_px) & ~views.mask.astype(bool) & self.background.valid[None]
-            self.band = torch.from_numpy(band)[..., None].float()
-            log(f"[reconstruct] static background known at {100 * self.background.valid.mean():.0f} % of the pixels "
-                f"(median of {len(views)} frames)")
+            background = StaticBackground.estimate(views.rgb, views.mask, band_px + 2,
+                                                   min_agreement=self.fc.background_min_agreement)
+            if background.static:
+                self.background = background
+                self.bg = torch.from_numpy(background.rgb)[None]
+                band = dilate_masks(views.mask, band_px) & ~views.mask.astype(bool) & background.valid[None]
+                self.band = torch.from_numpy(band)[..., None].float()
+                log(f"[reconstruct] static background known at {100 * background.valid.mean():.0f} % of the "
+                    f"pixels (median of {len(views)} frames)")
+            else:
+                log(f"[reconstruct] the camera seems to have moved: only {100 * background.agreement:.0f} % of "
+                    f"the pixels clear of the object look the same across frames (reconstruct.fit."
+                    f"background_min_agreement {self.fc.background_min_agreement}); fitting over black as with "
+                    "reconstruct.fit.background: black")
         self.centres = torch.from_numpy(views.T_E_C[:, :3, 3].astype(np.float32))
         # Shading with a light fixed in W needs the camera's rotation in W (static camera captures).
         self.R_E_W = None

@@ -37,6 +37,22 @@ def test_static_background_is_the_scene_where_it_was_seen_and_unknown_where_neve
     # A camera that moved: the scene behind differs from frame to frame, so it is no background.
     moving = rng.uniform(0, 1, (V, H, W, 3)).astype(np.float32)
     assert not StaticBackground.estimate(moving, mask, clearance_px=1).valid.any()
+    assert bg.static and bg.agreement > 0.95
+
+
+def test_a_camera_that_moved_is_told_by_the_capture_not_pixel_by_pixel():
+    """A moved camera still sees regions that look alike in every frame (a plain wall): judged pixel
+    by pixel they would pass, and their median would be a wrong background for the rest."""
+    rng = np.random.default_rng(1)
+    V, H, W = 10, 24, 40
+    rgb = rng.uniform(0, 1, (V, H, W, 3)).astype(np.float32)  # textured scene: changes as the camera moves
+    rgb[:, :, :16] = 0.5 + rng.normal(0, 0.005, (V, H, 16, 3))  # the plain wall: the same in every frame
+    mask = np.zeros((V, H, W), bool)
+    mask[:, 10:14, 20:24] = True
+    per_pixel = StaticBackground.estimate(rgb, mask, clearance_px=1)
+    assert per_pixel.valid[:, :16].all() and 0.3 < per_pixel.agreement < 0.5
+    whole = StaticBackground.estimate(rgb, mask, clearance_px=1, min_agreement=0.8)
+    assert not whole.static and not whole.valid.any() and whole.agreement == per_pixel.agreement
 
 
 @pytest.fixture(scope="module")
