@@ -345,6 +345,10 @@ def dilate_masks(mask: np.ndarray, px: int) -> np.ndarray:
     return np.stack([cv2.dilate(m.astype(np.uint8), ker) > 0 for m in mask])
 
 
+#: Frame-pixel values per chunk of the background median (x 3 channels, float32: about 100 MB).
+PIXEL_CHUNK = 8_000_000
+
+
 @dataclass
 class StaticBackground:
     """The scene behind the held object as a static camera sees it: rgb (H, W, 3) float32 and
@@ -378,16 +382,22 @@ class StaticBackground:
         if valid.any():
             import warnings
 
-            vals = np.where(clear[:, valid, None], rgb[:, valid], np.nan).astype(np.float32)
-            with warnings.catch_warnings():  # NaN = the frames in which the pixel is not clear
-                warnings.simplefilter("ignore", RuntimeWarning)
-                med = np.nanmedian(vals, axis=0)
-                spread = np.nanmedian(np.abs(vals - med[None]), axis=0).mean(-1)
+            idx = np.flatnonzero(valid)
+            med = np.zeros((len(idx), rgb.shape[-1]), np.float32)
+            spread = np.zeros(len(idx), np.float32)
+            flat_rgb, flat_clear = rgb.reshape(len(rgb), -1, rgb.shape[-1]), clear.reshape(len(rgb), -1)
+            step = max(1, PIXEL_CHUNK // len(rgb))  # pixels per chunk: bounds the NaN-padded copy's memory
+            for a in range(0, len(idx), step):
+                sel = idx[a:a + step]
+                vals = np.where(flat_clear[:, sel, None], flat_rgb[:, sel], np.nan).astype(np.float32)
+                with warnings.catch_warnings():  # NaN = the frames in which the pixel is not clear
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                    med[a:a + step] = np.nanmedian(vals, axis=0)
+                    spread[a:a + step] = np.nanmedian(np.abs(vals - med[None, a:a + step]), axis=0).mean(-1)
             agree = spread <= max_spread
             agreement = float(agree.mean())
             if agreement < min_agreement:
                 return cls(bg, np.zeros_like(valid), len(rgb), agreement, static=False)
-            idx = np.flatnonzero(valid)
             valid.flat[idx[~agree]] = False
             bg[valid] = med[agree]
             return cls(bg, valid, len(rgb), agreement)

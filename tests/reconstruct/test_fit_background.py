@@ -97,3 +97,19 @@ def test_static_background_explains_mixed_edge_pixels_better_than_black(blended_
     # Far from the masks the model stays transparent (the alpha loss still holds outside the band).
     far = ~dilate_masks(m, 3)
     assert out.alphas.numpy()[..., 0][far].mean() < 0.05
+
+
+def test_background_median_in_chunks_equals_one_pass(monkeypatch):
+    import gautoao_core.reconstruct.fit as fit_module
+
+    rng = np.random.default_rng(2)
+    rgb = rng.uniform(0, 1, (9, 30, 40, 3)).astype(np.float32)
+    rgb[:, :, :20] = 0.3 + rng.normal(0, 0.01, (9, 30, 20, 3))
+    mask = np.zeros((9, 30, 40), bool)
+    mask[::2, 5:10, 5:12] = True
+    whole = StaticBackground.estimate(rgb, mask, clearance_px=1)
+    monkeypatch.setattr(fit_module, "PIXEL_CHUNK", 9 * 7)  # 7 pixels per chunk, boundaries inside rows
+    chunked = StaticBackground.estimate(rgb, mask, clearance_px=1)
+    assert whole.valid.any() and not whole.valid.all()
+    assert np.array_equal(whole.valid, chunked.valid) and np.array_equal(whole.rgb, chunked.rgb)
+    assert whole.agreement == chunked.agreement
