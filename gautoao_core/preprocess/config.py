@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..components import FeatureExtractorRef, SegmenterRef
 
@@ -44,8 +44,20 @@ class PreprocessConfig(BaseModel):
     min_mask_pixels: int = Field(20, ge=1, description="Masks smaller than this (pixels) are dropped as noise.")
     feature_stride: int = Field(2, ge=1, le=16, description=(
         "Feature maps are stored at the image size divided by this integer (2: 320x240 -> 160x120)."))
+    mask_stride: int = Field(1, ge=1, le=16, description=(
+        "The masks' index maps are stored at the image size divided by this integer (a divisor of feature_stride; "
+        "int16, 0.15 MB per level per 320x240 frame at 1). Lifting then gives each feature pixel every mask's share "
+        "of its area, so thin parts and edges keep their share where taking the centre pixel (mask_stride = "
+        "feature_stride) would drop or widen them."))
     dino_pca_dim: int | None = Field(64, ge=1, description=(
         "Store DINO features projected on this many principal components (fitted once per capture on a few "
         "frames); null = keep the model's full dimension (384 for ViT-S: ~6x the disk and lifting cost)."))
     pca_frames: int = Field(8, ge=1, description="Frames (evenly spaced) the DINO principal components are fitted on.")
     isolation: IsolationOptions = Field(default_factory=IsolationOptions, description="Object isolation.")
+
+    @model_validator(mode="after")
+    def _mask_stride_divides(self) -> PreprocessConfig:
+        if self.feature_stride % self.mask_stride:
+            raise ValueError(f"mask_stride {self.mask_stride} must divide feature_stride {self.feature_stride} "
+                             "(e.g. 1, or feature_stride itself)")
+        return self

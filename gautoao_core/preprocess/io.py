@@ -3,12 +3,14 @@
 Layout of ``RUN/preprocess/``::
 
     frames.json              {"frames": [{"index", "name", "used", "reason", "n_masks"}], "levels",
-                              "clip_dim", "dino_dim", "feature_stride", "feature_size": [w, h]}
+                              "clip_dim", "dino_dim", "feature_stride", "feature_size": [w, h],
+                              "mask_stride"}
     report.json / report.md  every mask of every frame: level, area, R_d, fraction inside the
                              object, kept or dropped and why
     masks/<name>.png         uint8 0/255 object+gripper mask at image size (pixels rigid in E)
-    features/<name>.npz      per frame, at image size / feature_stride:
-                               seg_<level>  int16 (h, w): index of the mask covering the pixel, -1 none
+    features/<name>.npz      per frame, at image size / feature_stride (index maps: / mask_stride):
+                               seg_<level>  int16 (h r, w r), r = feature_stride / mask_stride: index of
+                                            the mask covering the pixel, -1 none
                                emb_<level>  float16 (M, clip_dim): L2-normalised CLIP embedding per mask
                                dino         float16 (h, w, dino_dim): DINO features (bilinear upsampled;
                                             projected on the capture's top ``dino_pca_dim`` principal
@@ -36,14 +38,15 @@ FRAMES_JSON = "frames.json"
 
 @dataclass
 class FrameFeatures:
-    """One frame's features. seg: level -> int16 (h, w); emb: level -> float32 (M, Dc); dino (h, w, Dd)."""
+    """One frame's features. seg: level -> int16 (h r, w r) (r = feature_stride / mask_stride); emb: level ->
+    float32 (M, Dc); dino (h, w, Dd)."""
 
     seg: dict[str, np.ndarray]
     emb: dict[str, np.ndarray]
     dino: np.ndarray
 
     def clip_dense(self, level: str) -> np.ndarray:
-        """float32 (h, w, Dc) per-pixel CLIP features of ``level`` (zeros where no mask)."""
+        """float32 (h r, w r, Dc) per-pixel CLIP features of ``level`` at the index maps' size (zeros where no mask)."""
         seg, emb = self.seg[level], self.emb[level]
         out = np.zeros(seg.shape + (emb.shape[1],), np.float32)
         has = seg >= 0

@@ -78,7 +78,7 @@ class Preprocessor:
                  "levels": list(LEVELS), "clip_dim": int(self.clip.dim),
                  "dino_dim": int(self.dino.dim if self.dino_basis is None else self.dino_basis.shape[0]),
                  "dino_model_dim": int(self.dino.dim),
-                 "feature_stride": s, "feature_size": fsize, "theta_d": self.cfg.theta_d,
+                 "feature_stride": s, "feature_size": fsize, "mask_stride": self.cfg.mask_stride, "theta_d": self.cfg.theta_d,
                  "models": self.identities, "reused_from_cache": reused}
         atomic_write_json(out / FRAMES_JSON, index)
         atomic_write_json(out / "report.json", {"theta_d": self.cfg.theta_d, "frames": entries})
@@ -161,8 +161,9 @@ class Preprocessor:
         else:
             kept = {lv: masks.levels[lv].masks[iso.kept[lv]] for lv in LEVELS}
             emb = {lv: self.clip.embed_masks(image, kept[lv]) for lv in LEVELS}
-            seg = level_maps(kept, self.cfg.feature_stride)
-            seg = {lv: m[: fsize[1], : fsize[0]] for lv, m in seg.items()}
+            r = self.cfg.feature_stride // self.cfg.mask_stride  # index-map pixels per feature pixel (per side)
+            seg = level_maps(kept, self.cfg.mask_stride)
+            seg = {lv: m[: fsize[1] * r, : fsize[0] * r] for lv, m in seg.items()}
             dense = self.dino.dense(image)
             if self.dino_basis is not None:  # linear, so projecting before the bilinear upsampling is exact
                 dense = dense @ self.dino_basis.T

@@ -11,7 +11,9 @@ Preprocess features come in two layouts, both accepted: index maps ``seg_<level>
 per-mask embeddings ``emb_<level>`` (M, Dc) (the lead's preprocess), or dense ``clip_<level>``
 (h, w, Dc). With index maps the render carries one channel per mask (a one-hot map) and the
 embeddings are applied afterwards (``sum_p w F(p) = sum_m emb_m sum_{p in m} w``): exact, and much
-cheaper than 512 channels when a level has fewer masks than that.
+cheaper than 512 channels when a level has fewer masks than that. Index maps may be finer than the
+feature maps by an integer factor r (``preprocess.mask_stride``): a feature pixel's one-hot then
+holds each mask's share of its r x r index pixels, and the validity channel the covered share.
 
 Optimisation-based (the LangSplat baseline): an autoencoder 512-256-128-64-32-3 (mirrored decoder)
 is trained on the scene's 2D CLIP features; a 3-d latent per Gaussian per level is trained
@@ -47,21 +49,41 @@ CHANNEL_CHUNK = 512
 class ViewFeatures:
     """One view's 2D features at the feature resolution (h, w).
 
-    indexed: set -> (seg int (h, w) with -1 = none, emb float32 (M, D)); dense: set -> float32
-    (h, w, D) with zeros where no feature. Set names: ``clip_<level>``, ``dino``.
+    indexed: set -> (seg int (h r, w r) with -1 = none, emb float32 (M, D)), r = ``mask_factor``;
+    dense: set -> float32 (h, w, D) with zeros where no feature. Set names: ``clip_<level>``, ``dino``.
     """
 
     indexed: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     dense: dict[str, np.ndarray] = field(default_factory=dict)
+    #: index-map pixels per feature pixel, per side (preprocess feature_stride / mask_stride)
+    mask_factor: int = 1
 
     @property
     def size(self) -> tuple[int, int]:
-        """(h, w)."""
-        for seg, _ in self.indexed.values():
-            return seg.shape
+        """(h, w) of the feature maps."""
         for d in self.dense.values():
             return d.shape[:2]
+        for seg, _ in self.indexed.values():
+            return seg.shape[0] // self.mask_factor, seg.shape[1] // self.mask_factor
         raise GautoaoError("a view with no features")
+
+    def coverage(self, name: str, box: tuple[int, int, int, int] | None = None) -> np.ndarray:
+        """(h, w, M + 1) float32 of an indexed set at the feature resolution, inside ``box`` (x0, y0,
+        x1, y1 in feature pixels; default all): channel m = the share of the pixel that mask m
+        covers, the last channel = the share any mask covers."""
+        seg, emb = self.indexed[name]
+        r = self.mask_factor
+        h, w = self.size
+        x0, y0, x1, y1 = box or (0, 0, w, h)
+        seg = seg[y0 * r:y1 * r, x0 * r:x1 * r]
+        m = emb.shape[0]
+        onehot = np.zeros(seg.shape + (m + 1,), np.float32)
+        yy, xx = np.nonzero(seg >= 0)
+        onehot[yy, xx, seg[yy, xx]] = 1.0
+        onehot[yy, xx, m] = 1.0
+        if r > 1:
+            onehot = onehot.reshape(y1 - y0, r, x1 - x0, r, m + 1).mean((1, 3))
+        return onehot
 
     def sets(self) -> list[str]:
         return list(self.indexed) + list(self.dense)
@@ -72,10 +94,9 @@ class ViewFeatures:
     def dense_of(self, name: str) -> np.ndarray:
         if name in self.dense:
             return self.dense[name]
-        seg, emb = self.indexed[name]
-        out = np.zeros(seg.shape + (emb.shape[1],), np.float32)
-        out[seg >= 0] = emb[seg[seg >= 0]]
-        return out
+        emb = self.indexed[name][1]
+        cov = self.coverage(name)
+        return (cov[..., :-1] @ emb) / np.maximum(cov[..., -1:], 1e-12)  # zeros where no mask
 
 
 def load_view_features(preprocess_dir: Path, name: str) -> ViewFeatures:
@@ -112,12 +133,28 @@ class LiftInputs:
     names: list[str]
 
 
+def _mask_factor(vf: ViewFeatures, name: str) -> int:
+    """How many times finer the index maps are than the dense maps (1 without dense maps)."""
+    segs = [seg.shape for seg, _ in vf.indexed.values()]
+    if not segs or not vf.dense:
+        return 1
+    h, w = next(iter(vf.dense.values())).shape[:2]
+    H, W = segs[0]
+    r = H // h
+    if r < 1 or any(sh != (h * r, w * r) for sh in segs):
+        raise GautoaoError(f"features of {name}: index maps {segs} are not an integer multiple of the dense maps "
+                           f"({h}, {w}); re-run the preprocess stage")
+    return r
+
+
 def lift_inputs(preprocess_dir: Path, names: list[str], T_E_C: np.ndarray, full: Intrinsics,
                 masks_full: np.ndarray) -> LiftInputs:
     """Load the features of the named frames; intrinsics and masks scaled to the feature size."""
     import cv2
 
     feats = [load_view_features(preprocess_dir, n) for n in names]
+    for n, f in zip(names, feats, strict=True):
+        f.mask_factor = _mask_factor(f, n)
     h, w = feats[0].size
     for n, f in zip(names, feats, strict=True):
         if f.size != (h, w):
@@ -165,15 +202,8 @@ def lift_learning_free(splatter: Any, model: GaussianModel, inputs: LiftInputs, 
         blocks, layout = [], []
         for s in sets:
             if s in vf.indexed:
-                seg, emb = vf.indexed[s]
-                seg = seg[y0:y1, x0:x1]
-                m = emb.shape[0]
-                onehot = np.zeros(seg.shape + (m + 1,), np.float32)
-                yy, xx = np.nonzero(seg >= 0)
-                onehot[yy, xx, seg[yy, xx]] = 1.0
-                onehot[yy, xx, m] = 1.0
-                blocks.append(onehot)
-                layout.append((s, "indexed", m))
+                blocks.append(vf.coverage(s, (x0, y0, x1, y1)))
+                layout.append((s, "indexed", vf.indexed[s][1].shape[0]))
             else:
                 d = vf.dense[s][y0:y1, x0:x1]
                 valid = (np.abs(d).sum(-1, keepdims=True) > 0).astype(np.float32)
@@ -339,17 +369,17 @@ def lift_langsplat(splatter: Any, model: GaussianModel, inputs: LiftInputs, cfg:
             for lv in levels:
                 s = f"clip_{lv}"
                 if s in vf.indexed:
-                    seg, emb = vf.indexed[s]
+                    emb = vf.indexed[s][1]
                     lat = ae.encode(torch.from_numpy(emb)).numpy() if len(emb) else np.zeros((0, 3), np.float32)
-                    mp = np.zeros(seg.shape + (3,), np.float32)
-                    mp[seg >= 0] = lat[seg[seg >= 0]]
-                    v = seg >= 0
+                    cov = vf.coverage(s)
+                    v = cov[..., -1]  # covered share: weights the pixel's loss
+                    mp = (cov[..., :-1] @ lat) / np.maximum(v, 1e-12)[..., None]
                 else:
                     d = vf.dense[s]
                     v = np.abs(d).sum(-1) > 0
                     mp = np.zeros(d.shape[:2] + (3,), np.float32)
                     mp[v] = ae.encode(torch.from_numpy(d[v])).numpy()
-                chans.append(mp)
+                chans.append(mp.astype(np.float32))
                 val.append(np.repeat(v[..., None], 3, -1).astype(np.float32))
             targets.append(np.concatenate(chans, -1))
             valids.append(np.concatenate(val, -1))

@@ -38,9 +38,10 @@ def test_preprocess_layout_and_cache(mock_registry, tmp_path):
     assert [f["used"] for f in index["frames"]] == [True, True, True]
     assert index["clip_dim"] == 8 and index["dino_dim"] == 4 and index["feature_size"] == [16, 12]
     ff = load_frame_features(pre, "frame_00000")
-    assert ff.seg["part"].shape == (12, 16) and ff.emb["part"].shape == (1, 8)
+    # index maps at full size (mask_stride 1), features at half (feature_stride 2)
+    assert ff.seg["part"].shape == (24, 32) and ff.emb["part"].shape == (1, 8) and index["mask_stride"] == 1
     dense = ff.clip_dense("part")
-    assert np.allclose(np.linalg.norm(dense[6, 8]), 1, atol=1e-2) and np.all(dense[0, 0] == 0)
+    assert np.allclose(np.linalg.norm(dense[12, 16]), 1, atol=1e-2) and np.all(dense[0, 0] == 0)
     assert ff.dino.shape == (12, 16, 4)
     mask = load_object_mask(pre, "frame_00000")
     assert mask[12, 16] and not mask[0, 0]
@@ -50,9 +51,19 @@ def test_preprocess_layout_and_cache(mock_registry, tmp_path):
     _run(mock_registry, out, stages=["preprocess"])
     assert load_frames_index(pre)["reused_from_cache"] == 3
     # an option change invalidates the cache
-    _run(mock_registry, out, stages=["preprocess"], feature_stride=4)
+    _run(mock_registry, out, stages=["preprocess"], feature_stride=4, mask_stride=2)
     idx = load_frames_index(pre)
     assert idx["reused_from_cache"] == 0 and idx["feature_size"] == [8, 6]
+    assert load_frame_features(pre, "frame_00000").seg["part"].shape == (12, 16)
+
+
+def test_mask_stride_must_divide_feature_stride():
+    from gautoao_core.errors import ConfigError
+
+    data = json.loads(json.dumps(CFG))
+    data["preprocess"]["mask_stride"] = 3
+    with pytest.raises(ConfigError, match="mask_stride 3 must divide feature_stride 2"):
+        load_config(data=data)
 
 
 def test_frames_without_usable_mask_are_excluded(mock_registry, tmp_path):

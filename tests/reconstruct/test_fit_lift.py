@@ -97,6 +97,42 @@ def test_learning_free_lifting_matches_the_blending_weight_oracle(tiny_views, sp
     np.testing.assert_allclose(got.features["dino"][seen], (num_d / den_d[:, None])[seen], rtol=1e-3, atol=1e-3)
 
 
+def test_finer_index_maps_lift_each_masks_share_of_a_pixel(tiny_views, splatter):
+    """Index maps at twice the feature resolution (preprocess.mask_stride 1, feature_stride 2): a feature
+    pixel contributes each mask's share of its 2 x 2 index pixels, and its covered share as weight."""
+    views = tiny_views.subset([0, 4])
+    model = GaussianModel.from_cloud(fused_cloud(views, max_points=40), 0.6)
+    n = len(model)
+    rng = np.random.default_rng(1)
+    h, w = views.height, views.width
+    feats, oracle = [], []
+    for k in range(len(views)):
+        fine_mask = np.repeat(np.repeat(views.mask[k], 2, 0), 2, 1)
+        seg = np.where(fine_mask & (rng.random((2 * h, 2 * w)) < 0.7), rng.integers(0, 3, (2 * h, 2 * w)), -1)
+        emb = rng.normal(size=(3, 4)).astype(np.float32)
+        dense = np.ones((h, w, 2), np.float32)
+        vf = ViewFeatures(indexed={"clip_part": (seg, emb)}, dense={"dino": dense}, mask_factor=2)
+        feats.append(vf)
+        # independent: sum of the four index pixels' embeddings, and how many of them carry a mask
+        sub = np.where((seg >= 0)[..., None], emb[np.clip(seg, 0, None)], 0).reshape(h, 2, w, 2, 4).sum((1, 3))
+        cnt = (seg >= 0).reshape(h, 2, w, 2).sum((1, 3))
+        oracle.append((sub / 4, cnt / 4))
+        assert vf.size == (h, w)
+        np.testing.assert_allclose(vf.coverage("clip_part")[..., -1], cnt / 4)
+    inputs = LiftInputs(views.T_E_C, views.intrinsics, views.mask, feats, views.names)
+    got = lift_learning_free(splatter, model, inputs, crop=True, log=lambda s: None)
+    num, den = np.zeros((n, 4)), np.zeros(n)
+    for k in range(len(views)):
+        W = render(splatter, model, views.T_E_C[k:k + 1], views.intrinsics.K, w, h, colors=torch.eye(n))
+        W = W.colors.numpy()[0].reshape(-1, n)
+        num += W.T @ oracle[k][0].reshape(-1, 4)
+        den += W.T @ oracle[k][1].reshape(-1)
+    seen = den > 1e-3
+    assert seen.sum() > n // 2
+    np.testing.assert_allclose(got.weights["clip_part"], den, rtol=1e-3, atol=1e-4)
+    np.testing.assert_allclose(got.features["clip_part"][seen], (num / den[:, None])[seen], rtol=1e-3, atol=1e-3)
+
+
 def _cos_to_parts(features, model, part_vecs):
     """Mean cosine of each sphere's Gaussians' features to each part vector: (spheres, parts)."""
     F = features / np.maximum(np.linalg.norm(features, axis=1, keepdims=True), 1e-9)
