@@ -91,13 +91,6 @@ class ViewFeatures:
     def dim(self, name: str) -> int:
         return self.indexed[name][1].shape[1] if name in self.indexed else self.dense[name].shape[2]
 
-    def dense_of(self, name: str) -> np.ndarray:
-        if name in self.dense:
-            return self.dense[name]
-        emb = self.indexed[name][1]
-        cov = self.coverage(name)
-        return (cov[..., :-1] @ emb) / np.maximum(cov[..., -1:], 1e-12)  # zeros where no mask
-
 
 def load_view_features(preprocess_dir: Path, name: str) -> ViewFeatures:
     """Read ``features/<name>.npz`` in either layout (see module docstring)."""
