@@ -26,7 +26,8 @@ GauTOAO mode, for an object phrase and a part phrase:
    * ``seed``: LERF-TOGO's criterion, cosine similarity to the seed's DINO feature of at least
      ``fill_similarity``;
 5. part relevancy at the finest level (``part_level``, default ``subpart``) with the part phrase,
-   min-max normalised inside the object and thresholded at ``part_threshold``, restricted to the
+   against the canonical negatives and the object phrase (``object_as_negative``: inside the object
+   the part must beat the object as a whole), min-max normalised inside the object and thresholded at ``part_threshold``, restricted to the
    pieces of the graph that hold at least ``part_min_piece`` of the largest one, gives the part.
 
 LangSplat mode: one relevancy query with the part phrase at each level; the level with the highest
@@ -83,6 +84,12 @@ class TwoStageOptions(BaseModel):
     fill_similarity: float = Field(0.0, ge=-1, le=1, description=(
         "seed fill: cosine similarity to the seed's DINO feature a Gaussian needs to join the object (0: not "
         "pointing away from it)."))
+    object_as_negative: bool = Field(True, description=(
+        "Stage 2 counts the object phrase as one more negative of the part query. Inside the object every "
+        "Gaussian matches the object phrase, and the canonical negatives ('object', 'things', ...) say nothing "
+        "about the rest of the object, so the part must also beat the object itself: this separates the part from "
+        "the remainder of the object (development scenes: +4.5 mIoU points, docs/results.md). false = the canonical "
+        "negatives only, as LangSplat's single query."))
     part_threshold: float = Field(0.5, ge=0, le=1, description=(
         "Part = object Gaussians whose min-max normalised part relevancy (within the object) exceeds this."))
     part_min_piece: float = Field(0.2, gt=0, le=1, description=(
@@ -132,6 +139,9 @@ class QueryResult:
     level: str                    # level of the part query
     seed: int = -1
     info: dict[str, Any] = field(default_factory=dict)
+    #: (K, D) the negatives ``part_relevancy`` was computed against (the canonical ones, plus the
+    #: object phrase in GauTOAO mode with ``object_as_negative``); renders of the part map use them too
+    part_negatives: np.ndarray | None = None
 
     @property
     def confidence(self) -> float:
@@ -377,13 +387,14 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
     else:
         contrast = {"used": False}
         obj = flood_fill(seed, graph, scene.dino, opts.fill_similarity, allowed, reference=fg["dino"][v, u])
-    part_rel = relevancy(scene.clip[opts.part_level], q_part, negatives).astype(np.float32)
+    part_neg = np.concatenate([negatives, np.asarray(q_object, np.float32)[None]]) if opts.object_as_negative else negatives
+    part_rel = relevancy(scene.clip[opts.part_level], q_part, part_neg).astype(np.float32)
     norm = _normalise(part_rel[obj])
     cand = obj[norm > opts.part_threshold]
     part = largest_component(cand, graph, opts.part_min_piece) if len(cand) else cand
     info = {"seed_E": scene.means[seed].tolist(), "dino_mask_coverage": fg["coverage"], "dino_sign": fg["sign"],
             "n_candidates": int(len(cand)), "n_solid": int(len(solid)), "fill": opts.fill_reference, "contrast": contrast}
-    return QueryResult("gautoao", obj, part, part_rel, obj_rel, opts.part_level, seed, info)
+    return QueryResult("gautoao", obj, part, part_rel, obj_rel, opts.part_level, seed, info, part_neg)
 
 
 def query_langsplat(scene: QueryScene, q_part: np.ndarray, negatives: np.ndarray, opts: TwoStageOptions) -> QueryResult:
@@ -395,4 +406,5 @@ def query_langsplat(scene: QueryScene, q_part: np.ndarray, negatives: np.ndarray
     norm = _normalise(r[keep])
     part = keep[norm > opts.part_threshold]
     return QueryResult("langsplat", keep, part, r, np.zeros(len(scene), np.float32), level,
-                       info={"level_peaks": {lv: float(x[keep].max()) for lv, x in rels.items()}})
+                       info={"level_peaks": {lv: float(x[keep].max()) for lv, x in rels.items()}},
+                       part_negatives=negatives)

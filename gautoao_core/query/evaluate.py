@@ -141,6 +141,8 @@ def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phras
     ids = part_ids(info, part)
     res = run_query(sc, object_phrase, part, cfg, mode=mode)
     (q,), neg = sc.clip.embed_text([part]), sc.clip.embed_text(list(CANONICAL_NEGATIVES))
+    if res.part_negatives is not None:  # the negatives the query itself used (GauTOAO: + the object phrase)
+        neg = res.part_negatives
     kernel = scaled_kernel(sc.width)
     radius = scaled_majority_radius(sc.width)
     out = TaskEval(task, part, mode)

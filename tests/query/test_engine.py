@@ -174,3 +174,24 @@ def test_a_seed_outside_the_fill_criterion_moves_to_the_nearest_member():
     assert snap_seed(1, means, np.array([1, 2])) == 1  # already a member
     assert snap_seed(0, means, np.array([1, 2, 3])) == 3  # nearest member
     assert snap_seed(0, means, np.array([], int)) == 0  # nothing to move to
+
+
+def test_the_object_phrase_as_a_negative_separates_the_part_from_the_rest_of_the_object(splatter):
+    """At the finest level every piece of an object also looks like the object (its crop shows it), so
+    against the canonical negatives alone the whole rod is relevant to 'tip'; the rod itself as one
+    more negative leaves only the piece that is more tip than rod."""
+    scene, is_rod, is_tip, c = _scene()
+    rng = np.random.default_rng(5)
+    sub = scene.clip["subpart"].copy()
+    shaft = is_rod & ~is_tip
+    sub[is_tip] = c["tip"] + 0.9 * c["rod"] + rng.normal(0, 0.05, (is_tip.sum(), D))
+    sub[shaft] = c["rod"] + 0.5 * c["tip"] + rng.normal(0, 0.05, (shaft.sum(), D))
+    scene.clip["subpart"] = sub.astype(np.float32)
+    neg = np.stack([c[k] for k in ("object", "things", "stuff", "texture")])
+    plain = query_gautoao(scene, splatter, c["rod"], c["tip"], neg, TwoStageOptions(object_as_negative=False))
+    res = query_gautoao(scene, splatter, c["rod"], c["tip"], neg, TwoStageOptions())
+    assert _iou(plain.object_set, is_rod) > 0.95 and _iou(res.object_set, is_rod) > 0.95  # stage 1 is the same
+    assert _iou(plain.part_set, is_tip) < 0.7
+    assert _iou(res.part_set, is_tip) > 0.85
+    assert len(res.part_negatives) == len(neg) + 1 and np.allclose(res.part_negatives[-1], c["rod"])
+    assert len(plain.part_negatives) == len(neg)
