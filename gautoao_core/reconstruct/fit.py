@@ -364,11 +364,11 @@ class StaticBackground:
     static: bool = True
 
     @classmethod
-    def estimate(cls, rgb: np.ndarray, mask: np.ndarray, clearance_px: int, min_frac: float = 0.25,
+    def estimate(cls, rgb: np.ndarray, mask: np.ndarray, clearance_px: int, min_frames: int = 3,
                  max_spread: float = 0.04, min_agreement: float = 0.0) -> StaticBackground:
         """Per-pixel median of ``rgb`` (V, H, W, 3) over the frames whose mask, grown by
-        ``clearance_px``, leaves the pixel clear; valid where at least ``min_frac`` of the frames
-        (and 3) do and those frames agree (median absolute deviation <= ``max_spread``, mean over
+        ``clearance_px``, leaves the pixel clear; valid where at least ``min_frames`` frames do and
+        those frames agree (median absolute deviation <= ``max_spread``, mean over
         the channels). The object moves and the camera does not, so each pixel of the scene behind
         it is clear in most frames; where the frames disagree (a camera that moved, as in captures
         converted from a moving-camera data set) the background is not static and stays unknown.
@@ -377,7 +377,7 @@ class StaticBackground:
         every frame), and no pixel is valid."""
         clear = ~dilate_masks(mask, clearance_px)
         n = clear.sum(0)
-        valid = n >= max(3, int(np.ceil(min_frac * len(rgb))))
+        valid = n >= max(1, int(min_frames))
         bg = np.zeros(rgb.shape[1:], np.float32)
         if valid.any():
             import warnings
@@ -512,7 +512,7 @@ class Fitter:
         self.bg = self.band = None
         if self.fc.background == "static" and len(views) >= 3:
             band_px = self.fc.background_band_px
-            background = StaticBackground.estimate(views.rgb, views.mask, band_px + 2,
+            background = StaticBackground.estimate(views.rgb, views.mask, band_px + 2, self.fc.background_min_frames,
                                                    min_agreement=self.fc.background_min_agreement)
             if background.static:
                 self.background = background

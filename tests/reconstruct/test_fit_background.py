@@ -40,6 +40,24 @@ def test_static_background_is_the_scene_where_it_was_seen_and_unknown_where_neve
     assert bg.static and bg.agreement > 0.95
 
 
+def test_a_pixel_clear_in_only_a_few_frames_gets_a_background_from_those():
+    """Pixels next to the object are covered in most frames; their few clear frames are enough."""
+    rng = np.random.default_rng(2)
+    V, H, W = 20, 16, 16
+    scene = rng.uniform(0, 1, (H, W, 3)).astype(np.float32)
+    rgb = np.repeat(scene[None], V, 0) + rng.normal(0, 0.01, (V, H, W, 3)).astype(np.float32)
+    mask = np.zeros((V, H, W), bool)
+    mask[:, 4:12, 4:12] = True
+    rgb[:, 4:12, 4:12] = rng.uniform(0, 1, (V, 8, 8, 3))
+    mask[:17, 4:12, 12:15] = True  # this strip is covered in 17 of 20 frames: clear in 3
+    rgb[:17, 4:12, 12:15] = rng.uniform(0, 1, (17, 8, 3, 3))
+    few = StaticBackground.estimate(rgb, mask, clearance_px=0, min_frames=3)
+    assert few.valid[4:12, 12:15].all()
+    assert np.abs(few.rgb[4:12, 12:15] - scene[4:12, 12:15]).max() < 0.05
+    assert not few.valid[4:12, 4:12].any(), "never clear: never estimated"
+    assert not StaticBackground.estimate(rgb, mask, clearance_px=0, min_frames=4).valid[4:12, 12:15].any()
+
+
 def test_a_camera_that_moved_is_told_by_the_capture_not_pixel_by_pixel():
     """A moved camera still sees regions that look alike in every frame (a plain wall): judged pixel
     by pixel they would pass, and their median would be a wrong background for the rest."""
