@@ -4,8 +4,9 @@ Builds the capture and its preprocess output with the pipeline (as ``gautoao dem
 runs the reconstruct stage with ``lift.mode: both`` and reports the time of each step: poses,
 initialisation, the fit, learning-free lifting of all feature sets (3 CLIP levels + DINO), and
 the optimisation-based LangSplat lifting (autoencoder + latent field) on the same Gaussians.
-The stage total that the 90 s target refers to is poses + init + fit + learning-free lifting +
-saving (the default ``lift.mode: learning-free``). ``--quick`` uses 8 frames at 160x120 and 50
+The stage total that the 90 s target refers to is the stage's wall time without the LangSplat
+lifting, i.e. what a run with the default ``lift.mode: learning-free`` waits for: poses, init,
+the fit with its setup, reading the 2D features, learning-free lifting and saving. ``--quick`` uses 8 frames at 160x120 and 50
 fit steps (a smoke run, not a measurement).
 """
 
@@ -47,7 +48,9 @@ def run(json: bool = False, quick: bool = False, out: str | None = None) -> list
                       seed=cfg.seed, log=quiet)
     wall = time.perf_counter() - t0
     t = res.timings
-    stage_lf = sum(t.get(k, 0.0) for k in ("poses", "init", "fit", "lift_learning_free", "save"))
+    # The stage as a learning-free run waits for it: the whole wall time but the LangSplat lifting
+    # (the steps' own timings miss what lies between them: loading, meta data).
+    stage_lf = wall - t.get("lift_langsplat", 0.0)
     info = {"frames": len(res.views), "size": f"{res.views.width}x{res.views.height}",
             "gaussians": len(res.model), "iterations": res.fit.steps, "cpus": os.cpu_count(),
             "splatter": cfg.reconstruct.splatter.plugin}

@@ -349,6 +349,18 @@ def dilate_masks(mask: np.ndarray, px: int) -> np.ndarray:
 PIXEL_CHUNK = 8_000_000
 
 
+def nan_median_frames(vals: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """np.nanmedian(vals, axis=0) for (V, P, C) values whose NaNs mark missing frames, given the
+    (P,) number of frames present (>= 1, the same for every channel). One sort along the frames
+    (NaN sorts last) and the middle one or two values: nanmedian's generic path masks and
+    re-sorts and took most of the fit's setup time."""
+    s = np.sort(vals, axis=0)
+    lo = ((count - 1) // 2)[None, :, None]
+    hi = (count // 2)[None, :, None]
+    lo, hi = (np.broadcast_to(i, (1, *vals.shape[1:])) for i in (lo, hi))
+    return 0.5 * (np.take_along_axis(s, lo, 0)[0] + np.take_along_axis(s, hi, 0)[0])
+
+
 @dataclass
 class StaticBackground:
     """The scene behind the held object as a static camera sees it: rgb (H, W, 3) float32 and
@@ -380,8 +392,6 @@ class StaticBackground:
         valid = n >= max(1, int(min_frames))
         bg = np.zeros(rgb.shape[1:], np.float32)
         if valid.any():
-            import warnings
-
             idx = np.flatnonzero(valid)
             med = np.zeros((len(idx), rgb.shape[-1]), np.float32)
             spread = np.zeros(len(idx), np.float32)
@@ -389,11 +399,11 @@ class StaticBackground:
             step = max(1, PIXEL_CHUNK // len(rgb))  # pixels per chunk: bounds the NaN-padded copy's memory
             for a in range(0, len(idx), step):
                 sel = idx[a:a + step]
+                # NaN = the frames in which the pixel is not clear
                 vals = np.where(flat_clear[:, sel, None], flat_rgb[:, sel], np.nan).astype(np.float32)
-                with warnings.catch_warnings():  # NaN = the frames in which the pixel is not clear
-                    warnings.simplefilter("ignore", RuntimeWarning)
-                    med[a:a + step] = np.nanmedian(vals, axis=0)
-                    spread[a:a + step] = np.nanmedian(np.abs(vals - med[None, a:a + step]), axis=0).mean(-1)
+                count = n.reshape(-1)[sel]
+                med[a:a + step] = nan_median_frames(vals, count)
+                spread[a:a + step] = nan_median_frames(np.abs(vals - med[None, a:a + step]), count).mean(-1)
             agree = spread <= max_spread
             agreement = float(agree.mean())
             if agreement < min_agreement:

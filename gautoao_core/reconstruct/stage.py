@@ -103,9 +103,11 @@ def build_scene(cap: Capture, rc: ReconstructConfig, registry: Any, *, scene_dir
     masks_dir = preprocess_dir / "masks" if preprocess_dir is not None else None
     views, corrections, timings["poses"] = prepare_views(cap, indices, rc, masks_dir=masks_dir, log=log)
     splatter = rc.splatter.create(registry)
+    t0 = time.perf_counter()
     fit, timings["init"] = fit_views(views, rc, splatter, seed=seed, ckpt_path=Path(scene_dir) / CKPT_NAME,
                                      resume=resume, log=log, T_W_C=cap.T_W_C)
-    timings["fit"] = round(fit.seconds, 3)
+    # the fit's own setup (background estimate, optimiser) counts too, not only its steps
+    timings["fit"] = round(time.perf_counter() - t0 - timings["init"], 3)
     model = fit.model
     if fit.camera_correction is not None:
         views.T_E_C = views.T_E_C @ fit.camera_correction
@@ -169,7 +171,9 @@ def _lift_all(splatter: Any, model: GaussianModel, views: Views, cap: Capture, r
     features: dict[str, np.ndarray] = {}
     weights: dict[str, np.ndarray] = {}
     langsplat = None
+    t0 = time.perf_counter()
     inputs = lift_inputs(preprocess_dir, views.names, views.T_E_C, cap.intrinsics, views.mask)
+    timings["lift_inputs"] = round(time.perf_counter() - t0, 3)  # reading the 2D features, shared by both modes
     sets = inputs.features[0].sets()
     crop, margin = rc.fit.crop, rc.fit.crop_margin
     if rc.lift.mode in ("learning-free", "both"):

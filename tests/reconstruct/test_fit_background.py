@@ -131,3 +131,20 @@ def test_background_median_in_chunks_equals_one_pass(monkeypatch):
     assert whole.valid.any() and not whole.valid.all()
     assert np.array_equal(whole.valid, chunked.valid) and np.array_equal(whole.rgb, chunked.rgb)
     assert whole.agreement == chunked.agreement
+
+
+@pytest.mark.parametrize("frames", [1, 2, 3, 8, 41])
+def test_the_median_over_the_clear_frames_is_numpys_nanmedian(frames):
+    import warnings
+
+    from gautoao_core.reconstruct.fit import nan_median_frames
+
+    rng = np.random.default_rng(frames)
+    vals = rng.uniform(0, 1, (frames, 200, 3)).astype(np.float32)
+    present = rng.uniform(size=(frames, 200)) < 0.5
+    present[rng.integers(0, frames, 200), np.arange(200)] = True  # every pixel is clear at least once
+    vals[~present] = np.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        expected = np.nanmedian(vals, axis=0)
+    assert np.allclose(nan_median_frames(vals, present.sum(0)), expected, atol=1e-7)
