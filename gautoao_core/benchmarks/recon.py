@@ -6,8 +6,8 @@ initialisation, the fit, learning-free lifting of all feature sets (3 CLIP level
 the optimisation-based LangSplat lifting (autoencoder + latent field) on the same Gaussians.
 The stage total that the 90 s target refers to is the stage's wall time without the LangSplat
 lifting, i.e. what a run with the default ``lift.mode: learning-free`` waits for: poses, init,
-the fit with its setup, reading the 2D features, learning-free lifting and saving. ``--quick`` uses 8 frames at 160x120 and 50
-fit steps (a smoke run, not a measurement).
+the fit with its setup, reading the 2D features, learning-free lifting and saving. ``--quick``
+uses 8 frames at 160x120 and 50 fit steps (a smoke run, not a measurement).
 """
 
 from __future__ import annotations

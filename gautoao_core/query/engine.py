@@ -27,8 +27,9 @@ GauTOAO mode, for an object phrase and a part phrase:
      ``fill_similarity``;
 5. part relevancy at the finest level (``part_level``, default ``subpart``) with the part phrase,
    against the canonical negatives and the object phrase (``object_as_negative``: inside the object
-   the part must beat the object as a whole), min-max normalised inside the object and thresholded at ``part_threshold``, restricted to the
-   pieces of the graph that hold at least ``part_min_piece`` of the largest one, gives the part.
+   the part must beat the object as a whole), min-max normalised inside the object and
+   thresholded at ``part_threshold``, restricted to the pieces of the graph that hold at least
+   ``part_min_piece`` of the largest one, gives the part.
 
 LangSplat mode: one relevancy query with the part phrase at each level; the level with the highest
 peak relevancy wins; the part is the set of Gaussians above the threshold of its normalised
@@ -88,7 +89,7 @@ class TwoStageOptions(BaseModel):
         "Stage 2 counts the object phrase as one more negative of the part query. Inside the object every "
         "Gaussian matches the object phrase, and the canonical negatives ('object', 'things', ...) say nothing "
         "about the rest of the object, so the part must also beat the object itself: this separates the part from "
-        "the remainder of the object (development scenes: +4.5 mIoU points, docs/results.md). false = the canonical "
+        "the remainder of the object (development scenes: +4.3 mIoU points, docs/results.md). false = the canonical "
         "negatives only, as LangSplat's single query."))
     part_threshold: float = Field(0.5, ge=0, le=1, description=(
         "Part = object Gaussians whose min-max normalised part relevancy (within the object) exceeds this."))

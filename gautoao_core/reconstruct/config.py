@@ -79,8 +79,8 @@ class FitConfig(BaseModel):
     background_min_frames: int = Field(3, ge=1, description=(
         "background 'static': a pixel's background is the median of the frames in which it is clear of the "
         "object; it is estimated when at least this many frames are. The pixels just around the object are "
-        "covered in most frames, and they are the ones whose edge pixels need a background (asking for a quarter "
-        "of the frames, as the fourth session did, left 8 % of the sim frame unknown and cost 0.3 dB)."))
+        "covered in most frames, and they are the ones whose edge pixels need a background (the earlier rule, a "
+        "quarter of the frames, left 8 % of the sim demo frame unknown and cost 0.3 dB of held-out PSNR)."))
     background_min_agreement: float = Field(0.8, ge=0, le=1, description=(
         "background 'static': whether the camera stood still is decided for the capture as a whole. Of the pixels "
         "clear of the object in enough frames, at least this fraction must look the same in those frames; "
