@@ -89,8 +89,9 @@ class TwoStageOptions(BaseModel):
         "Stage 2 counts the object phrase as one more negative of the part query. Inside the object every "
         "Gaussian matches the object phrase, and the canonical negatives ('object', 'things', ...) say nothing "
         "about the rest of the object, so the part must also beat the object itself: this separates the part from "
-        "the remainder of the object (development scenes: +4.3 mIoU points, docs/results.md). false = the canonical "
-        "negatives only, as LangSplat's single query."))
+        "the remainder of the object (development scenes: +4.3 mIoU points, docs/results.md). It can suppress a part "
+        "that most of the object looks like: at 160x120 the knife blade (docs/results.md, quick variant). false = "
+        "the canonical negatives only, as LangSplat's single query."))
     part_threshold: float = Field(0.5, ge=0, le=1, description=(
         "Part = object Gaussians whose min-max normalised part relevancy (within the object) exceeds this."))
     part_min_piece: float = Field(0.2, gt=0, le=1, description=(
