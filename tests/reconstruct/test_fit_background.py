@@ -12,11 +12,16 @@ from gautoao_core.reconstruct.init import fused_cloud
 pytestmark = pytest.mark.filterwarnings("ignore:.*The TBB threading layer:numba.core.errors.NumbaWarning")
 
 
+def _static_scene(rng, V, H, W):
+    """A textured scene seen by a static camera in V frames: (scene (H, W, 3), frames (V, H, W, 3) with noise)."""
+    scene = rng.uniform(0, 1, (H, W, 3)).astype(np.float32)
+    return scene, np.repeat(scene[None], V, 0) + rng.normal(0, 0.01, (V, H, W, 3)).astype(np.float32)
+
+
 def test_static_background_is_the_scene_where_it_was_seen_and_unknown_where_never():
     rng = np.random.default_rng(0)
     V, H, W = 12, 30, 44
-    scene = rng.uniform(0, 1, (H, W, 3)).astype(np.float32)
-    rgb = np.repeat(scene[None], V, 0) + rng.normal(0, 0.01, (V, H, W, 3)).astype(np.float32)
+    scene, rgb = _static_scene(rng, V, H, W)
     mask = np.zeros((V, H, W), bool)
     for k in range(V):  # an object sweeping across the image, and a part that never moves
         x = 2 + 3 * k
@@ -44,8 +49,7 @@ def test_a_pixel_clear_in_only_a_few_frames_gets_a_background_from_those():
     """Pixels next to the object are covered in most frames; their few clear frames are enough."""
     rng = np.random.default_rng(2)
     V, H, W = 20, 16, 16
-    scene = rng.uniform(0, 1, (H, W, 3)).astype(np.float32)
-    rgb = np.repeat(scene[None], V, 0) + rng.normal(0, 0.01, (V, H, W, 3)).astype(np.float32)
+    scene, rgb = _static_scene(rng, V, H, W)
     mask = np.zeros((V, H, W), bool)
     mask[:, 4:12, 4:12] = True
     rgb[:, 4:12, 4:12] = rng.uniform(0, 1, (V, 8, 8, 3))
