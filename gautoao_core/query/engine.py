@@ -14,11 +14,13 @@ GauTOAO mode, for an object phrase and a part phrase:
    ``fill_radius_m``) gives the whole object. Which Gaussians it may enter is set by
    ``fill_reference``:
 
-   * ``contrast`` (default): DINO prototypes, the mean features of the clearly object-like
+   * ``contrast`` (default): prototypes, the mean features of the clearly object-like
      Gaussians (normalised object relevancy >= ``object_relevancy_min``) and of the clearly
-     other ones (<= ``other_relevancy_max``: for an object in a gripper, mostly the gripper). A
-     Gaussian may join when it is closer to the object prototype than to the other one (cosine,
-     by ``fill_margin``).
+     other ones (<= ``other_relevancy_max``: for an object in a gripper, mostly the gripper),
+     for DINO and for the finest CLIP level (``contrast_features``). A Gaussian may join when it
+     is closer to the object prototype than to the other one (cosine, by ``fill_margin``) in any
+     of them. DINO's coarse patches blur the object into the gripper where they touch; the
+     finest CLIP level, lifted from masks of the parts themselves, keeps that part of the object.
      The criterion does not hang on one seed, so parts whose DINO features differ from the
      seed's (a knife's handle from its blade) stay in the object. With too few clearly other
      Gaussians, or prototypes that are nearly the same, there is nothing to contrast and the
@@ -76,6 +78,12 @@ class TwoStageOptions(BaseModel):
         "contrast fill: a Gaussian may join when (cos to the object prototype - cos to the other prototype) / "
         "(1 - cos between the prototypes) is at least this: 1 at the object prototype, -1 at the other one, 0 "
         "equidistant."))
+    contrast_features: list[str] = Field(["dino", "subpart"], min_length=1, description=(
+        "contrast fill: the per-Gaussian features the prototypes are built from, 'dino' or a CLIP level "
+        "('subpart', 'part', 'whole'), one pair of prototypes each. A Gaussian joins when it is nearer the object "
+        "prototype in any of them. DINO alone drops the part of the object that touches the gripper (DINO's coarse "
+        "patches blur the two together there); the finest CLIP level, lifted from masks of the parts themselves, "
+        "keeps it (development scenes: +2.7 mIoU points, docs/results.md)."))
     contrast_min_gaussians: int = Field(20, ge=1, description=(
         "contrast fill: with fewer clearly-not-object Gaussians than this there is nothing to contrast against and "
         "every Gaussian connected to the seed joins."))
@@ -307,33 +315,52 @@ def dino_foreground(splatter: Any, scene: QueryScene, obj_rel: np.ndarray, keep:
             "alpha": alpha, "sign": sign, "coverage": float(mask.sum() / covered.sum())}
 
 
-def contrast_members(dino: np.ndarray, obj_rel: np.ndarray, solid: np.ndarray, opts: TwoStageOptions
-                     ) -> tuple[np.ndarray, dict[str, Any]]:
-    """(N,) bool: Gaussians whose DINO feature is closer to the object prototype than to the other one.
+def _mean_direction(x: np.ndarray, norms: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """Unit mean of the unit rows ``x[idx] / norms[idx]``, as one matrix-vector product (no (len(idx), D) copy)."""
+    w = np.zeros(len(x), np.float32)
+    w[idx] = 1.0 / norms[idx]
+    return _unit((w @ x).astype(np.float64))
 
-    The prototypes are the mean unit DINO features of the ``solid`` Gaussians whose object relevancy
-    (min-max normalised over ``solid``) is >= ``object_relevancy_min`` (object-like) or
-    <= ``other_relevancy_max`` (other). One mean per side: k-means centroids were tried and are less
-    robust, since a few gripper Gaussians pass the object-like bar and get a centroid of their own
-    (docs/results.md). Everything passes when there is nothing to contrast. Also returns a summary.
+
+def contrast_members(features: np.ndarray, obj_rel: np.ndarray, solid: np.ndarray, opts: TwoStageOptions
+                     ) -> tuple[np.ndarray, dict[str, Any]]:
+    """(N,) bool: Gaussians whose feature is closer to the object prototype than to the other one.
+
+    features: (N, D) per-Gaussian DINO or CLIP features. The prototypes are the mean unit features
+    of the ``solid`` Gaussians whose object relevancy (min-max normalised over ``solid``) is >=
+    ``object_relevancy_min`` (object-like) or <= ``other_relevancy_max`` (other). One mean per side:
+    k-means centroids were tried and are less robust, since a few gripper Gaussians pass the
+    object-like bar and get a centroid of their own (docs/results.md). Everything passes when there
+    is nothing to contrast. Also returns a summary.
     """
-    n = len(dino)
+    n = len(features)
     r = _normalise(obj_rel[solid])
     objlike, other = solid[r >= opts.object_relevancy_min], solid[r <= opts.other_relevancy_max]
     info: dict[str, Any] = {"used": False, "n_object_like": int(len(objlike)), "n_other": int(len(other))}
     if len(other) < opts.contrast_min_gaussians or len(objlike) == 0:
         info["reason"] = "too few clearly-not-object Gaussians"
         return np.ones(n, bool), info
-    d = _unit(np.asarray(dino, np.float64))
-    p_obj, p_other = _unit(d[objlike].mean(0)), _unit(d[other].mean(0))
+    x = np.asarray(features, np.float32)  # no float64 copy: 100k x 512 CLIP features would be 400 MB
+    norms = np.maximum(np.sqrt(np.einsum("ij,ij->i", x, x)), 1e-12)  # 4x faster than np.linalg.norm here
+    p_obj, p_other = _mean_direction(x, norms, objlike), _mean_direction(x, norms, other)
     info["prototype_cosine"] = float(p_obj @ p_other)
     if info["prototype_cosine"] > opts.contrast_max_cosine:
         info["reason"] = "object and not-object prototypes are alike"
         return np.ones(n, bool), info
     info["used"] = True
     # in units of the prototypes' own separation: 1 at the object prototype, -1 at the other one
-    score = (d @ p_obj - d @ p_other) / max(1.0 - info["prototype_cosine"], 1e-6)
+    score = (x @ (p_obj - p_other).astype(np.float32)) / norms / max(1.0 - info["prototype_cosine"], 1e-6)
     return score >= opts.fill_margin, info
+
+
+def _fill_features(scene: QueryScene, name: str) -> np.ndarray:
+    """The per-Gaussian features a contrast_features entry names."""
+    if name == "dino":
+        return scene.dino
+    if name not in scene.clip:
+        raise GautoaoError(f"query.two_stage.contrast_features: '{name}' is neither 'dino' nor one of the scene's "
+                           f"CLIP levels {sorted(scene.clip)}")
+    return scene.clip[name]
 
 
 def snap_seed(seed: int, means: np.ndarray, members: np.ndarray) -> int:
@@ -383,7 +410,11 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
     near = solid[d <= max(opts.fill_radius_m, float(d.min()) + 1e-6)]
     seed = int(near[np.argmax(obj_rel[near])])
     if opts.fill_reference == "contrast":
-        join, contrast = contrast_members(scene.dino, obj_rel, solid, opts)
+        join = np.zeros(len(scene), bool)
+        contrast = {}
+        for name in opts.contrast_features:
+            j, contrast[name] = contrast_members(_fill_features(scene, name), obj_rel, solid, opts)
+            join |= j
         seed = snap_seed(seed, scene.means, solid[join[solid]])
         obj = flood_fill(seed, graph, scene.dino, -np.inf, allowed & join)  # membership alone decides
     else:

@@ -9,6 +9,7 @@ failure the two-stage query exists for), DINO separates rod from gripper.
 import numpy as np
 import pytest
 
+from gautoao_core.errors import GautoaoError
 from gautoao_core.query.engine import (
     QueryScene,
     TwoStageOptions,
@@ -147,7 +148,7 @@ def test_contrast_fill_keeps_parts_unlike_the_seed_and_drops_the_gripper(splatte
     in_obj = np.isin(np.arange(len(label)), res.object_set)
     assert in_obj[label == 0].mean() > 0.95 and in_obj[label == 1].mean() > 0.95
     assert in_obj[label == 2].mean() < 0.05
-    assert res.info["contrast"]["used"] and res.info["contrast"]["prototype_cosine"] < 0.9
+    assert res.info["contrast"]["dino"]["used"] and res.info["contrast"]["dino"]["prototype_cosine"] < 0.9
     assert _iou(res.part_set, label == 1) > 0.85
     # the seed criterion either cuts a part or keeps the gripper
     for sim in (-1.0, 0.0, 0.2, 0.3, 0.5, 0.9):
@@ -165,8 +166,33 @@ def test_contrast_fill_without_anything_to_contrast_keeps_the_connected_object(s
     neg = np.stack([c[k] for k in ("object", "things", "stuff", "texture")])
     res = query_gautoao(sub, splatter, c["rod"], c["shaft"], neg, TwoStageOptions())
     # relevancy is flat over a lone object: no clearly-other Gaussians, so nothing is cut away
-    assert not res.info["contrast"]["used"]
+    assert not res.info["contrast"]["dino"]["used"]
     assert len(res.object_set) >= 0.98 * obj.sum()
+
+
+def test_contrast_on_the_finest_clip_level_keeps_the_part_whose_dino_blurs_into_the_gripper(splatter):
+    """Where the handle touches the gripper, its DINO features (coarse patches) are the gripper's; its
+    finest-level CLIP features (from the part's own masks) are still the handle's."""
+    scene, label, protos, c = _knife_scene()
+    contact = (label == 1) & (scene.means[:, 2] < 0.05)
+    rng = np.random.default_rng(7)
+    scene.dino[contact] = protos[2] + rng.normal(0, 0.05, (contact.sum(), 4))
+    neg = np.stack([c[k] for k in ("object", "things", "stuff", "texture")])
+    dino_only = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions(contrast_features=["dino"]))
+    both = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions(contrast_features=["dino", "subpart"]))
+    member = lambda res: np.isin(np.arange(len(label)), res.object_set)  # noqa: E731
+    assert member(dino_only)[contact].mean() < 0.05
+    assert member(both)[contact].mean() > 0.95
+    assert member(both)[label == 2].mean() < 0.05  # the gripper still stays out
+    assert set(both.info["contrast"]) == {"dino", "subpart"}
+    assert _iou(both.part_set, label == 1) > _iou(dino_only.part_set, label == 1) + 0.2
+
+
+def test_contrast_features_must_name_dino_or_a_clip_level(splatter):
+    scene, label, protos, c = _knife_scene()
+    neg = np.stack([c[k] for k in ("object", "things", "stuff", "texture")])
+    with pytest.raises(GautoaoError, match="contrast_features: 'colour'"):
+        query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions(contrast_features=["colour"]))
 
 
 def test_a_seed_outside_the_fill_criterion_moves_to_the_nearest_member():
