@@ -70,7 +70,7 @@ class FitConfig(BaseModel):
         "which the pixel is well outside the mask) and the loss also covers a band of background_band_px "
         "around the mask, so edge pixels that mix object and background are explained instead of fought. "
         "Pixels the object covers in most frames, or whose clear frames disagree (a camera that moved), have no "
-        "estimate and stay out of the band; a capture whose pixels mostly disagree falls back to 'black' (see "
+        "estimate (see background_learn_unseen); a capture whose pixels mostly disagree falls back to 'black' (see "
         "background_min_agreement). 'black': renders over black, compared on mask pixels only (captures whose "
         "camera moved, e.g. converted moving-camera data sets such as the APC frames)."))
     background_band_px: int = Field(2, ge=0, le=16, description=(
@@ -86,6 +86,16 @@ class FitConfig(BaseModel):
         "clear of the object in enough frames, at least this fraction must look the same in those frames; "
         "otherwise the camera moved, no background is used (as with 'black') and the log says so. A static "
         "camera agrees almost everywhere (simulated captures: 100 %); the moving-camera APC frames: 52 %."))
+    background_learn_unseen: bool = Field(False, description=(
+        "background 'static': the pixels without an estimate (covered by the object in nearly every frame, e.g. "
+        "around the gripper and the wrist axis) get a background colour of their own, optimised with the "
+        "Gaussians; it is the same in every frame (the camera does not move), so it can only take what the "
+        "frames share: the scene behind their edge pixels, not the turning object. The band around the mask "
+        "then covers them too. Sim demo: held-out PSNR 24.3 -> 24.6 dB, but the bare renders over black 23.2 -> "
+        "22.3 dB, and it takes over part of what the extrinsic correction fixes (docs/results.md); off by default "
+        "until its effect on the queries is measured. false: those pixels are composited over black and left out "
+        "of the band."))
+    lr_background: float = Field(1e-2, gt=0, description="Adam step of the learned unseen-background colours.")
     densify_from: int = Field(100, ge=0, description="First step of densification.")
     densify_until_frac: float = Field(0.75, ge=0, le=1, description="Densification stops at this fraction of the iterations.")
     densify_every: int = Field(100, ge=1, description="Steps between densification rounds.")

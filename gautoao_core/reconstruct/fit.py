@@ -374,6 +374,8 @@ class StaticBackground:
     n_frames: int
     agreement: float = 1.0
     static: bool = True
+    #: (H, W) bool: pixels whose colour the fit learned (reconstruct.fit.background_learn_unseen), or None
+    learned: np.ndarray | None = None
 
     @classmethod
     def estimate(cls, rgb: np.ndarray, mask: np.ndarray, clearance_px: int, min_frames: int = 3,
@@ -520,6 +522,7 @@ class Fitter:
         # the scene and also covers a band around the mask (where the alpha loss is lifted).
         self.background: StaticBackground | None = None
         self.bg = self.band = None
+        self.bg_unseen = self.bg_seen = None  # learned colours of the pixels without an estimate
         if self.fc.background == "static" and len(views) >= 3:
             band_px = self.fc.background_band_px
             background = StaticBackground.estimate(views.rgb, views.mask, band_px + 2, self.fc.background_min_frames,
@@ -527,10 +530,18 @@ class Fitter:
             if background.static:
                 self.background = background
                 self.bg = torch.from_numpy(background.rgb)[None]
-                band = dilate_masks(views.mask, band_px) & ~views.mask.astype(bool) & background.valid[None]
+                band = dilate_masks(views.mask, band_px) & ~views.mask.astype(bool)
+                if self.fc.background_learn_unseen and not background.valid.all():
+                    # one colour per unseen pixel, shared by all frames; starts black (= the 'black' fit)
+                    self.bg_seen = torch.from_numpy(background.valid)[None, ..., None]
+                    self.bg_unseen = torch.nn.Parameter(torch.zeros_like(self.bg))
+                    self.bgopt = torch.optim.Adam([self.bg_unseen], lr=self.fc.lr_background)
+                else:
+                    band &= background.valid[None]
                 self.band = torch.from_numpy(band)[..., None].float()
+                learned = "; the others are learned" if self.bg_unseen is not None else ""
                 log(f"[reconstruct] static background known at {100 * background.valid.mean():.0f} % of the "
-                    f"pixels (median of {len(views)} frames)")
+                    f"pixels (median of {len(views)} frames){learned}")
             else:
                 log(f"[reconstruct] the camera seems to have moved: only {100 * background.agreement:.0f} % of "
                     f"the pixels clear of the object look the same across frames (reconstruct.fit."
@@ -614,7 +625,10 @@ class Fitter:
         band = None
         if self.bg is not None:
             band = self.band[k:k + 1, y0:y1, x0:x1]
-            pred = pred + (1 - out.alphas) * self.bg[:, y0:y1, x0:x1]
+            bg = self.bg[:, y0:y1, x0:x1]
+            if self.bg_unseen is not None:
+                bg = torch.where(self.bg_seen[:, y0:y1, x0:x1], bg, self.bg_unseen[:, y0:y1, x0:x1])
+            pred = pred + (1 - out.alphas) * bg
         r = m if band is None else m + band  # the pixels the photometric loss compares
         rsum = r.sum().clamp_min(1.0)
         l1 = ((pred - gt).abs() * r).sum() / (3 * rsum)
@@ -656,6 +670,8 @@ class Fitter:
                  "sopt": None if self.shading is None else self.sopt.state_dict(),
                  "cam_xi": None if self.cam_xi is None else self.cam_xi.detach().clone(),
                  "copt": None if self.cam_xi is None else self.copt.state_dict(),
+                 "bg_unseen": None if self.bg_unseen is None else self.bg_unseen.detach().clone(),
+                 "bgopt": None if self.bg_unseen is None else self.bgopt.state_dict(),
                  "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "order": list(self.order),
                  "history": self.history, "densify_log": self.densify_log}
         self.ckpt_path.parent.mkdir(parents=True, exist_ok=True)
@@ -691,6 +707,10 @@ class Fitter:
             with torch.no_grad():
                 self.cam_xi.copy_(state["cam_xi"])
             self.copt.load_state_dict(state["copt"])
+        if self.bg_unseen is not None and state.get("bg_unseen") is not None:
+            with torch.no_grad():
+                self.bg_unseen.copy_(state["bg_unseen"])
+            self.bgopt.load_state_dict(state["bgopt"])
         self.step = int(state["step"])
         self.sstate = state["strategy"]
         self.rng.bit_generator.state = state["rng"]
@@ -707,6 +727,8 @@ class Fitter:
             return self._run(resume, stop_at)
 
     def _run(self, resume: bool, stop_at: int | None) -> FitResult:
+        import torch
+
         t0 = time.perf_counter()
         if resume:
             self.load_checkpoint()
@@ -741,6 +763,11 @@ class Fitter:
             if self.cam_xi is not None:
                 self.copt.step()
                 self.copt.zero_grad(set_to_none=True)
+            if self.bg_unseen is not None:
+                self.bgopt.step()
+                self.bgopt.zero_grad(set_to_none=True)
+                with torch.no_grad():
+                    self.bg_unseen.clamp_(0, 1)
             self.step += 1
             if self.step % 10 == 0 or self.step == end:
                 n = int(self.params["means"].shape[0])
@@ -754,7 +781,17 @@ class Fitter:
                  f"last loss {loss_f:.4f}, batch PSNR {psnr:.2f} dB, {seconds:.1f} s")
         return FitResult(GaussianModel.from_torch(self.model_params()), self.extent, self.step, seconds,
                          self.history, self.densify_log, self.shading_dict(), self.camera_correction(),
-                         self.background)
+                         self.fitted_background())
+
+    def fitted_background(self) -> StaticBackground | None:
+        """The static background with the learned colours of the unseen pixels filled in (they count
+        as known then: held-out renders are composited over them too)."""
+        if self.background is None or self.bg_unseen is None:
+            return self.background
+        b = self.background
+        rgb = np.where(b.valid[..., None], b.rgb, self.bg_unseen.detach()[0].numpy()).astype(np.float32)
+        return StaticBackground(rgb, np.ones_like(b.valid), b.n_frames, b.agreement, b.static,
+                                learned=~b.valid)
 
     def camera_correction(self) -> np.ndarray | None:
         """The learned extrinsic correction as a 4x4 float64 array (T_E_C corrected = T_E_C @ it), or None."""

@@ -152,3 +152,27 @@ def test_the_median_over_the_clear_frames_is_numpys_nanmedian(frames):
         warnings.simplefilter("ignore", RuntimeWarning)
         expected = np.nanmedian(vals, axis=0)
     assert np.allclose(nan_median_frames(vals, present.sum(0)), expected, atol=1e-7)
+
+
+def test_the_unseen_background_is_learned_from_the_edge_pixels_the_frames_share(blended_views, splatter):
+    """Pixels clear in too few frames for a median get a colour of their own, fitted through the
+    composited edge pixels; it moves from black towards the scene that is really there."""
+    train = blended_views.subset([i for i in range(len(blended_views)) if i % 5])
+    cfg = ReconstructConfig(iterations=150, fit={"densify_from": 20, "densify_every": 20, "init_max_points": 600,
+                                                 "background_min_frames": len(train) - 1,
+                                                 "background_learn_unseen": True, "lr_background": 0.05})
+    cloud = fused_cloud(train, max_points=cfg.fit.init_max_points)
+    init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)
+    bg = Fitter(train, splatter, cfg, init, cloud.extent, seed=0, log=lambda s: None).run().background
+    assert bg.learned is not None and bg.valid.all()
+    # reference: the median wherever a pixel is clear at all (the fit was denied these pixels' medians)
+    ref = StaticBackground.estimate(train.rgb, train.mask, cfg.fit.background_band_px + 2, min_frames=1)
+    band = dilate_masks(train.mask, cfg.fit.background_band_px) & ~train.mask.astype(bool)
+    # learned pixels that the band of some frame covers, with a reference colour
+    taught = bg.learned & band.any(0) & ref.valid
+    assert taught.sum() >= 20
+    err = np.abs(bg.rgb[taught] - ref.rgb[taught]).mean()
+    black = np.abs(ref.rgb[taught]).mean()
+    assert err < 0.6 * black, (err, black)
+    untouched = bg.learned & ~band.any(0) & ~dilate_masks(train.mask, 1).any(0)
+    assert np.all(bg.rgb[untouched] == 0)  # no gradient ever reached them: they stay black
