@@ -78,7 +78,7 @@ class TwoStageOptions(BaseModel):
         "contrast fill: a Gaussian may join when (cos to the object prototype - cos to the other prototype) / "
         "(1 - cos between the prototypes) is at least this: 1 at the object prototype, -1 at the other one, 0 "
         "equidistant."))
-    contrast_features: list[str] = Field(["dino", "subpart"], min_length=1, description=(
+    contrast_features: list[Literal["dino", "subpart", "part", "whole"]] = Field(["dino", "subpart"], min_length=1, description=(
         "contrast fill: the per-Gaussian features the prototypes are built from, 'dino' or a CLIP level "
         "('subpart', 'part', 'whole'), one pair of prototypes each. A Gaussian joins when it is nearer the object "
         "prototype in any of them. DINO alone drops the part of the object that touches the gripper (DINO's coarse "

@@ -188,11 +188,16 @@ def test_contrast_on_the_finest_clip_level_keeps_the_part_whose_dino_blurs_into_
     assert _iou(both.part_set, label == 1) > _iou(dino_only.part_set, label == 1) + 0.2
 
 
-def test_contrast_features_must_name_dino_or_a_clip_level(splatter):
+def test_contrast_features_must_name_dino_or_a_clip_level_the_scene_has(splatter):
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError, match="contrast_features"):
+        TwoStageOptions(contrast_features=["colour"])
     scene, label, protos, c = _knife_scene()
+    del scene.clip["part"]
     neg = np.stack([c[k] for k in ("object", "things", "stuff", "texture")])
-    with pytest.raises(GautoaoError, match="contrast_features: 'colour'"):
-        query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions(contrast_features=["colour"]))
+    with pytest.raises(GautoaoError, match="contrast_features: 'part' is neither 'dino' nor one of the scene's CLIP levels"):
+        query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions(contrast_features=["dino", "part"]))
 
 
 def test_a_seed_outside_the_fill_criterion_moves_to_the_nearest_member():
