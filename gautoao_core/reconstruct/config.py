@@ -92,9 +92,9 @@ class FitConfig(BaseModel):
         "Gaussians; it is the same in every frame (the camera does not move), so it can only take what the "
         "frames share: the scene behind their edge pixels, not the turning object. The band around the mask "
         "then covers them too. Sim demo: held-out PSNR 24.3 -> 24.6 dB, but the bare renders over black 23.2 -> "
-        "22.3 dB, and it takes over part of what the extrinsic correction fixes (docs/results.md); off by default "
-        "until its effect on the queries is measured. false: those pixels are composited over black and left out "
-        "of the band."))
+        "22.3 dB, it takes over part of what the extrinsic correction fixes, and it cost the part queries 1.2 mIoU "
+        "points on the development scenes (docs/results.md), hence off. false: those pixels are composited over "
+        "black and left out of the band."))
     lr_background: float = Field(1e-2, gt=0, description="Adam step of the learned unseen-background colours.")
     densify_from: int = Field(100, ge=0, description="First step of densification.")
     densify_until_frac: float = Field(0.75, ge=0, le=1, description="Densification stops at this fraction of the iterations.")
