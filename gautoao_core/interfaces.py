@@ -258,6 +258,46 @@ class Splatter(abc.ABC):
         backgrounds: torch.Tensor | None = None,
     ) -> RasterOutput: ...
 
+    #: Channels per render of the default :meth:`weighted_sums` (bounds the render's memory).
+    weighted_sums_chunk: ClassVar[int] = 512
+
+    def weighted_sums(
+        self,
+        means: torch.Tensor,
+        quats: torch.Tensor,
+        scales: torch.Tensor,
+        opacities: torch.Tensor,
+        targets: torch.Tensor,
+        viewmats: torch.Tensor,
+        Ks: torch.Tensor,
+        width: int,
+        height: int,
+        *,
+        near_plane: float = 0.01,
+        far_plane: float = 1e10,
+    ) -> torch.Tensor:
+        """(N, F) per Gaussian: the sum over the pixels of the C views of its blending weight
+        times ``targets`` (C, H, W, F) there; learning-free feature lifting. No gradient.
+
+        This default needs only :meth:`rasterize`: the render is linear in ``colors``, so
+        ``d sum(render(colors) * targets) / d colors`` is the wanted sum; it costs one render and
+        its backward per :attr:`weighted_sums_chunk` channels. Backends may compute it directly
+        (the ``cpu`` splatter does, in one forward pass).
+        """
+        import torch
+
+        n = means.shape[0]
+        args = [t.detach() for t in (means, quats, scales, opacities)]
+        pieces = []
+        for a in range(0, targets.shape[-1], self.weighted_sums_chunk):
+            b = min(a + self.weighted_sums_chunk, targets.shape[-1])
+            colors = torch.zeros(n, b - a, dtype=targets.dtype, device=targets.device, requires_grad=True)
+            out = self.rasterize(*args, colors, viewmats, Ks, width, height, near_plane=near_plane,
+                                 far_plane=far_plane)
+            (g,) = torch.autograd.grad((out.colors * targets[..., a:b]).sum(), colors)
+            pieces.append(g)
+        return torch.cat(pieces, dim=1) if pieces else targets.new_zeros((n, 0))
+
 
 class PartSelector(abc.ABC):
     """(object phrase, task phrase) -> the single most task-relevant part of the object.

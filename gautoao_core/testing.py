@@ -152,7 +152,8 @@ def check_feature_extractor(extractor: FeatureExtractor, image: ImageInput | Non
 
 
 def check_splatter(splatter: Splatter, channels: int = 4) -> None:
-    """Output layout, alpha range, visibility/culling and gradients to every parameter."""
+    """Output layout, alpha range, visibility/culling, gradients to every parameter, and
+    ``weighted_sums`` equal to the colour gradient of a render."""
     import torch
 
     dev = splatter.device
@@ -182,6 +183,15 @@ def check_splatter(splatter: Splatter, channels: int = 4) -> None:
     out2 = splatter.rasterize(behind, torch.tensor([[1.0, 0, 0, 0]], device=dev), torch.full((1, 3), 0.2, device=dev),
                               torch.ones(1, device=dev), torch.ones(1, channels, device=dev), view, K, 32, 24)
     _expect(float(out2.alphas.max()) == 0.0, "a Gaussian behind the camera was rendered")
+    # weighted_sums (learning-free lifting) must be the colour gradient of a render, whether the
+    # plugin keeps the interface's default or computes it its own way
+    targets = torch.rand(1, 24, 32, channels).to(dev)
+    args = [t.detach() for t in (means, quats, scales, opac)]
+    got = splatter.weighted_sums(*args, targets, view, K, 32, 24)
+    _expect(tuple(got.shape) == (n, channels), f"weighted_sums shape {tuple(got.shape)}, expected ({n}, {channels})")
+    want = Splatter.weighted_sums(splatter, *args, targets, view, K, 32, 24)
+    err = float((got - want).abs().max()) / max(float(want.abs().max()), 1e-12)
+    _expect(err < 1e-3, f"weighted_sums differs from the colour gradient of rasterize (relative error {err:.1e})")
 
 
 def check_part_selector(selector: PartSelector) -> None:

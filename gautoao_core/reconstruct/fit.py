@@ -282,24 +282,34 @@ def _gauss_window(size: int = 11, sigma: float = 1.5):
     return g / g.sum()
 
 
-def ssim_map(a: Any, b: Any) -> Any:
-    """SSIM per pixel of (C, H, W, 3) images in [0, 1] (11x11 Gaussian window, sigma 1.5)."""
+def _blur(t: Any) -> Any:
+    """11-tap Gaussian blur (sigma 1.5) of (C, ch, H, W), separable, replicated borders."""
     import torch.nn.functional as F
 
-    x, y = a.permute(0, 3, 1, 2), b.permute(0, 3, 1, 2)
-    g = _gauss_window().to(a)
-    ch = x.shape[1]
+    ch = t.shape[1]
+    g = _gauss_window().to(t)
     kx = g.view(1, 1, 1, -1).repeat(ch, 1, 1, 1)
     ky = g.view(1, 1, -1, 1).repeat(ch, 1, 1, 1)
+    t = F.conv2d(F.pad(t, (5, 5, 0, 0), mode="replicate"), kx, groups=ch)
+    return F.conv2d(F.pad(t, (0, 0, 5, 5), mode="replicate"), ky, groups=ch)
 
-    def blur(t):
-        t = F.conv2d(F.pad(t, (5, 5, 0, 0), mode="replicate"), kx, groups=ch)
-        return F.conv2d(F.pad(t, (0, 0, 5, 5), mode="replicate"), ky, groups=ch)
 
-    mx, my = blur(x), blur(y)
-    sxx = blur(x * x) - mx * mx
-    syy = blur(y * y) - my * my
-    sxy = blur(x * y) - mx * my
+def ssim_target_stats(b: Any) -> tuple[Any, Any]:
+    """The local mean and mean square of a target image (C, H, W, 3) that :func:`ssim_map` needs;
+    a fit compares each view with the same target again and again, so it keeps these."""
+    y = b.permute(0, 3, 1, 2)
+    return _blur(y), _blur(y * y)
+
+
+def ssim_map(a: Any, b: Any, b_stats: tuple[Any, Any] | None = None) -> Any:
+    """SSIM per pixel of (C, H, W, 3) images in [0, 1] (11x11 Gaussian window, sigma 1.5).
+    ``b_stats``: :func:`ssim_target_stats` of ``b``, when already known."""
+    x, y = a.permute(0, 3, 1, 2), b.permute(0, 3, 1, 2)
+    my, myy = ssim_target_stats(b) if b_stats is None else b_stats
+    mx = _blur(x)
+    sxx = _blur(x * x) - mx * mx
+    syy = myy - my * my
+    sxy = _blur(x * y) - mx * my
     c1, c2 = 0.01 ** 2, 0.03 ** 2
     s = ((2 * mx * my + c1) * (2 * sxy + c2)) / ((mx * mx + my * my + c1) * (sxx + syy + c2))
     return s.permute(0, 2, 3, 1)
@@ -481,6 +491,10 @@ def moved_params(params: dict[str, Any], M: Any) -> dict[str, Any]:
     return out
 
 
+#: Memory the fit may spend on the SSIM statistics of its targets (kept per view).
+SSIM_CACHE_BYTES = 512 * 2**20
+
+
 class Fitter:
     """Fits a GaussianModel to ``views`` with ``splatter`` (see module docstring).
 
@@ -512,6 +526,8 @@ class Fitter:
             prune_scale3d=0.3, refine_start_iter=f.densify_from, refine_stop_iter=self.densify_until,
             refine_every=f.densify_every, reset_every=10 ** 9), scene_scale=self.extent)
         self.sstate = self.strategy.initialize_state()
+        self._ssim_targets: dict[int, tuple[Any, Any]] = {}  # view -> ssim_target_stats of its loss target
+        self._ssim_bytes = 0
         # Dataset tensors once (float32): a batch is an index into them.
         self.rgb = torch.from_numpy(views.rgb)
         self.depth = torch.from_numpy(views.depth)[..., None]
@@ -599,8 +615,9 @@ class Fitter:
         return int(self.fc.densify_until_frac * self.iterations)
 
     # -- one step
-    def _loss(self, k: int) -> tuple[Any, float, dict, float]:
-        """Loss of view k (cropped to its mask box). Returns (loss, PSNR, meta, mask fraction)."""
+    def _loss(self, k: int, with_psnr: bool = True) -> tuple[Any, float, dict, float]:
+        """Loss of view k (cropped to its mask box). Returns (loss, PSNR on the mask (NaN unless
+        ``with_psnr``), meta, mask fraction)."""
         import torch
 
         mp = self.model_params()
@@ -634,7 +651,15 @@ class Fitter:
         l1 = ((pred - gt).abs() * r).sum() / (3 * rsum)
         loss = (1 - self.fc.ssim_weight) * l1
         if self.fc.ssim_weight > 0:
-            s = ssim_map(pred * r, gt * r)
+            gt_r = gt * r
+            stats = self._ssim_targets.get(k)
+            if stats is None:  # the same crop of the same view every time it comes up: keep its stats
+                with torch.no_grad():
+                    stats = ssim_target_stats(gt_r)
+                if self._ssim_bytes + 8 * gt_r.numel() <= SSIM_CACHE_BYTES:
+                    self._ssim_targets[k] = stats
+                    self._ssim_bytes += 8 * gt_r.numel()
+            s = ssim_map(pred * r, gt_r, stats)
             loss = loss + self.fc.ssim_weight * (((1 - s) * r).sum() / (3 * rsum))
         if self.fc.depth_weight > 0:
             dv = m * (dgt > 0).float()
@@ -644,9 +669,12 @@ class Fitter:
         if self.fc.alpha_weight > 0:
             a_err = (out.alphas - m).abs()
             loss = loss + self.fc.alpha_weight * (a_err.mean() if band is None else (a_err * (1 - band)).mean())
-        with torch.no_grad():
-            mse = float((((pred.clamp(0, 1) - gt) ** 2) * m).sum() / (3 * msum))
-        return loss, 10 * math.log10(1.0 / max(mse, 1e-12)), out.meta, float(msum) / float(m[..., 0].numel())
+        psnr = float("nan")
+        if with_psnr:
+            with torch.no_grad():
+                mse = float((((pred.clamp(0, 1) - gt) ** 2) * m).sum() / (3 * msum))
+            psnr = 10 * math.log10(1.0 / max(mse, 1e-12))
+        return loss, psnr, out.meta, float(msum) / float(m[..., 0].numel())
 
     def _next_view(self) -> int:
         if not self.order:
@@ -737,7 +765,9 @@ class Fitter:
         loss_f = psnr = float("nan")
         for _ in bar:
             self._lr_schedule()
-            loss, psnr, meta, mask_frac = self._loss(self._next_view())
+            # the batch PSNR is only logged every 10 steps (and at the end)
+            logged = (self.step + 1) % 10 == 0 or self.step + 1 == end
+            loss, psnr, meta, mask_frac = self._loss(self._next_view(), with_psnr=logged)
             loss_f = float(loss.detach())
             if not math.isfinite(loss_f):
                 raise GautoaoError(f"the fit diverged at step {self.step} (loss {loss_f}); lower the learning rates "

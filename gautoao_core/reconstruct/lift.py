@@ -41,8 +41,6 @@ from .fit import GaussianModel, activated, camera_tensors, mask_boxes
 
 #: Below this weight sum a Gaussian counts as unobserved (feature left at zero).
 MIN_WEIGHT = 1e-6
-#: Channels per render in one lifting pass (memory bound for the render output).
-CHANNEL_CHUNK = 512
 
 
 @dataclass
@@ -206,21 +204,17 @@ def lift_learning_free(splatter: Any, model: GaussianModel, inputs: LiftInputs, 
         K = Ks[k:k + 1].clone()
         K[:, 0, 2] -= x0
         K[:, 1, 2] -= y0
-        grads = []
-        for a in range(0, target.shape[-1], CHANNEL_CHUNK):
-            b = min(a + CHANNEL_CHUNK, target.shape[-1])
-            colors = torch.zeros(n, b - a, requires_grad=True)
-            out = splatter.rasterize(means, quats, scales, opac, colors, vm[k:k + 1], K, x1 - x0, y1 - y0)
-            (g,) = torch.autograd.grad((out.colors * target[..., a:b]).sum(), colors)
-            grads.append(g)
-            renders += 1
-        g = torch.cat(grads, 1)
+        g = splatter.weighted_sums(means, quats, scales, opac, target, vm[k:k + 1], K, x1 - x0, y1 - y0)
+        renders += 1
         c = 0
         for s, kind, m in layout:
             block = g[:, c:c + m + 1]
             c += m + 1
             if kind == "indexed":
-                num[s] += block[:, :m] @ torch.from_numpy(vf.indexed[s][1])
+                # only the Gaussians that touch a mask pixel here (a fraction of them) get a product
+                rows = torch.nonzero(block[:, m] > 0).squeeze(1)
+                if len(rows):
+                    num[s].index_add_(0, rows, block[rows, :m] @ torch.from_numpy(vf.indexed[s][1]))
             else:
                 num[s] += block[:, :m]
             den[s] += block[:, m]

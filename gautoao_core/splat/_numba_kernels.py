@@ -92,6 +92,17 @@ def _box(m, r, lo, hi):
     return max(a, lo), min(b, hi)
 
 
+@_jit(inline="always")
+def _smax(o):
+    """A sigma beyond which o * exp(-sigma) is surely below the 1/255 threshold: skips the exp
+    for the box pixels outside the ellipse. The exact test still decides the pixels below it
+    (the margin, 1e-3 + 1e-4 relative, dwarfs float32 rounding), so results are unchanged."""
+    if o < _ATHR:
+        return _F(-1.0)
+    s = _F(math.log(o / _ATHR))
+    return s + _F(1e-3) + s * _F(1e-4)
+
+
 @_jit(parallel=True)
 def raster_fwd(means2d, conics, opac, colors, depths, radii, offsets, ids, width, height, tiles_x, tiles_y,
                out_col, out_dep, out_T, out_last):
@@ -125,6 +136,7 @@ def raster_fwd(means2d, conics, opac, colors, depths, radii, offsets, ids, width
             cc = conics[c, g, 2]
             o = opac[c, g]
             z = depths[c, g]
+            smax = _smax(o)
             xa, xb = _box(mx, _F(radii[c, g, 0]), x0, x1)
             ya, yb = _box(my, _F(radii[c, g, 1]), y0, y1)
             col = colors[g]
@@ -136,7 +148,7 @@ def raster_fwd(means2d, conics, opac, colors, depths, radii, offsets, ids, width
                         continue
                     dx = mx - (_F(px) + _HALF)
                     sigma = _HALF * (ca * dx * dx + cc * dy * dy) + cb * dx * dy
-                    if sigma < _ZERO:
+                    if sigma < _ZERO or sigma > smax:
                         continue
                     alpha = min(_AMAX, o * math.exp(-sigma))
                     if alpha < _ATHR:
@@ -203,6 +215,7 @@ def raster_bwd(means2d, conics, opac, colors, depths, radii, offsets, ids, width
             cc = conics[c, g, 2]
             o = opac[c, g]
             z = depths[c, g]
+            smax = _smax(o)
             xa, xb = _box(mx, _F(radii[c, g, 0]), x0, x1)
             ya, yb = _box(my, _F(radii[c, g, 1]), y0, y1)
             col = colors[g]
@@ -222,7 +235,7 @@ def raster_bwd(means2d, conics, opac, colors, depths, radii, offsets, ids, width
                         continue
                     dx = mx - (_F(px) + _HALF)
                     sigma = _HALF * (ca * dx * dx + cc * dy * dy) + cb * dx * dy
-                    if sigma < _ZERO:
+                    if sigma < _ZERO or sigma > smax:
                         continue
                     vis = math.exp(-sigma)
                     raw = o * vis
@@ -257,3 +270,82 @@ def raster_bwd(means2d, conics, opac, colors, depths, radii, offsets, ids, width
             b_conics[tid, c, g, 2] += gc
             b_opac[tid, c, g] += go
             b_depths[tid, c, g] += gz
+
+
+@_jit(parallel=True)
+def raster_weighted_sums(means2d, conics, opac, radii, offsets, ids, width, height, tiles_x, tiles_y,
+                         target, pair_sums):
+    """Learning-free lifting in one front-to-back pass: for every (tile, Gaussian) entry k of the
+    tile lists, pair_sums[k] (n_isect, F), zeroed by the caller, receives sum over that tile's
+    pixels of w * target[c, py, px] (target (C,H,W,F)), w being the Gaussian's blending weight there.
+    The pixels and weights are raster_fwd's: same boxes, thresholds and early stop. One slot per
+    entry (not per thread) keeps the result independent of the thread count and scheduling; the
+    caller sums the slots per Gaussian (:func:`sum_pairs`)."""
+    F = target.shape[3]
+    nt = tiles_x * tiles_y
+    ntot = target.shape[0] * nt
+    for t in prange(ntot):
+        c = t // nt
+        tt = t - c * nt
+        ty = tt // tiles_x
+        tx = tt - ty * tiles_x
+        x0 = tx * _TS
+        y0 = ty * _TS
+        x1 = min(x0 + _TS, width)
+        y1 = min(y0 + _TS, height)
+        npix = (x1 - x0) * (y1 - y0)
+        T = np.ones(_TS * _TS, np.float32)
+        done = np.zeros(_TS * _TS, np.bool_)
+        ndone = 0
+        for k in range(offsets[t], offsets[t + 1]):
+            g = ids[k]
+            mx = means2d[c, g, 0]
+            my = means2d[c, g, 1]
+            ca = conics[c, g, 0]
+            cb = conics[c, g, 1]
+            cc = conics[c, g, 2]
+            o = opac[c, g]
+            smax = _smax(o)
+            xa, xb = _box(mx, _F(radii[c, g, 0]), x0, x1)
+            ya, yb = _box(my, _F(radii[c, g, 1]), y0, y1)
+            acc = pair_sums[k]
+            for py in range(ya, yb):
+                dy = my - (_F(py) + _HALF)
+                for px in range(xa, xb):
+                    i = (py - y0) * _TS + (px - x0)
+                    if done[i]:
+                        continue
+                    dx = mx - (_F(px) + _HALF)
+                    sigma = _HALF * (ca * dx * dx + cc * dy * dy) + cb * dx * dy
+                    if sigma < _ZERO or sigma > smax:
+                        continue
+                    alpha = min(_AMAX, o * math.exp(-sigma))
+                    if alpha < _ATHR:
+                        continue
+                    nT = T[i] * (_ONE - alpha)
+                    if nT <= _TEPS:
+                        done[i] = True
+                        ndone += 1
+                        continue
+                    w = alpha * T[i]
+                    row = target[c, py, px]
+                    for f in range(F):
+                        acc[f] += w * row[f]
+                    T[i] = nT
+            if ndone == npix:
+                break
+
+
+@_jit(parallel=True)
+def sum_pairs(ids, pair_sums, out):
+    """out[g] += sum of pair_sums[k] over the entries k with ids[k] == g, in list order (a fixed
+    order, so the result does not depend on the threads); parallel over channel blocks."""
+    F = pair_sums.shape[1]
+    nb = (F + 31) // 32
+    for b in prange(nb):
+        f0 = b * 32
+        f1 = min(f0 + 32, F)
+        for k in range(ids.shape[0]):
+            g = ids[k]
+            for f in range(f0, f1):
+                out[g, f] += pair_sums[k, f]

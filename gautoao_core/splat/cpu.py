@@ -58,6 +58,9 @@ def _warm(k, kp) -> None:
     oc, od = np.zeros((1, 8, 8, 3), f), np.zeros((1, 8, 8), f)
     ot, ol = np.zeros((1, 8, 8), f), np.zeros((1, 8, 8), np.int32)
     k.raster_fwd(m2, con, op, col, dep, rad, offsets, ids, 8, 8, 1, 1, oc, od, ot, ol)
+    pairs = np.zeros((len(ids), 2), f)
+    k.raster_weighted_sums(m2, con, op, rad, offsets, ids, 8, 8, 1, 1, np.ones((1, 8, 8, 2), f), pairs)
+    k.sum_pairs(ids, pairs, np.zeros((1, 2), f))
     P = _threads()
     k.raster_bwd(m2, con, op, col, dep, rad, offsets, ids, 8, 8, 1, 1, ot, ol, np.ones_like(oc), np.ones_like(od),
                  np.ones_like(ot), np.zeros((P, 1, 1, 2), f), np.zeros((P, 1, 1, 3), f), np.zeros((P, 1, 1), f),
@@ -142,6 +145,38 @@ def rasterize_2d(proj: Projected, colors: torch.Tensor, width: int, height: int,
         _FN = _make_function()
     return _FN.apply(proj.means2d, proj.conics, proj.opacities, colors, proj.depths, proj.radii,
                      proj.tile_rects, int(width), int(height))
+
+
+#: Upper bound of the per-entry buffer of :func:`weighted_sums` (bytes); more channels than fit
+#: are done in several passes.
+PAIR_BUFFER_BYTES = 256 * 2**20
+
+
+def weighted_sums(proj: Projected, targets: torch.Tensor, width: int, height: int) -> torch.Tensor:
+    """(N, F) sums of blending weight x ``targets`` (C, H, W, F) per Gaussian, in one forward pass
+    per chunk of channels (:func:`._numba_kernels.raster_weighted_sums`); same pixels and weights
+    as :func:`rasterize_2d`. Deterministic for any thread count."""
+    import torch
+
+    k = _kernels()
+    C, N = proj.depths.shape
+    F = int(targets.shape[-1])
+    tx, ty = (width + TILE_SIZE - 1) // TILE_SIZE, (height + TILE_SIZE - 1) // TILE_SIZE
+    order = torch.sort(proj.depths.detach(), dim=1, stable=True).indices.numpy().astype(np.int64)
+    offsets, ids = k.bin_tiles(_np(proj.tile_rects, np.int32), order, tx, ty)
+    m2, con, op, rad = _np(proj.means2d), _np(proj.conics), _np(proj.opacities), _np(proj.radii, np.int32)
+    tgt = _np(targets)
+    out = np.zeros((N, F), np.float32)
+    chunk = max(1, min(F, PAIR_BUFFER_BYTES // (4 * max(len(ids), 1))))
+    for a in range(0, F, chunk):
+        b = min(F, a + chunk)
+        pairs = np.zeros((len(ids), b - a), np.float32)
+        k.raster_weighted_sums(m2, con, op, rad, offsets, ids, width, height, tx, ty,
+                               tgt if b - a == F else np.ascontiguousarray(tgt[..., a:b]), pairs)
+        part = np.zeros((N, b - a), np.float32)
+        k.sum_pairs(ids, pairs, part)
+        out[:, a:b] = part
+    return torch.from_numpy(out)
 
 
 def _make_projection():

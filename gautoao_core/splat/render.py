@@ -83,30 +83,18 @@ def rasterize(
 
 
 def lift_features(splatter, means, quats, scales, opacities, features, viewmats, Ks, width, height, *,
-                  near_plane: float = 0.01, far_plane: float = 1e10, chunk: int = 64):
+                  near_plane: float = 0.01, far_plane: float = 1e10):
     """Learning-free feature lifting: per-Gaussian blending-weighted sums of 2D features.
 
     features: (C, H, W, F) float32 per-pixel features of the C views. Returns ``(sums (N, F),
     weights (N,))`` with ``sums[g] = sum_{c,p} w_gcp F_c(p)`` and ``weights[g] = sum w_gcp``; the
-    lifted feature is ``sums / weights.clamp_min(eps)``. Uses the identity
-    ``d sum(render(colors) * F) / d colors = sum_p w_p F(p)`` (the render is linear in colors), so
-    it costs one render + backward per chunk of ``chunk`` channels; the other parameters get no
-    gradient.
+    lifted feature is ``sums / weights.clamp_min(eps)``. Computed by the splatter's
+    :meth:`~gautoao_core.interfaces.Splatter.weighted_sums` with a channel of ones appended.
     """
     import torch
 
-    n = means.shape[0]
-    f = features.shape[-1]
-    pieces = []
     ones = torch.ones(features.shape[:-1] + (1,), dtype=features.dtype, device=features.device)
-    target = torch.cat([features, ones], dim=-1)
-    args = [t.detach() for t in (means, quats, scales, opacities)]
-    for a in range(0, f + 1, chunk):
-        b = min(a + chunk, f + 1)
-        colors = torch.zeros(n, b - a, dtype=features.dtype, device=features.device, requires_grad=True)
-        out = splatter.rasterize(args[0], args[1], args[2], args[3], colors, viewmats, Ks, width, height,
-                                 near_plane=near_plane, far_plane=far_plane)
-        (grad,) = torch.autograd.grad((out.colors * target[..., a:b]).sum(), colors)
-        pieces.append(grad)
-    full = torch.cat(pieces, dim=1)
+    full = splatter.weighted_sums(means, quats, scales, opacities, torch.cat([features, ones], dim=-1), viewmats,
+                                  Ks, width, height, near_plane=near_plane, far_plane=far_plane)
+    f = features.shape[-1]
     return full[:, :f], full[:, f]

@@ -26,15 +26,18 @@ Arguments: means (N,3) world; quats (N,4) wxyz (any norm); scales (N,3) linear; 
 in [0,1]; colors (N,D), any D (64 and more is fine); viewmats (C,4,4) world-to-camera (OpenCV);
 Ks (C,3,3). Gradients reach means, quats, scales, opacities and colors.
 
-Learning-free feature lifting: the gradient of ``sum(render * F)`` w.r.t. ``colors`` is
-``sum_p w_gp F(p)``, the blending-weight-weighted sum of the 2D features F (C,H,W,D) over the
-pixels each Gaussian touches; with F = 1 it is the weight sum. The ``cpu`` backend computes that
-gradient exactly and costs O(D) per pixel-Gaussian pair;
+Learning-free feature lifting: :meth:`~gautoao_core.interfaces.Splatter.weighted_sums` gives, per
+Gaussian, ``sum_p w_gp F(p)``, the blending-weight-weighted sum of 2D features F (C,H,W,D) over
+the pixels it touches (with F = 1, the weight sum). The interface's default gets it from any
+backend as the gradient of ``sum(render * F)`` w.r.t. ``colors`` (one render and its backward per
+512 channels); the ``cpu`` backend overrides it with one forward pass that adds ``w * F(p)`` where
+it blends (the same pixels and weights), deterministic for any thread count.
 :func:`gautoao_core.splat.render.lift_features` wraps it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 from typing import Literal
 
@@ -72,27 +75,53 @@ def _cpu_blended(backend: str):
         def __init__(self, options) -> None:
             self.options = options
 
+        @contextlib.contextmanager
+        def _threads(self):
+            threads = getattr(self.options, "threads", 0)
+            if not threads:
+                yield
+                return
+            import numba
+
+            # sets numba's threading-layer order; it must run before get_num_threads starts a layer
+            import gautoao_core.splat._numba_kernels  # noqa: F401
+
+            old = numba.get_num_threads()
+            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+            try:
+                yield
+            finally:
+                numba.set_num_threads(old)
+
         def rasterize(self, means, quats, scales, opacities, colors, viewmats, Ks, width, height, *,
                       near_plane=0.01, far_plane=1e10, backgrounds=None):
             from gautoao_core.splat.render import rasterize
 
-            threads = getattr(self.options, "threads", 0)
-            if threads:
-                import numba
-
-                # sets numba's threading-layer order; it must run before get_num_threads starts a layer
-                import gautoao_core.splat._numba_kernels  # noqa: F401
-
-                old = numba.get_num_threads()
-                numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-            try:
+            with self._threads():
                 return rasterize(means, quats, scales, opacities, colors, viewmats, Ks, width, height,
                                  near_plane=near_plane, far_plane=far_plane, backgrounds=backgrounds,
                                  backend=backend, eps2d=self.options.eps2d,
                                  tile_size=getattr(self.options, "tile_size", 16))
-            finally:
-                if threads:
-                    numba.set_num_threads(old)
+
+        if backend == "cpu":
+            def weighted_sums(self, means, quats, scales, opacities, targets, viewmats, Ks, width, height, *,
+                              near_plane=0.01, far_plane=1e10):
+                """One forward pass per chunk of channels instead of a render and its backward."""
+                import torch
+
+                from gautoao_core.errors import ShapeError
+                from gautoao_core.splat import cpu
+                from gautoao_core.splat.projection import check_inputs
+
+                check_inputs(means, quats, scales, opacities, means.new_zeros((means.shape[0], 1)), viewmats, Ks,
+                             width, height, None)
+                if targets.dim() != 4 or tuple(targets.shape[:3]) != (viewmats.shape[0], int(height), int(width)):
+                    raise ShapeError(f"targets must be (C, H, W, F) = ({viewmats.shape[0]}, {height}, {width}, F), "
+                                     f"got {tuple(targets.shape)}")
+                with self._threads(), torch.no_grad():
+                    proj = cpu.project(means, quats, scales, opacities, viewmats, Ks, int(width), int(height),
+                                       near_plane=near_plane, far_plane=far_plane, eps2d=self.options.eps2d)
+                    return cpu.weighted_sums(proj, targets, int(width), int(height))
 
     _CpuSplatter.__name__ = _CpuSplatter.__qualname__ = "TorchRefSplatter" if backend == "torch-ref" else "CpuSplatter"
     return _CpuSplatter

@@ -58,6 +58,19 @@ def test_kit_catches_splatter_without_gradients(mock_registry):
         kit.check_splatter(s)
 
 
+def test_kit_checks_the_weighted_sums_of_real_splatters_and_catches_a_wrong_one():
+    from gautoao_core.registry import load_registry
+
+    reg = load_registry()
+    for name in ("cpu", "torch-ref"):  # the cpu backend's own kernel, torch-ref the interface default
+        kit.check_splatter(reg.create("splatter", name))
+    s = reg.create("splatter", "cpu")
+    real = s.weighted_sums
+    s.weighted_sums = lambda *a, **k: real(*a, **k) * 1.01  # 1 % off: a weight applied twice somewhere
+    with pytest.raises(kit.ContractError, match="weighted_sums differs"):
+        kit.check_splatter(s)
+
+
 def test_not_connected_message_names_the_fix(mock_registry):
     with pytest.raises(NotConnectedError, match="call connect\\(\\) first"):
         mock_registry.create("arm", "mock").state()

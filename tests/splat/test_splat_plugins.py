@@ -103,8 +103,9 @@ def test_lift_features_equals_weighted_sums(reg):
     V, K = ring_cameras(2, 20, 20)
     F = torch.rand(2, 20, 20, 70, generator=torch.Generator().manual_seed(0))
     args = (sc["means"], sc["quats"], sc["scales"], sc["opacities"], F, V, K, 20, 20)
-    s_cpu, w_cpu = lift_features(cpu, *args)
-    s_ref, w_ref = lift_features(ref, *args, chunk=100)
+    s_cpu, w_cpu = lift_features(cpu, *args)  # the cpu splatter's own one-pass kernel
+    ref.weighted_sums_chunk = 16  # the interface's default, render + backward per 16 channels (5 chunks)
+    s_ref, w_ref = lift_features(ref, *args)
     torch.testing.assert_close(s_cpu, s_ref, rtol=1e-4, atol=1e-5)
     torch.testing.assert_close(w_cpu, w_ref, rtol=1e-4, atol=1e-5)
     # weights are the blending weights: their sum over Gaussians is the total alpha of the views
