@@ -761,6 +761,7 @@ class Fitter:
         if resume:
             self.load_checkpoint()
         end = min(self.iterations, stop_at) if stop_at is not None else self.iterations
+        first = self.step
         bar = progress(range(self.step, end), desc="fit", unit="step", total=end - self.step)
         loss_f = psnr = float("nan")
         for _ in bar:
@@ -807,8 +808,12 @@ class Fitter:
             if self.step % self.fc.checkpoint_every == 0 or self.step == end:
                 self.save_checkpoint()
         seconds = time.perf_counter() - t0
-        self.log(f"[reconstruct] fit: {self.step} steps, {self.params['means'].shape[0]} Gaussians, "
-                 f"last loss {loss_f:.4f}, batch PSNR {psnr:.2f} dB, {seconds:.1f} s")
+        if self.step == first:  # no step ran: the checkpoint already held the finished fit
+            self.log(f"[reconstruct] fit: the checkpoint is at step {self.step} of {self.iterations}, nothing left "
+                     f"to fit; {self.params['means'].shape[0]} Gaussians")
+        else:
+            self.log(f"[reconstruct] fit: {self.step} steps, {self.params['means'].shape[0]} Gaussians, "
+                     f"last loss {loss_f:.4f}, batch PSNR {psnr:.2f} dB, {seconds:.1f} s")
         return FitResult(GaussianModel.from_torch(self.model_params()), self.extent, self.step, seconds,
                          self.history, self.densify_log, self.shading_dict(), self.camera_correction(),
                          self.fitted_background())

@@ -184,6 +184,7 @@ def test_resume_of_a_finished_stage_reuses_the_checkpoint(built_scene, tiny_run,
     logs: list[str] = []
     run_pipeline(cfg, registry, tiny_run, log=logs.append, resume=True)
     assert any("resumed the fit at step 80/80" in ln for ln in logs)
+    assert any("nothing left to fit" in ln for ln in logs) and not any("last loss nan" in ln for ln in logs)
     after = load_scene(tiny_run / "scene")
     assert after.model.means.tobytes() == before.means.tobytes()
     assert len(after.features) == 0  # lift.mode none: no stale sidecar
