@@ -9,7 +9,10 @@ rendered at the fit resolution from their (unrefined) arm poses, and we report:
   estimated from the training frames only, and only changes pixels the render leaves partly
   transparent, i.e. edges); ``psnr_over_black`` is the same for the bare renders;
 * ``depth_abs_err_m``: mean |rendered expected depth - sensor depth| over masked pixels that have a
-  depth reading, in metres.
+  depth reading, in metres;
+* ``regions``: where the error of ``psnr`` lies. The mask's one-pixel rim (its pixels mix object
+  and scene) is split by whether the static background is known there; for each region and the
+  interior: pixel count, PSNR and share of the squared error.
 
 Without a capture the demo default (the sim sunflower capture of ``presets/demo.yaml``) is built
 first through the pipeline.
@@ -32,6 +35,34 @@ from .config import ReconstructConfig
 from .data import used_indices
 from .fit import masked_psnr, render
 from .stage import correction_summary, fit_views, prepare_views
+
+
+def error_regions(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray,
+                  background_known: np.ndarray | None) -> dict[str, dict[str, float]]:
+    """Split the masked squared error of ``pred`` (V, H, W, 3) against ``gt`` into the mask's
+    interior and its one-pixel rim, the rim further by ``background_known`` (H, W) when given.
+    Returns region -> {pixels, psnr (dB), error_share}; regions without pixels are left out."""
+    import cv2
+
+    m = mask.astype(bool)
+    inner = np.stack([cv2.erode(f.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0 for f in m]) & m
+    rim = m & ~inner
+    se = ((np.clip(pred, 0, 1) - gt) ** 2).mean(-1)
+    total = float(se[m].sum())
+    parts = {"interior": inner}
+    if background_known is None:
+        parts["rim"] = rim
+    else:
+        parts["rim_over_background"] = rim & background_known[None]
+        parts["rim_no_background"] = rim & ~background_known[None]
+    out = {}
+    for name, sel in parts.items():
+        n = int(sel.sum())
+        if n:
+            mse = float(se[sel].mean())
+            out[name] = {"pixels": n, "psnr": round(10 * np.log10(1.0 / max(mse, 1e-12)), 3),
+                         "error_share": round(float(se[sel].sum()) / max(total, 1e-30), 4)}
+    return out
 
 
 def evaluate_capture(capture_dir: Path, rc: ReconstructConfig, registry: Any, *, every: int = 8,
@@ -75,8 +106,10 @@ def evaluate_capture(capture_dir: Path, rc: ReconstructConfig, registry: Any, *,
                           "depth_abs_err_m": round(float(err.mean()), 5) if err.size else None})
     psnr = masked_psnr(np.stack(preds), held.rgb, held.mask)
     errs = np.concatenate(depth_err)
+    regions = error_regions(np.stack(preds), held.rgb, held.mask,
+                            None if fit.background is None else fit.background.valid)
     return {"psnr": round(psnr, 3), "depth_abs_err_m": round(float(errs.mean()), 5) if errs.size else None,
-            "psnr_over_black": round(masked_psnr(np.stack(blacks), held.rgb, held.mask), 3),
+            "psnr_over_black": round(masked_psnr(np.stack(blacks), held.rgb, held.mask), 3), "regions": regions,
             "background": "black" if fit.background is None else
             f"static (median of {fit.background.n_frames} training frames)",
             "capture": str(capture_dir), "every": every, "n_train": len(train), "n_test": len(test),
@@ -134,4 +167,7 @@ def main(args: Any) -> int:
             print(f"  {f['name']}: PSNR {f['psnr']:.2f} dB, depth error {f['depth_abs_err_m']} m")
         print(f"PSNR (masked): {res['psnr']:.2f} dB (over the {res['background']} background; bare renders over "
               f"black: {res['psnr_over_black']:.2f} dB)   depth abs error: {res['depth_abs_err_m']} m")
+        print("where the error is: " + ", ".join(
+            f"{name.replace('_', ' ')} {r['psnr']:.2f} dB ({100 * r['error_share']:.0f} % of it, {r['pixels']} px)"
+            for name, r in res["regions"].items()))
     return 0

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -208,3 +210,28 @@ def test_eval_recon_cli_json(tiny_capture, capsys, json_out):
     assert res["n_test"] == 3 and res["n_train"] == 7
     assert 18 < res["psnr"] < 60 and 0 < res["depth_abs_err_m"] < 0.01
     assert 18 < res["psnr_over_black"] < 60 and res["background"].startswith("static (median of 7")
+    # the regions partition the masked pixels and their error: pooled back, they give the PSNR
+    reg = res["regions"]
+    assert set(reg) <= {"interior", "rim_over_background", "rim_no_background"} and "interior" in reg
+    assert abs(sum(r["error_share"] for r in reg.values()) - 1) < 1e-3
+    n = sum(r["pixels"] for r in reg.values())
+    mse = sum(r["pixels"] * 10 ** (-r["psnr"] / 10) for r in reg.values()) / n
+    assert abs(10 * math.log10(1 / mse) - res["psnr"]) < 0.01
+
+
+def test_error_regions_put_a_rim_error_on_the_rim():
+    from gautoao_core.reconstruct.eval_recon import error_regions
+
+    mask = np.zeros((1, 12, 12), bool)
+    mask[0, 3:9, 3:9] = True
+    gt = np.full((1, 12, 12, 3), 0.5, np.float32)
+    pred = gt.copy()
+    pred[0, 3, 3:9] = 0.6  # the top row of the square: rim pixels
+    known = np.ones((12, 12), bool)
+    known[:, :6] = False  # the background was never seen on the left half
+    reg = error_regions(pred, gt, mask, known)
+    assert reg["interior"]["pixels"] == 16 and reg["interior"]["error_share"] == 0
+    assert reg["rim_over_background"]["pixels"] + reg["rim_no_background"]["pixels"] == 20
+    assert reg["rim_no_background"]["error_share"] == pytest.approx(0.5)
+    assert reg["rim_over_background"]["psnr"] == pytest.approx(10 * math.log10(1 / (0.01 * 3 / 10)), abs=1e-3)
+    assert set(error_regions(pred, gt, mask, None)) == {"interior", "rim"}
