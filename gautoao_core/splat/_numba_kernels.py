@@ -103,6 +103,18 @@ def _smax(o):
     return s + _F(1e-3) + s * _F(1e-4)
 
 
+@_jit(inline="always")
+def _tile(t, nt, tiles_x, width, height):
+    """(camera, x0, y0, x1, y1) of flat tile index t: the tile's half-open pixel ranges."""
+    c = t // nt
+    tt = t - c * nt
+    ty = tt // tiles_x
+    tx = tt - ty * tiles_x
+    x0 = tx * _TS
+    y0 = ty * _TS
+    return c, x0, y0, min(x0 + _TS, width), min(y0 + _TS, height)
+
+
 @_jit(parallel=True)
 def raster_fwd(means2d, conics, opac, colors, depths, radii, offsets, ids, width, height, tiles_x, tiles_y,
                out_col, out_dep, out_T, out_last):
@@ -113,14 +125,7 @@ def raster_fwd(means2d, conics, opac, colors, depths, radii, offsets, ids, width
     nt = tiles_x * tiles_y
     ntot = out_col.shape[0] * nt
     for t in prange(ntot):
-        c = t // nt
-        tt = t - c * nt
-        ty = tt // tiles_x
-        tx = tt - ty * tiles_x
-        x0 = tx * _TS
-        y0 = ty * _TS
-        x1 = min(x0 + _TS, width)
-        y1 = min(y0 + _TS, height)
+        c, x0, y0, x1, y1 = _tile(t, nt, tiles_x, width, height)
         npix = (x1 - x0) * (y1 - y0)
         T = np.ones(_TS * _TS, np.float32)
         done = np.zeros(_TS * _TS, np.bool_)
@@ -184,14 +189,7 @@ def raster_bwd(means2d, conics, opac, colors, depths, radii, offsets, ids, width
     ntot = out_T.shape[0] * nt
     for t in prange(ntot):
         tid = numba.get_thread_id()
-        c = t // nt
-        tt = t - c * nt
-        ty = tt // tiles_x
-        tx = tt - ty * tiles_x
-        x0 = tx * _TS
-        y0 = ty * _TS
-        x1 = min(x0 + _TS, width)
-        y1 = min(y0 + _TS, height)
+        c, x0, y0, x1, y1 = _tile(t, nt, tiles_x, width, height)
         start = offsets[t]
         T = np.ones(_TS * _TS, np.float32)
         last = np.zeros(_TS * _TS, np.int64)
@@ -285,14 +283,7 @@ def raster_weighted_sums(means2d, conics, opac, radii, offsets, ids, width, heig
     nt = tiles_x * tiles_y
     ntot = target.shape[0] * nt
     for t in prange(ntot):
-        c = t // nt
-        tt = t - c * nt
-        ty = tt // tiles_x
-        tx = tt - ty * tiles_x
-        x0 = tx * _TS
-        y0 = ty * _TS
-        x1 = min(x0 + _TS, width)
-        y1 = min(y0 + _TS, height)
+        c, x0, y0, x1, y1 = _tile(t, nt, tiles_x, width, height)
         npix = (x1 - x0) * (y1 - y0)
         T = np.ones(_TS * _TS, np.float32)
         done = np.zeros(_TS * _TS, np.bool_)
