@@ -261,6 +261,13 @@ class Splatter(abc.ABC):
     #: Channels per render of the default :meth:`weighted_sums` (bounds the render's memory).
     weighted_sums_chunk: ClassVar[int] = 512
 
+    @staticmethod
+    def check_targets(targets: torch.Tensor, viewmats: torch.Tensor, width: int, height: int) -> None:
+        """Raise ShapeError unless ``targets`` is (C, H, W, F) for these views (for :meth:`weighted_sums`)."""
+        if targets.dim() != 4 or tuple(targets.shape[:3]) != (viewmats.shape[0], int(height), int(width)):
+            raise ShapeError(f"targets must be (C, H, W, F) = ({viewmats.shape[0]}, {height}, {width}, F), "
+                             f"got {tuple(targets.shape)}")
+
     def weighted_sums(
         self,
         means: torch.Tensor,
@@ -286,6 +293,7 @@ class Splatter(abc.ABC):
         """
         import torch
 
+        self.check_targets(targets, viewmats, width, height)
         n = means.shape[0]
         args = [t.detach() for t in (means, quats, scales, opacities)]
         pieces = []

@@ -109,15 +109,12 @@ def _cpu_blended(backend: str):
                 """One forward pass per chunk of channels instead of a render and its backward."""
                 import torch
 
-                from gautoao_core.errors import ShapeError
                 from gautoao_core.splat import cpu
                 from gautoao_core.splat.projection import check_inputs
 
                 check_inputs(means, quats, scales, opacities, means.new_zeros((means.shape[0], 1)), viewmats, Ks,
                              width, height, None)
-                if targets.dim() != 4 or tuple(targets.shape[:3]) != (viewmats.shape[0], int(height), int(width)):
-                    raise ShapeError(f"targets must be (C, H, W, F) = ({viewmats.shape[0]}, {height}, {width}, F), "
-                                     f"got {tuple(targets.shape)}")
+                self.check_targets(targets, viewmats, width, height)
                 with self._threads(), torch.no_grad():
                     proj = cpu.project(means, quats, scales, opacities, viewmats, Ks, int(width), int(height),
                                        near_plane=near_plane, far_plane=far_plane, eps2d=self.options.eps2d)

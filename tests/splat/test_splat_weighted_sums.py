@@ -52,6 +52,9 @@ def test_weighted_sums_refuse_targets_of_the_wrong_size():
         s.weighted_sums(means, quats, scales, opac, F[:, :-1], V, K, W, H)
     with pytest.raises(ShapeError, match="quats"):
         s.weighted_sums(means, quats[:-1], scales, opac, F, V, K, W, H)
+    ref = load_registry().create("splatter", "torch-ref")  # the interface's default refuses them too
+    with pytest.raises(ShapeError, match=r"\(C, H, W, F\)"):
+        ref.weighted_sums(means, quats, scales, opac, F[..., 0], V, K, W, H)
 
 
 @pytest.mark.parametrize("above", [True, False])
