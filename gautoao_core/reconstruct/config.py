@@ -67,7 +67,7 @@ class FitConfig(BaseModel):
     background: Literal["static", "black"] = Field("static", description=(
         "What the renders are composited over in the loss. 'static': the camera does not move, so the scene "
         "behind the object is the same in every frame; it is estimated per pixel (median over the frames in "
-        "which the pixel is well outside the mask) and the loss also covers a band of background_band_px "
+        "which the mask grown by background_clearance_px leaves the pixel clear) and the loss also covers a band of background_band_px "
         "around the mask, so edge pixels that mix object and background are explained instead of fought. "
         "Pixels the object covers in most frames, or whose clear frames disagree (a camera that moved), have no "
         "estimate (see background_learn_unseen); a capture whose pixels mostly disagree falls back to 'black' (see "
@@ -76,6 +76,14 @@ class FitConfig(BaseModel):
     background_band_px: int = Field(2, ge=0, le=16, description=(
         "Width of the band around each mask that the loss compares with background 'static' (pixels at fit "
         "resolution); the alpha loss leaves the band alone."))
+    background_clearance_px: int = Field(1, ge=0, le=32, description=(
+        "background 'static': a frame counts towards a pixel's background estimate when the frame's mask, grown by "
+        "this many pixels (fit resolution), leaves the pixel clear. A pixel touching the mask mixes in light of "
+        "the object's edge; one pixel of clearance keeps it out on the sim camera, and each pixel more leaves "
+        "more of the scene just around the object, which the edge pixels need, unknown. The earlier rule "
+        "(background_band_px + 2 = 4) knew the background behind 58 % of the held-out rim pixels of the sim "
+        "demo, 1 behind 93 %: held-out PSNR 24.3 -> 24.9 dB (sunflowers), 25.35 -> 25.52 (mug), 25.96 -> 26.00 "
+        "(hammer). Raise it for a camera with a blurrier edge or masks looser than a pixel."))
     background_min_frames: int = Field(3, ge=1, description=(
         "background 'static': a pixel's background is the median of the frames in which it is clear of the "
         "object; it is estimated when at least this many frames are. The pixels just around the object are "
@@ -91,7 +99,7 @@ class FitConfig(BaseModel):
         "around the gripper and the wrist axis) get a background colour of their own, optimised with the "
         "Gaussians; it is the same in every frame (the camera does not move), so it can only take what the "
         "frames share: the scene behind their edge pixels, not the turning object. The band around the mask "
-        "then covers them too. Sim demo: held-out PSNR 24.3 -> 24.6 dB, but the bare renders over black 23.2 -> "
+        "then covers them too. Sim demo, measured with a background_clearance_px of 4: held-out PSNR 24.3 -> 24.6 dB, but the bare renders over black 23.2 -> "
         "22.3 dB, it takes over part of what the extrinsic correction fixes, and it cost the part queries 1.2 mIoU "
         "points on the development scenes (docs/results.md), hence off. false: those pixels are composited over "
         "black and left out of the band."))

@@ -541,7 +541,8 @@ class Fitter:
         self.bg_unseen = self.bg_seen = None  # learned colours of the pixels without an estimate
         if self.fc.background == "static" and len(views) >= 3:
             band_px = self.fc.background_band_px
-            background = StaticBackground.estimate(views.rgb, views.mask, band_px + 2, self.fc.background_min_frames,
+            background = StaticBackground.estimate(views.rgb, views.mask, self.fc.background_clearance_px,
+                                                   self.fc.background_min_frames,
                                                    min_agreement=self.fc.background_min_agreement)
             if background.static:
                 self.background = background

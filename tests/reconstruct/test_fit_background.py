@@ -89,6 +89,29 @@ def blended_views(tmp_path_factory):
     return load_views(cap, list(range(len(cap))))
 
 
+def test_one_pixel_of_clearance_keeps_the_edge_light_out_and_knows_more_of_the_scene(blended_views, splatter):
+    """Silhouette pixels of the supersampled capture mix sphere and scene, so a frame in which a pixel
+    touches the mask must not count towards its background; one pixel of clearance is enough, and
+    every pixel more leaves more of the scene (the pixels edge pixels need) unknown."""
+    v = blended_views
+    K = v.intrinsics.K
+    u = np.arange(v.width, dtype=np.float64)
+    # the synthetic capture's scene: a function of the ray direction (reconstruct/synthetic.py)
+    truth = np.broadcast_to(0.3 + 0.2 * np.sin(2.9 * ((u - K[0, 2]) / K[0, 0])[:, None] + np.array([0.0, 1.0, 2.0])),
+                            (v.height, v.width, 3))
+    est = {c: StaticBackground.estimate(v.rgb, v.mask, clearance_px=c) for c in (0, 1, 4)}
+    err = {c: np.abs(b.rgb - truth).mean(-1)[b.valid].max() for c, b in est.items()}
+    assert err[0] > 0.04, "touching frames mix the edge's light in"
+    assert err[1] < 0.02 and err[4] < 0.02
+    assert est[1].valid.sum() > 1.2 * est[4].valid.sum()
+    # the fit estimates with the configured clearance
+    cfg = ReconstructConfig(iterations=1, fit={"init_max_points": 300, "background_clearance_px": 1})
+    cloud = fused_cloud(v, max_points=cfg.fit.init_max_points)
+    init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)
+    fitter = Fitter(v, splatter, cfg, init, cloud.extent, seed=0, log=lambda s: None)
+    assert np.array_equal(fitter.background.valid, est[1].valid)
+
+
 def _fit(views, splatter, background):
     train = views.subset([i for i in range(len(views)) if i % 5])
     test = views.subset([0, 5])
@@ -166,7 +189,7 @@ def test_the_unseen_background_is_learned_from_the_edge_pixels_the_frames_share(
     bg = Fitter(train, splatter, cfg, init, cloud.extent, seed=0, log=lambda s: None).run().background
     assert bg.learned is not None and bg.valid.all()
     # reference: the median wherever a pixel is clear at all (the fit was denied these pixels' medians)
-    ref = StaticBackground.estimate(train.rgb, train.mask, cfg.fit.background_band_px + 2, min_frames=1)
+    ref = StaticBackground.estimate(train.rgb, train.mask, cfg.fit.background_clearance_px, min_frames=1)
     band = dilate_masks(train.mask, cfg.fit.background_band_px) & ~train.mask.astype(bool)
     # learned pixels that the band of some frame covers, with a reference colour
     taught = bg.learned & band.any(0) & ref.valid
