@@ -83,7 +83,9 @@ class FitConfig(BaseModel):
         "more of the scene just around the object, which the edge pixels need, unknown. The earlier rule "
         "(background_band_px + 2 = 4) knew the background behind 58 % of the held-out rim pixels of the sim "
         "demo, 1 behind 93 %: held-out PSNR 24.3 -> 24.9 dB (sunflowers), 25.35 -> 25.52 (mug), 25.96 -> 26.00 "
-        "(hammer). Raise it for a camera with a blurrier edge or masks looser than a pixel."))
+        "(hammer); with a 1 deg / 3 mm hand-eye error 24.3 -> 24.9 dB, but with 2.5 deg / 4.5 mm 17.3 -> 16.4 dB "
+        "(the band then lifts the alpha loss that the extrinsic correction follows: recalibrate such a rig). Raise "
+        "it for a camera with a blurrier edge or masks looser than a pixel."))
     background_min_frames: int = Field(3, ge=1, description=(
         "background 'static': a pixel's background is the median of the frames in which it is clear of the "
         "object; it is estimated when at least this many frames are. The pixels just around the object are "

@@ -59,7 +59,7 @@ def miscalibrated(tmp_path_factory):
 HELD = [1, 5, 9]
 
 
-def _fit_and_score(root, optimise: bool, splatter):
+def _fit_and_score(root, optimise: bool, splatter, **fit):
     """Fit on all frames but HELD, render HELD from their (corrected) recorded poses: masked PSNR."""
     from gautoao_core.capture import read_capture
     from gautoao_core.config import load_config
@@ -72,7 +72,7 @@ def _fit_and_score(root, optimise: bool, splatter):
     held = load_views(cap, HELD)
     rc = load_config(data={"reconstruct": {"iterations": 300, "poses": {"optimise_extrinsic": optimise,
                                                                         "extrinsic_from": 50, "extrinsic_lr": 3e-3},
-                                           "fit": {"checkpoint_every": 1000}}}).reconstruct
+                                           "fit": {"checkpoint_every": 1000, **fit}}}).reconstruct
     fit, _ = fit_views(views, rc, splatter, log=lambda s: None, T_W_C=cap.T_W_C)
     T = held.T_E_C if fit.camera_correction is None else held.T_E_C @ fit.camera_correction
     pred = render(splatter, fit.model, T, held.intrinsics.K, held.width, held.height, shading=fit.shading,
@@ -87,7 +87,15 @@ def test_extrinsic_correction_undoes_a_calibration_error(miscalibrated, splatter
     off, psnr_off = _fit_and_score(root, False, splatter)
     on, psnr_on = _fit_and_score(root, True, splatter)
     assert off.camera_correction is None and on.camera_correction is not None
-    assert psnr_on > psnr_off + 2.0, (psnr_off, psnr_on)
+    assert psnr_on > psnr_off + 1.0, (psnr_off, psnr_on)
+    # The correction follows the silhouettes, which the alpha loss holds outside the mask. The
+    # default one-pixel background clearance makes the background known on most of the band
+    # around the mask, where that loss is lifted, so the correction gains less here (1.5 dB) than
+    # with the earlier 4 px (2.1 dB; docs/results.md, ninth session): the mechanism itself must
+    # keep its full effect where the alpha loss holds.
+    _, psnr_off4 = _fit_and_score(root, False, splatter, background_clearance_px=4)
+    _, psnr_on4 = _fit_and_score(root, True, splatter, background_clearance_px=4)
+    assert psnr_on4 > psnr_off4 + 2.0, (psnr_off4, psnr_on4)
 
 
 def test_phong_highlight_where_the_normal_bisects_light_and_view():
