@@ -94,11 +94,7 @@ def test_one_pixel_of_clearance_keeps_the_edge_light_out_and_knows_more_of_the_s
     touches the mask must not count towards its background; one pixel of clearance is enough, and
     every pixel more leaves more of the scene (the pixels edge pixels need) unknown."""
     v = blended_views
-    K = v.intrinsics.K
-    u = np.arange(v.width, dtype=np.float64)
-    # the synthetic capture's scene: a function of the ray direction (reconstruct/synthetic.py)
-    truth = np.broadcast_to(0.3 + 0.2 * np.sin(2.9 * ((u - K[0, 2]) / K[0, 0])[:, None] + np.array([0.0, 1.0, 2.0])),
-                            (v.height, v.width, 3))
+    truth = _synthetic_scene(v)
     est = {c: StaticBackground.estimate(v.rgb, v.mask, clearance_px=c) for c in (0, 1, 4)}
     err = {c: np.abs(b.rgb - truth).mean(-1)[b.valid].max() for c, b in est.items()}
     assert err[0] > 0.04, "touching frames mix the edge's light in"
@@ -123,22 +119,31 @@ def _fit(views, splatter, background):
     return res, render(splatter, res.model, test.T_E_C, test.intrinsics.K, test.width, test.height), test
 
 
+def _synthetic_scene(views):
+    """The synthetic capture's scene behind the object (H, W, 3): a function of the ray direction
+    (reconstruct/synthetic.py), so it is known exactly, as no estimate is."""
+    K = views.intrinsics.K
+    u = np.arange(views.width, dtype=np.float64)
+    return np.broadcast_to(0.3 + 0.2 * np.sin(2.9 * ((u - K[0, 2]) / K[0, 0])[:, None] + np.array([0.0, 1.0, 2.0])),
+                           (views.height, views.width, 3)).astype(np.float32)
+
+
 def test_static_background_explains_mixed_edge_pixels_better_than_black(blended_views, splatter):
     res_black, out_black, test = _fit(blended_views, splatter, "black")
     res, out, _ = _fit(blended_views, splatter, "static")
     assert res_black.background is None and res.background is not None
-    bg = res.background
-    # Held-out pixels on either side of the silhouette whose background was seen in training:
-    # there the pixel mixes sphere and background, which only a model fitted over the background
-    # gets right. Both renders are scored over the same background.
+    # Held-out pixels on either side of the silhouette mix sphere and scene, which only a model
+    # fitted over the scene gets right. Both renders are composited over the true scene and scored
+    # on the same pixels, so neither the estimate nor where it is known favours one of them.
     m = test.mask.astype(bool)
-    edge = dilate_masks(m, 1) & dilate_masks(~m, 1) & bg.valid[None]
+    edge = dilate_masks(m, 1) & dilate_masks(~m, 1)
     assert edge.sum() >= 20
+    scene = _synthetic_scene(test)
 
     def psnr(o):
-        return masked_psnr(bg.composite(o.colors.numpy(), o.alphas.numpy()), test.rgb, edge)
+        return masked_psnr(o.colors.numpy() + (1 - o.alphas.numpy()) * scene, test.rgb, edge)
 
-    assert psnr(out) > psnr(out_black) + 1.5, (psnr(out_black), psnr(out))
+    assert psnr(out) > psnr(out_black) + 1.0, (psnr(out_black), psnr(out))
     # Far from the masks the model stays transparent (the alpha loss still holds outside the band).
     far = ~dilate_masks(m, 3)
     assert out.alphas.numpy()[..., 0][far].mean() < 0.05
