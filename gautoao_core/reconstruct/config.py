@@ -67,8 +67,9 @@ class FitConfig(BaseModel):
     background: Literal["static", "black"] = Field("static", description=(
         "What the renders are composited over in the loss. 'static': the camera does not move, so the scene "
         "behind the object is the same in every frame; it is estimated per pixel (median over the frames in "
-        "which the mask grown by background_clearance_px leaves the pixel clear) and the loss also covers a band of background_band_px "
-        "around the mask, so edge pixels that mix object and background are explained instead of fought. "
+        "which the mask grown by background_clearance_px leaves the pixel clear) and the loss also covers a band "
+        "of background_band_px around the mask, so edge pixels that mix object and background are explained "
+        "instead of fought. "
         "Pixels the object covers in most frames, or whose clear frames disagree (a camera that moved), have no "
         "estimate (see background_learn_unseen); a capture whose pixels mostly disagree falls back to 'black' (see "
         "background_min_agreement). 'black': renders over black, compared on mask pixels only (captures whose "
@@ -101,8 +102,8 @@ class FitConfig(BaseModel):
         "around the gripper and the wrist axis) get a background colour of their own, optimised with the "
         "Gaussians; it is the same in every frame (the camera does not move), so it can only take what the "
         "frames share: the scene behind their edge pixels, not the turning object. The band around the mask "
-        "then covers them too. Sim demo, measured with a background_clearance_px of 4: held-out PSNR 24.3 -> 24.6 dB, but the bare renders over black 23.2 -> "
-        "22.3 dB, it takes over part of what the extrinsic correction fixes, and it cost the part queries 1.2 mIoU "
+        "then covers them too. Sim demo, measured with a background_clearance_px of 4: held-out PSNR 24.3 -> "
+        "24.6 dB, but the bare renders over black 23.2 -> 22.3 dB, it takes over part of what the extrinsic correction fixes, and it cost the part queries 1.2 mIoU "
         "points on the development scenes (docs/results.md), hence off. false: those pixels are composited over "
         "black and left out of the band."))
     lr_background: float = Field(1e-2, gt=0, description="Adam step of the learned unseen-background colours.")
