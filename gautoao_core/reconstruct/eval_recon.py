@@ -12,7 +12,11 @@ rendered at the fit resolution from their (unrefined) arm poses, and we report:
   depth reading, in metres;
 * ``regions``: where the error of ``psnr`` lies. The mask's one-pixel rim (its pixels mix object
   and scene) is split by whether the static background is known there; for each region and the
-  interior: pixel count, PSNR and share of the squared error.
+  interior: pixel count, PSNR and share of the squared error;
+* ``outside_rim``: pixel count and PSNR of the one-pixel ring just outside the masks, where the
+  background is known. Its pixels mix object and scene too, but ``psnr`` does not count them, so
+  this shows what a fit gives up there (e.g. one that makes everything outside the mask
+  transparent).
 
 Without a capture the demo default (the sim sunflower capture of ``presets/demo.yaml``) is built
 first through the pipeline.
@@ -65,6 +69,22 @@ def error_regions(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray,
     return out
 
 
+def outside_rim(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray,
+                background_known: np.ndarray | None) -> dict[str, float] | None:
+    """{pixels, psnr (dB)} of ``pred`` (V, H, W, 3) against ``gt`` on the one-pixel ring outside
+    each mask (V, H, W), where ``background_known`` (H, W) is true when given; None without pixels."""
+    from .fit import dilate_masks
+
+    m = mask.astype(bool)
+    ring = dilate_masks(m, 1) & ~m
+    if background_known is not None:
+        ring &= background_known[None]
+    n = int(ring.sum())
+    if not n:
+        return None
+    return {"pixels": n, "psnr": round(masked_psnr(pred, gt, ring), 3)}
+
+
 def evaluate_capture(capture_dir: Path, rc: ReconstructConfig, registry: Any, *, every: int = 8,
                      preprocess_dir: Path | None = None, seed: int = 0, log: Callable[[str], None] = print,
                      work_dir: Path | None = None) -> dict[str, Any]:
@@ -108,8 +128,10 @@ def evaluate_capture(capture_dir: Path, rc: ReconstructConfig, registry: Any, *,
     errs = np.concatenate(depth_err)
     regions = error_regions(np.stack(preds), held.rgb, held.mask,
                             None if fit.background is None else fit.background.valid)
+    ring = outside_rim(np.stack(preds), held.rgb, held.mask, None if fit.background is None else fit.background.valid)
     return {"psnr": round(psnr, 3), "depth_abs_err_m": round(float(errs.mean()), 5) if errs.size else None,
             "psnr_over_black": round(masked_psnr(np.stack(blacks), held.rgb, held.mask), 3), "regions": regions,
+            "outside_rim": ring,
             "background": "black" if fit.background is None else
             f"static (median of {fit.background.n_frames} training frames)",
             "capture": str(capture_dir), "every": every, "n_train": len(train), "n_test": len(test),
@@ -170,4 +192,7 @@ def main(args: Any) -> int:
         print("where the error is: " + ", ".join(
             f"{name.replace('_', ' ')} {r['psnr']:.2f} dB ({100 * r['error_share']:.0f} % of it, {r['pixels']} px)"
             for name, r in res["regions"].items()))
+        if res["outside_rim"] is not None:
+            print(f"just outside the masks (not in the PSNR): {res['outside_rim']['psnr']:.2f} dB over "
+                  f"{res['outside_rim']['pixels']} px")
     return 0

@@ -217,6 +217,7 @@ def test_eval_recon_cli_json(tiny_capture, capsys, json_out):
     n = sum(r["pixels"] for r in reg.values())
     mse = sum(r["pixels"] * 10 ** (-r["psnr"] / 10) for r in reg.values()) / n
     assert abs(10 * math.log10(1 / mse) - res["psnr"]) < 0.01
+    assert res["outside_rim"]["pixels"] > 0 and 10 < res["outside_rim"]["psnr"] < 60
 
 
 def test_error_regions_put_a_rim_error_on_the_rim():
@@ -235,3 +236,21 @@ def test_error_regions_put_a_rim_error_on_the_rim():
     assert reg["rim_no_background"]["error_share"] == pytest.approx(0.5)
     assert reg["rim_over_background"]["psnr"] == pytest.approx(10 * math.log10(1 / (0.01 * 3 / 10)), abs=1e-3)
     assert set(error_regions(pred, gt, mask, None)) == {"interior", "rim"}
+
+
+def test_outside_rim_scores_the_ring_just_outside_the_mask():
+    from gautoao_core.reconstruct.eval_recon import outside_rim
+
+    mask = np.zeros((1, 12, 12), bool)
+    mask[0, 3:9, 3:9] = True
+    gt = np.full((1, 12, 12, 3), 0.5, np.float32)
+    pred = gt.copy()
+    pred[0, 2, 2:10] = 0.6  # the row just above the square: 8 of the ring's 28 pixels
+    pred[0, 3:9, 3:9] = 0.0  # inside the mask: not the ring's business
+    ring = outside_rim(pred, gt, mask, None)
+    assert ring["pixels"] == 28
+    assert ring["psnr"] == pytest.approx(10 * math.log10(1 / (0.01 * 8 / 28)), abs=1e-3)
+    known = np.ones((12, 12), bool)
+    known[2] = False  # the background was never seen along that row
+    assert outside_rim(pred, gt, mask, known) == {"pixels": 20, "psnr": pytest.approx(10 * math.log10(1 / 1e-12), abs=1e-3)}
+    assert outside_rim(pred, gt, np.zeros_like(mask), None) is None
