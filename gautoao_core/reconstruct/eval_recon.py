@@ -124,11 +124,12 @@ def evaluate_capture(capture_dir: Path, rc: ReconstructConfig, registry: Any, *,
         blacks.append(black)
         per_frame.append({"name": held.names[k], "psnr": round(masked_psnr(pred, held.rgb[k], m), 3),
                           "depth_abs_err_m": round(float(err.mean()), 5) if err.size else None})
-    psnr = masked_psnr(np.stack(preds), held.rgb, held.mask)
+    pred_all = np.stack(preds)
+    psnr = masked_psnr(pred_all, held.rgb, held.mask)
     errs = np.concatenate(depth_err)
-    regions = error_regions(np.stack(preds), held.rgb, held.mask,
-                            None if fit.background is None else fit.background.valid)
-    ring = outside_rim(np.stack(preds), held.rgb, held.mask, None if fit.background is None else fit.background.valid)
+    known = None if fit.background is None else fit.background.valid
+    regions = error_regions(pred_all, held.rgb, held.mask, known)
+    ring = outside_rim(pred_all, held.rgb, held.mask, known)
     return {"psnr": round(psnr, 3), "depth_abs_err_m": round(float(errs.mean()), 5) if errs.size else None,
             "psnr_over_black": round(masked_psnr(np.stack(blacks), held.rgb, held.mask), 3), "regions": regions,
             "outside_rim": ring,
