@@ -528,6 +528,7 @@ class Fitter:
         self.sstate = self.strategy.initialize_state()
         self._ssim_targets: dict[int, tuple[Any, Any]] = {}  # view -> ssim_target_stats of its loss target
         self._ssim_bytes = 0
+        self._neighbours: Any = None  # (N, k) nearest Gaussians of the specular prior, kept while N holds
         # Dataset tensors once (float32): a batch is an index into them.
         self.rgb = torch.from_numpy(views.rgb)
         self.depth = torch.from_numpy(views.depth)[..., None]
@@ -670,12 +671,30 @@ class Fitter:
         if self.fc.alpha_weight > 0:
             a_err = (out.alphas - m).abs()
             loss = loss + self.fc.alpha_weight * (a_err.mean() if band is None else (a_err * (1 - band)).mean())
+        if self.shading is not None and self.fc.shading == "phong" and self.fc.specular_smoothness > 0:
+            loss = loss + self.fc.specular_smoothness * self._specular_prior()
         psnr = float("nan")
         if with_psnr:
             with torch.no_grad():
                 mse = float((((pred.clamp(0, 1) - gt) ** 2) * m).sum() / (3 * msum))
             psnr = 10 * math.log10(1.0 / max(mse, 1e-12))
         return loss, psnr, out.meta, float(msum) / float(m[..., 0].numel())
+
+    def _specular_prior(self) -> Any:
+        """Mean squared difference of each Gaussian's highlight (logit strength, log shininess) from its
+        nearest neighbours' (reconstruct.fit.specular_smoothness)."""
+        import torch
+        from scipy.spatial import cKDTree
+
+        n = self.params["means"].shape[0]
+        k = min(self.fc.specular_neighbours, n - 1)
+        if k < 1:
+            return self.params["specular"].new_zeros(())
+        if self._neighbours is None or self._neighbours.shape[0] != n or self.step % 50 == 0:
+            pts = self.params["means"].detach().cpu().numpy()
+            self._neighbours = torch.from_numpy(np.asarray(cKDTree(pts).query(pts, k=k + 1)[1][:, 1:], np.int64))
+        sp = self.params["specular"]
+        return ((sp[:, None, :] - sp[self._neighbours]) ** 2).mean()
 
     def _next_view(self) -> int:
         if not self.order:

@@ -50,8 +50,17 @@ def _arm_pose(angle: float, tilt: float) -> np.ndarray:
     return make_T(R, [0.0, 0.0, 0.0])
 
 
-def render_view(T_E_C: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Ray-cast the spheres: rgb float (H,W,3), depth float32 (H,W) z in metres, part int (H,W) (-1 none)."""
+#: Lambertian terms of the optional shading (``highlight``); the light is fixed in W.
+AMBIENT, DIFFUSE = 0.4, 0.7
+LIGHT_W = np.array([-0.4, -0.8, 0.45]) / np.linalg.norm([-0.4, -0.8, 0.45])
+
+
+def render_view(T_E_C: np.ndarray, intr: Intrinsics, highlight: tuple[float, float] | None = None,
+                light_E: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Ray-cast the spheres: rgb float (H,W,3), depth float32 (H,W) z in metres, part int (H,W) (-1 none).
+
+    highlight: (strength, shininess) of a white Blinn-Phong highlight on every sphere; the texture is
+    then shaded ``ambient + diffuse * max(0, n . L)`` under the light ``light_E`` (unit, in E)."""
     H, W = intr.height, intr.width
     v, u = np.mgrid[:H, :W].astype(np.float64)
     # pixel (u, v) is centred on (u, v): the capture convention (docs/capture-format.md)
@@ -76,6 +85,18 @@ def render_view(T_E_C: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.nda
     rgb = np.zeros((d_e.shape[0], 3))
     p = o + d_e[hit] * best[hit, None]
     rgb[hit] = _texture(p, part[hit])
+    if highlight is not None:
+        centres = np.array([c for c, _, _ in SPHERES])[part[hit]]
+        radii = np.array([r for _, r, _ in SPHERES])[part[hit]]
+        n = (p - centres) / radii[:, None]
+        view = o - p
+        view /= np.linalg.norm(view, axis=1, keepdims=True)
+        ndl = np.clip(n @ light_E, 0.0, None)
+        h = view + light_E
+        h /= np.linalg.norm(h, axis=1, keepdims=True)
+        ndh = np.clip((n * h).sum(1), 0.0, 1.0)
+        ks, shininess = highlight
+        rgb[hit] = rgb[hit] * (AMBIENT + DIFFUSE * ndl)[:, None] + (ks * ndh ** shininess * (ndl > 0))[:, None]
     # A textured static background (moves in E, so it must be masked out by the fit).
     # (a function of the ray's direction, so it is the same scene at any resolution)
     rgb[~hit] = 0.3 + 0.2 * np.sin(2.9 * d_c[~hit, :1] + np.array([0.0, 1.0, 2.0]))
@@ -84,11 +105,15 @@ def render_view(T_E_C: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.nda
 
 
 def write_synthetic_capture(root: str | Path, n_frames: int = 12, width: int = 64, height: int = 48,
-                            seed: int = 0, T_W_C_error: np.ndarray | None = None, supersample: int = 1) -> Path:
+                            seed: int = 0, T_W_C_error: np.ndarray | None = None, supersample: int = 1,
+                            highlight: tuple[float, float] | None = None) -> Path:
     """Write a capture folder of the sphere object; returns its path.
 
     supersample: odd rays per pixel along each axis; colour is their mean (edges mix the spheres
     and the background, as a camera's pixels do), depth and labels come from the centre ray.
+
+    highlight: (strength, shininess): shade the spheres under a light fixed in W (``LIGHT_W``) with a
+    white Blinn-Phong highlight, as the sim renderer does; None = unshaded texture.
 
     T_W_C_error: a calibration error: the capture records ``T_W_C @ T_W_C_error`` while the
     images are rendered from the true ``T_W_C`` (what a wrong hand-eye calibration does).
@@ -107,14 +132,15 @@ def write_synthetic_capture(root: str | Path, n_frames: int = 12, width: int = 6
         tilt = 0.35 * np.sin(4 * np.pi * i / n_frames)
         T_W_E = _arm_pose(angle, tilt)
         T_E_C = np.linalg.inv(T_W_E) @ T_W_C
+        shade = {"highlight": highlight, "light_E": T_W_E[:3, :3].T @ LIGHT_W} if highlight else {}
         if supersample > 1:
             s, c = supersample, supersample // 2
             hi = Intrinsics(width * s, height * s, f * s, f * s, intr.cx * s + c, intr.cy * s + c)
-            rgb, depth, part = render_view(T_E_C, hi)
+            rgb, depth, part = render_view(T_E_C, hi, **shade)
             rgb = rgb.reshape(height, s, width, s, 3).mean((1, 3))
             depth, part = depth[c::s, c::s].copy(), part[c::s, c::s].copy()
         else:
-            rgb, depth, part = render_view(T_E_C, intr)
+            rgb, depth, part = render_view(T_E_C, intr, **shade)
         noise = rng.normal(0, 0.004, rgb.shape)
         img = np.clip(np.round((rgb + noise) * 255), 0, 255).astype(np.uint8)
         labels = np.where(part >= 0, 10 + part, 0).astype(np.uint8)
