@@ -48,12 +48,13 @@ class FitConfig(BaseModel):
     lr_normals: float = Field(5e-3, gt=0, description="Adam step of the per-Gaussian normals (shading 'lambert', 'phong').")
     lr_specular: float = Field(5e-2, gt=0, description="Adam step of the per-Gaussian highlight strength and shininess (shading 'phong').")
     specular_smoothness: float = Field(0.1, ge=0, description=(
-        "shading 'phong': weight of a prior that each Gaussian's highlight strength and shininess (their "
-        "logits) match those of its specular_neighbours nearest Gaussians. A surface's highlight is a property of "
+        "shading 'phong': weight of a prior that each Gaussian's highlight (logit strength, log shininess) "
+        "match those of its specular_neighbours nearest Gaussians. A surface's highlight is a property of "
         "its material, shared by its neighbours, but any one Gaussian sees a highlight in few views: fitted "
-        "alone, the strengths scatter (sim demo gripper: 0.005 to 0.85, true 0.4) and petals that have none grow "
+        "alone, the strengths scatter (sim demo gripper, 10-90 %: 0.005 to 0.85; true 0.4) and petals that have none grow "
         "narrow highlights that explain one training view each. With the prior the gripper's strength is 0.45 "
-        "and the petals' 0.02; held-out PSNR 24.9 -> 25.6 dB on the sim demo (docs/results.md). 0 = off."))
+        "and the petals' 0.02. Held-out PSNR 24.9 -> 25.6 dB (sim sunflowers), 25.5 -> 27.1 (mug), 26.0 -> 27.0 "
+        "(hammer); docs/results.md. 0 = off."))
     specular_neighbours: int = Field(8, ge=1, le=32, description=(
         "Nearest Gaussians (in E) each Gaussian's highlight is compared with by specular_smoothness; the "
         "neighbourhoods are recomputed every 50 steps and whenever the model grows or shrinks."))

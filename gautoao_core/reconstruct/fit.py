@@ -528,7 +528,9 @@ class Fitter:
         self.sstate = self.strategy.initialize_state()
         self._ssim_targets: dict[int, tuple[Any, Any]] = {}  # view -> ssim_target_stats of its loss target
         self._ssim_bytes = 0
-        self._neighbours: Any = None  # (N, k) nearest Gaussians of the specular prior, kept while N holds
+        # the specular prior's (N, k) nearest Gaussians and graph Laplacian, kept while N holds
+        self._neighbours: np.ndarray | None = None
+        self._laplacian: Any = None
         # Dataset tensors once (float32): a batch is an index into them.
         self.rgb = torch.from_numpy(views.rgb)
         self.depth = torch.from_numpy(views.depth)[..., None]
@@ -671,8 +673,6 @@ class Fitter:
         if self.fc.alpha_weight > 0:
             a_err = (out.alphas - m).abs()
             loss = loss + self.fc.alpha_weight * (a_err.mean() if band is None else (a_err * (1 - band)).mean())
-        if self.shading is not None and self.fc.shading == "phong" and self.fc.specular_smoothness > 0:
-            loss = loss + self.fc.specular_smoothness * self._specular_prior()
         psnr = float("nan")
         if with_psnr:
             with torch.no_grad():
@@ -680,21 +680,35 @@ class Fitter:
             psnr = 10 * math.log10(1.0 / max(mse, 1e-12))
         return loss, psnr, out.meta, float(msum) / float(m[..., 0].numel())
 
-    def _specular_prior(self) -> Any:
-        """Mean squared difference of each Gaussian's highlight (logit strength, log shininess) from its
-        nearest neighbours' (reconstruct.fit.specular_smoothness)."""
-        import torch
+    @property
+    def _specular_prior_on(self) -> bool:
+        return self.shading is not None and self.fc.shading == "phong" and self.fc.specular_smoothness > 0
+
+    def _specular_prior(self) -> tuple[float, np.ndarray] | None:
+        """Value and gradient (float64 (N, 2), w.r.t. ``params['specular']``) of the mean squared
+        difference of each Gaussian's highlight (logit strength, log shininess) from those of its nearest
+        neighbours (reconstruct.fit.specular_smoothness, before its weight); None below two Gaussians.
+
+        With A the directed neighbour graph and L = D - (A + A^T) its Laplacian, the sum over the edges
+        of |s_i - s_j|^2 is trace(s^T L s) and its gradient 2 L s: one sparse product, where autograd
+        through a gather of the neighbours cost 8 ms a step at 18k Gaussians."""
+        import scipy.sparse as sps
         from scipy.spatial import cKDTree
 
         n = self.params["means"].shape[0]
         k = min(self.fc.specular_neighbours, n - 1)
         if k < 1:
-            return self.params["specular"].new_zeros(())
-        if self._neighbours is None or self._neighbours.shape[0] != n or self.step % 50 == 0:
+            return None
+        if self._laplacian is None or self._laplacian.shape[0] != n or self.step % 50 == 0:
             pts = self.params["means"].detach().cpu().numpy()
-            self._neighbours = torch.from_numpy(np.asarray(cKDTree(pts).query(pts, k=k + 1)[1][:, 1:], np.int64))
-        sp = self.params["specular"]
-        return ((sp[:, None, :] - sp[self._neighbours]) ** 2).mean()
+            self._neighbours = np.asarray(cKDTree(pts).query(pts, k=k + 1)[1][:, 1:], np.int64)
+            A = sps.csr_matrix((np.ones(n * k), (np.repeat(np.arange(n), k), self._neighbours.ravel())), shape=(n, n))
+            W = A + A.T
+            self._laplacian = (sps.diags(np.asarray(W.sum(1)).ravel()) - W).tocsr()
+        sp = self.params["specular"].detach().cpu().numpy().astype(np.float64)
+        Ls = self._laplacian @ sp
+        terms = n * k * sp.shape[1]  # the mean runs over every (Gaussian, neighbour, parameter)
+        return float((sp * Ls).sum()) / terms, 2.0 * Ls / terms
 
     def _next_view(self) -> int:
         if not self.order:
@@ -797,6 +811,15 @@ class Fitter:
             if densify:
                 self.strategy.step_pre_backward(meta)
             loss.backward()
+            if self._specular_prior_on:
+                # its gradient is added by hand (see _specular_prior), before densification changes N
+                prior = self._specular_prior()
+                if prior is not None:
+                    w = self.fc.specular_smoothness
+                    sp = self.params["specular"]
+                    g = torch.from_numpy((w * prior[1]).astype(np.float32)).to(sp.device)
+                    sp.grad = g if sp.grad is None else sp.grad + g
+                    loss_f += w * prior[0]
             if densify and meta["means2d"].grad is not None:
                 # The loss is a mean over mask pixels; 3DGS's densification threshold assumes a mean
                 # over all pixels of the rendered image, so scale the screen-space gradient to that.

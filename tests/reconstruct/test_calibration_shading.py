@@ -180,7 +180,9 @@ def test_shared_highlight_prior_generalises_to_held_out_views(glossy, splatter):
     assert spread(on) < 0.7 * spread(off), (spread(off), spread(on))
 
 
-def test_specular_prior_is_zero_for_a_shared_highlight_and_follows_the_model(tiny_capture, splatter):
+def test_specular_prior_gradient_matches_autograd_and_follows_the_model(tiny_capture, splatter):
+    """The prior's hand-made gradient (a sparse graph Laplacian) equals autograd's of the loss it
+    documents, the value is zero for a shared highlight, and the neighbourhoods follow the model."""
     import torch
 
     from gautoao_core.capture import read_capture
@@ -196,13 +198,18 @@ def test_specular_prior_is_zero_for_a_shared_highlight_and_follows_the_model(tin
     fitter = Fitter(views, splatter, rc, GaussianModel.from_cloud(cloud, sh_degree=1), cloud.extent,
                     log=lambda s: None, R_W_C=cap.T_W_C)
     n = fitter.params["means"].shape[0]
-    assert float(fitter._specular_prior().detach()) == 0.0  # every Gaussian starts with the same highlight
+    value, grad = fitter._specular_prior()
+    assert value == 0.0 and not grad.any()  # every Gaussian starts with the same highlight
     assert fitter._neighbours.shape == (n, 4)
     with torch.no_grad():
-        fitter.params["specular"][0, 0] += 1.0
-    # one Gaussian off by 1 in one of its two numbers, seen by itself and by those that count it a neighbour
-    counted = 4 + int((fitter._neighbours == 0).sum())
-    assert float(fitter._specular_prior().detach()) == pytest.approx(counted / (n * 4 * 2), rel=1e-5)
+        fitter.params["specular"].add_(torch.randn(n, 2, generator=torch.Generator().manual_seed(0)))
+    value, grad = fitter._specular_prior()
+    sp = fitter.params["specular"].detach().double().requires_grad_(True)
+    nb = torch.from_numpy(fitter._neighbours)
+    ref = ((sp[:, None, :] - sp[nb]) ** 2).mean()  # the documented loss, through autograd
+    ref.backward()
+    assert value == pytest.approx(float(ref.detach()), rel=1e-9)
+    np.testing.assert_allclose(grad, sp.grad.numpy(), rtol=1e-9, atol=1e-15)
     fitter.params = {k: torch.nn.Parameter(v.detach()[: n // 2]) for k, v in fitter.params.items()}
     fitter._specular_prior()
     assert fitter._neighbours.shape == (n // 2, 4)  # recomputed when the model shrinks
