@@ -53,7 +53,7 @@ class FitConfig(BaseModel):
         "its material, shared by its neighbours, but any one Gaussian sees a highlight in few views: fitted "
         "alone, the strengths scatter (sim demo gripper, 10-90 %: 0.005 to 0.85; true 0.4) and petals that have none grow "
         "narrow highlights that explain one training view each. With the prior the gripper's strength is 0.45 "
-        "and the petals' 0.02. Held-out PSNR 24.9 -> 25.6 dB (sim sunflowers), 25.5 -> 27.1 (mug), 26.0 -> 27.0 "
+        "and the petals' 0.02. Held-out PSNR 24.9 -> 25.8 dB (sim sunflowers), 25.5 -> 27.1 (mug), 26.0 -> 27.0 "
         "(hammer); docs/results.md. 0 = off."))
     specular_neighbours: int = Field(8, ge=1, le=32, description=(
         "Nearest Gaussians (in E) each Gaussian's highlight is compared with by specular_smoothness; the "
