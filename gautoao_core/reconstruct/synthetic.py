@@ -61,6 +61,8 @@ def render_view(T_E_C: np.ndarray, intr: Intrinsics, highlight: tuple[float, flo
 
     highlight: (strength, shininess) of a white Blinn-Phong highlight on every sphere; the texture is
     then shaded ``ambient + diffuse * max(0, n . L)`` under the light ``light_E`` (unit, in E)."""
+    if highlight is not None and light_E is None:
+        raise ValueError("render_view: a highlight needs light_E, the unit direction towards the light in E")
     H, W = intr.height, intr.width
     v, u = np.mgrid[:H, :W].astype(np.float64)
     # pixel (u, v) is centred on (u, v): the capture convention (docs/capture-format.md)
