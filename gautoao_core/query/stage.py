@@ -65,6 +65,7 @@ def load_query_scene(scene_dir: Path) -> tuple[QueryScene, dict[str, Any]]:
 def scene_context(scene_dir: Path, capture_dir: Path | None, registry: Any, clip_ref: Any, splatter_ref: Any,
                   cfg: QueryConfig) -> SceneContext:
     from .. import __version__
+    from ..reconstruct.scene import splatter_for_scene
 
     scene, meta = load_query_scene(scene_dir)
     cached_graph(scene, scene_dir, cfg.two_stage.knn, cfg.two_stage.fill_radius_m)
@@ -92,7 +93,7 @@ def scene_context(scene_dir: Path, capture_dir: Path | None, registry: Any, clip
     grasp = {"capture": str(capture_dir) if capture_dir else None, "frames": len(T_E_C)}
     if "grasp" in info:
         grasp["T_E_object"] = info["grasp"]
-    return SceneContext(scene=scene, splatter=splatter_ref.create(registry), clip=clip_ref.create(registry),
+    return SceneContext(scene=scene, splatter=splatter_for_scene(splatter_ref, registry, meta), clip=clip_ref.create(registry),
                         T_E_C=T_E_C, K=K, width=width, height=height, T_W_E=T_W_E, grasp=grasp,
                         vocabulary=vocab, synonyms=syn, description=info.get("description") or info.get("object"),
                         tasks=list(info.get("tasks") or []),

@@ -49,12 +49,14 @@ def voxel_downsample(points: np.ndarray, colors: np.ndarray, voxel: float) -> tu
 
 
 def fused_cloud(views: Views, T_E_C: np.ndarray | None = None, max_points: int = 12000) -> InitCloud:
-    """Fuse the masked depth of all views in E; choose the smallest voxel that keeps <= max_points."""
+    """Fuse the masked depth of all views in E; choose the smallest voxel that keeps <= max_points, but
+    at least half the footprint of a pixel at the median depth."""
     T = views.T_E_C if T_E_C is None else T_E_C
     K = views.intrinsics.K
-    pts, cols = [], []
+    pts, cols, zs = [], [], []
     for k in range(len(views)):
         p_c, vu = backproject(views.depth[k], K, _erode(views.mask[k]))
+        zs.append(p_c[:, 2])
         pts.append(transform_points(T[k], p_c))
         cols.append(views.rgb[k][vu[:, 0], vu[:, 1]])
     points = np.concatenate(pts) if pts else np.zeros((0, 3))
@@ -78,6 +80,10 @@ def fused_cloud(views: Views, T_E_C: np.ndarray | None = None, max_points: int =
             lo_v = mid
         else:
             hi_v = mid
-    voxel = hi_v
+    # Never below half a pixel's footprint: with fewer points than max_points the bisection runs down
+    # to its floor, and the initial scales (bounded by the voxel) would start at a hundredth of a pixel,
+    # which the antialiased rasteriser renders almost transparent (and no gradient grows them back).
+    footprint = float(np.median(np.concatenate(zs))) / float(np.sqrt(K[0, 0] * K[1, 1]))
+    voxel = max(hi_v, 0.5 * footprint)
     p, c = voxel_downsample(points, colors, voxel)
     return InitCloud(p.astype(np.float32), np.clip(c, 0, 1).astype(np.float32), float(voxel), extent, len(points))

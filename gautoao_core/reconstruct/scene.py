@@ -10,8 +10,15 @@
                         <set>.weight       float32 (N,) blending-weight sum (0 = never observed)
                         langsplat.latents  float16 (N, L, 3), langsplat.levels str (L,),
                         langsplat.decoder.<param>  float32 decoder weights (LangSplat baseline)
-    meta.json         frames used, poses, intrinsics, config, versions, timings, sizes
+    meta.json         frames used, poses, intrinsics, config, versions, timings, sizes, and the
+                      ``rasterizer`` the model was fitted with (rasterize_mode, eps2d): queries
+                      render the scene that way (:func:`splatter_for_scene`)
     ckpt.pt           fit checkpoint (``--resume``)
+
+The Gaussians are fitted with the splatters' default "antialiased" mode (each opacity scaled per
+view by Mip-Splatting's 2D filter, see ``gautoao_core.splat.projection.antialias``). Viewers that
+render the classic 3DGS way show sub-pixel Gaussians slightly thicker and brighter than the fit
+saw them.
 
 Loading returns the stored arrays unchanged (bit-identical to what was saved) and decodes
 features on access: ``load_scene(d).features["clip_part"]`` is float32 (N, D).
@@ -47,6 +54,33 @@ _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 # ----------------------------------------------------------------------------- PLY
 #: Extra vertex properties of shading 'phong' (logit highlight strength, log shininess); viewers skip them.
 SPEC_FIELDS = ["spec_strength", "spec_shininess"]
+
+
+#: How scenes written before ``meta.json`` recorded their rasteriser were fitted: every splatter
+#: then used gsplat's classic mode with a 0.3 px^2 low-pass.
+LEGACY_RASTERIZER = {"rasterize_mode": "classic", "eps2d": 0.3}
+
+
+def rasterizer_of(splatter: Any) -> dict[str, Any] | None:
+    """``{rasterize_mode, eps2d}`` of a splatter whose options have both (the built-in ones), else None."""
+    o = getattr(splatter, "options", None)
+    if o is None or not hasattr(o, "rasterize_mode") or not hasattr(o, "eps2d"):
+        return None
+    return {"rasterize_mode": str(o.rasterize_mode), "eps2d": float(o.eps2d)}
+
+
+def splatter_for_scene(ref: Any, registry: Any, meta: Mapping[str, Any]) -> Any:
+    """The splatter of config reference ``ref``, set to rasterise as the scene was fitted
+    (``meta["rasterizer"]``; :data:`LEGACY_RASTERIZER` for scenes without the record). A model fitted
+    in one mode renders differently in the other, so the scene's record wins over the config's
+    options. Splatters without these options are created as configured."""
+    splatter = ref.create(registry)
+    want = meta.get("rasterizer") or LEGACY_RASTERIZER
+    have = rasterizer_of(splatter)
+    if have is None or have == want:
+        return splatter
+    opts = splatter.options.model_copy(update={k: want[k] for k in ("rasterize_mode", "eps2d")})
+    return registry.create(ref.kind, ref.plugin, opts)
 
 
 def ply_fields(n_rest: int) -> list[str]:

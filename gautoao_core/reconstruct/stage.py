@@ -24,7 +24,7 @@ from .data import Views, load_views, preprocess_frames, used_indices
 from .fit import FitResult, Fitter, GaussianModel, torch_threads
 from .init import fused_cloud
 from .poses import PoseCorrection, correction_of, poses_from_capture, refine_icp
-from .scene import CKPT_NAME, bytes_per_gaussian, feature_arrays, save_scene
+from .scene import CKPT_NAME, bytes_per_gaussian, feature_arrays, rasterizer_of, save_scene
 
 SCENE_FORMAT = 1
 
@@ -145,6 +145,7 @@ def build_scene(cap: Capture, rc: ReconstructConfig, registry: Any, *, scene_dir
         "intrinsics": {"width": intr.width, "height": intr.height, "fx": intr.fx, "fy": intr.fy, "cx": intr.cx,
                        "cy": intr.cy, "distortion": list(intr.distortion)},
         "fit_size": [views.width, views.height], "labels_info": cap.labels_info, "shading": fit.shading,
+        "rasterizer": rasterizer_of(splatter),
         "T_W_C": None if cap.T_W_C is None else cap.T_W_C.tolist(),
         "camera_correction": None if fit.camera_correction is None else fit.camera_correction.tolist(),
         "camera_correction_summary": correction_summary(fit.camera_correction),

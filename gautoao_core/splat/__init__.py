@@ -2,8 +2,9 @@
 
 Modules (torch and numba are imported lazily, never by ``import gautoao_core``):
 
-* :mod:`.projection` - EWA projection in plain torch (gsplat 1.5 conventions, 0.3 px low-pass,
-  opacity-aware radii), so ``means2d`` is a real graph intermediate.
+* :mod:`.projection` - EWA projection in plain torch (gsplat 1.5 conventions, ``eps2d`` low-pass,
+  opacity-aware radii), so ``means2d`` is a real graph intermediate; :func:`~.projection.antialias`
+  is gsplat's "antialiased" opacity scale.
 * :mod:`.reference` - ``torch-ref`` tile rasteriser differentiated by autograd (the oracle).
 * :mod:`.cpu` / :mod:`._numba_kernels` - the fast ``cpu`` rasteriser with an analytic backward.
 * :mod:`.render` - :func:`rasterize`, the functional core returning a ``RasterOutput``.

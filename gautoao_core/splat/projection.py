@@ -12,7 +12,9 @@ Conventions follow gsplat 1.5 ("classic" mode):
   ``[near_plane, far_plane]`` are culled;
 * perspective Jacobian evaluated at the mean, with x/z and y/z clamped to 1.3 x the half field of
   view (keeps huge off-screen Gaussians from exploding);
-* a 0.3 px^2 low-pass (``eps2d``) added to the 2D covariance's diagonal;
+* a low-pass (``eps2d`` px^2; gsplat's default 0.3) added to the 2D covariance's diagonal; the
+  splatter plugins default to 0.1 with the opacity rescaled by :func:`antialias` (gsplat's
+  "antialiased" mode), see ``plugins/splatters``;
 * opacity-aware bounding box: ``radius = ceil(extend * sqrt(cov2d_ii))`` with
   ``extend = min(3.33, sqrt(2 ln(255 o)))``, so every pixel whose alpha passes the 1/255 threshold
   lies inside the box; Gaussians with opacity < 1/255 or a box entirely off-screen are culled
@@ -64,6 +66,23 @@ class Projected:
     @property
     def visible(self) -> torch.Tensor:
         return (self.radii > 0).all(dim=-1)
+
+
+def antialias(proj: Projected, eps2d: float) -> Projected:
+    """Mip-Splatting's 2D filter (gsplat ``rasterize_mode="antialiased"``): scale each opacity by
+    ``sqrt(det(S) / det(S + eps2d I))``, S the undilated 2D covariance, so that dilating a Gaussian
+    spreads its mass instead of adding to it: its footprint integrates like the Gaussian over a
+    pixel-sized filter. Differentiable through the conics (which every backend's projection
+    differentiates).
+
+    With conic (a, b, c) = inv(S + eps2d I), the ratio is ``1 - eps2d (a + c) + eps2d^2 (a c - b^2)``
+    (the characteristic polynomial of S + eps2d I at eps2d, divided by its determinant)."""
+    import dataclasses
+
+    a, b, c = proj.conics.unbind(-1)
+    ratio = 1.0 - eps2d * (a + c) + eps2d * eps2d * (a * c - b * b)
+    # floor 1e-12: a point Gaussian (S = 0) gets scale 1e-6 and a finite gradient (as gsplat's 1e-6)
+    return dataclasses.replace(proj, opacities=proj.opacities * ratio.clamp_min(1e-12).sqrt())
 
 
 def check_inputs(means, quats, scales, opacities, colors, viewmats, Ks, width, height, backgrounds=None) -> None:
@@ -131,9 +150,15 @@ def project(
     eps2d: float = EPS2D,
     tile_size: int = TILE_SIZE,
 ) -> Projected:
-    """Project N Gaussians into C pinhole cameras (see module docstring for the conventions)."""
+    """Project N Gaussians into C pinhole cameras (see module docstring for the conventions).
+
+    Computes in float64 and returns the input's dtype, as the numba twin does: the covariance of a
+    flat Gaussian is a small difference of large terms, and float32 there moves its
+    :func:`antialias` scale by several per cent."""
     import torch
 
+    out_dtype = means.dtype
+    means, quats, scales, viewmats, Ks = (t.double() for t in (means, quats, scales, viewmats, Ks))
     C = viewmats.shape[0]
     R = viewmats[:, :3, :3]  # (C, 3, 3)
     t = viewmats[:, :3, 3]  # (C, 3)
@@ -192,5 +217,5 @@ def project(
         ty1 = torch.ceil((my + ry) / tile_size).clamp(0, th)
         rects = torch.stack([tx0, ty0, tx1, ty1], dim=-1)
         rects = rects.where(good[..., None], torch.zeros_like(rects)).to(torch.int32)
-    return Projected(means2d=means2d, conics=conics, depths=z, radii=radii,
-                     opacities=opacities[None, :].expand(C, -1), tile_rects=rects)
+    return Projected(means2d=means2d.to(out_dtype), conics=conics.to(out_dtype), depths=z.to(out_dtype),
+                     radii=radii, opacities=opacities[None, :].expand(C, -1), tile_rects=rects)

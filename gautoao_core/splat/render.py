@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 from gautoao_core.interfaces import RasterOutput
 
-from .projection import check_inputs, project
+from .projection import antialias, check_inputs, project
 
 if TYPE_CHECKING:
     import torch
@@ -45,6 +45,7 @@ def rasterize(
     eps2d: float = 0.3,
     tile_size: int = 16,
     projection: str = "auto",
+    rasterize_mode: str = "classic",
 ) -> RasterOutput:
     """gsplat-like rasterisation on the CPU; shapes as in :class:`gautoao_core.interfaces.Splatter`.
 
@@ -53,6 +54,7 @@ def rasterize(
     (means2d (C,N,2) with grad, radii (C,N,2) int32, visible (C,N), depths (C,N), conics (C,N,3),
     width, height, n_cameras, tile_size). ``projection``: "torch" (autograd), "numba" (analytic
     backward, no gradient to viewmats/Ks) or "auto" (numba for the cpu backend, torch otherwise).
+    ``rasterize_mode``: "classic" or "antialiased" (:func:`~.projection.antialias`), as gsplat.
     """
     check_inputs(means, quats, scales, opacities, colors, viewmats, Ks, width, height, backgrounds)
     width, height = int(width), int(height)
@@ -61,6 +63,10 @@ def rasterize(
         from .cpu import project as projector
     proj = projector(means, quats, scales, opacities, viewmats, Ks, width, height,
                    near_plane=near_plane, far_plane=far_plane, eps2d=eps2d, tile_size=tile_size)
+    if rasterize_mode == "antialiased":
+        proj = antialias(proj, eps2d)
+    elif rasterize_mode != "classic":
+        raise ValueError(f"rasterize_mode must be 'classic' or 'antialiased', got {rasterize_mode!r}")
     blend = BLENDERS.get(backend) or _blender(backend)
     raw, depth_sum, T = blend(proj, colors, width, height, tile_size=tile_size)
     alphas = (1.0 - T)[..., None]

@@ -48,7 +48,14 @@ from gautoao_core.registry import ComponentSpec, PluginOptions
 
 
 class _CommonOptions(PluginOptions):
-    eps2d: float = Field(0.3, ge=0.0, description="low-pass added to the 2D covariance diagonal, px^2 (gsplat's 0.3)")
+    eps2d: float = Field(0.1, ge=0.0, description=(
+        "low-pass added to the 2D covariance diagonal, px^2. 0.1 (Mip-Splatting's 2D filter, about a "
+        "one-pixel box) with rasterize_mode 'antialiased'; gsplat's own default is 0.3 classic, which "
+        "blurs every Gaussian by 0.55 px and cost 1.7 dB of held-out PSNR on the sim demo"))
+    rasterize_mode: Literal["classic", "antialiased"] = Field("antialiased", description=(
+        "'antialiased' scales each opacity by sqrt(det(S) / det(S + eps2d I)) so the low-pass spreads a "
+        "Gaussian's mass instead of adding to it (gsplat's rasterize_mode; Mip-Splatting); 'classic' "
+        "adds eps2d without that (the original 3DGS)"))
 
 
 class TorchRefOptions(_CommonOptions):
@@ -62,8 +69,6 @@ class CpuOptions(_CommonOptions):
 class GsplatOptions(_CommonOptions):
     tile_size: int = Field(16, ge=1, le=256, description="gsplat tile size in pixels")
     packed: bool = Field(False, description="gsplat packed mode (less memory for large scenes)")
-    rasterize_mode: Literal["classic", "antialiased"] = Field(
-        "classic", description="gsplat rasterize_mode; 'antialiased' rescales opacity (Mip-Splatting)")
 
 
 def _cpu_blended(backend: str):
@@ -101,7 +106,8 @@ def _cpu_blended(backend: str):
                 return rasterize(means, quats, scales, opacities, colors, viewmats, Ks, width, height,
                                  near_plane=near_plane, far_plane=far_plane, backgrounds=backgrounds,
                                  backend=backend, eps2d=self.options.eps2d,
-                                 tile_size=getattr(self.options, "tile_size", 16))
+                                 tile_size=getattr(self.options, "tile_size", 16),
+                                 rasterize_mode=self.options.rasterize_mode)
 
         if backend == "cpu":
             def weighted_sums(self, means, quats, scales, opacities, targets, viewmats, Ks, width, height, *,
@@ -110,7 +116,7 @@ def _cpu_blended(backend: str):
                 import torch
 
                 from gautoao_core.splat import cpu
-                from gautoao_core.splat.projection import check_inputs
+                from gautoao_core.splat.projection import antialias, check_inputs
 
                 check_inputs(means, quats, scales, opacities, means.new_zeros((means.shape[0], 1)), viewmats, Ks,
                              width, height, None)
@@ -118,6 +124,8 @@ def _cpu_blended(backend: str):
                 with self._threads(), torch.no_grad():
                     proj = cpu.project(means, quats, scales, opacities, viewmats, Ks, int(width), int(height),
                                        near_plane=near_plane, far_plane=far_plane, eps2d=self.options.eps2d)
+                    if self.options.rasterize_mode == "antialiased":
+                        proj = antialias(proj, self.options.eps2d)
                     return cpu.weighted_sums(proj, targets, int(width), int(height))
 
     _CpuSplatter.__name__ = _CpuSplatter.__qualname__ = "TorchRefSplatter" if backend == "torch-ref" else "CpuSplatter"

@@ -87,12 +87,15 @@ def test_extrinsic_correction_undoes_a_calibration_error(miscalibrated, splatter
     off, psnr_off = _fit_and_score(root, False, splatter)
     on, psnr_on = _fit_and_score(root, True, splatter)
     assert off.camera_correction is None and on.camera_correction is not None
-    assert psnr_on > psnr_off + 1.0, (psnr_off, psnr_on)
+    # 0.90 dB since the eleventh session's antialiased rasteriser and faster scale step (1.5 dB
+    # before; 1.02 dB with the antialiased mode alone): docs/results.md, eleventh session.
+    assert psnr_on > psnr_off + 0.6, (psnr_off, psnr_on)
     # The correction follows the silhouettes, which the alpha loss holds outside the mask. The
     # default one-pixel background clearance makes the background known on most of the band
-    # around the mask, where that loss is lifted, so the correction gains less here (1.5 dB) than
-    # with the earlier 4 px (2.1 dB; docs/results.md, ninth session; 2.0 dB since the specular prior,
-    # tenth session): the mechanism itself must keep its larger effect where the alpha loss holds.
+    # around the mask, where that loss is lifted, so the correction gains less here than with the
+    # earlier 4 px (2.1 dB; docs/results.md, ninth session; 2.0 dB since the specular prior, tenth
+    # session; 1.85 dB in the eleventh): the mechanism itself must keep its larger effect where the
+    # alpha loss holds.
     _, psnr_off4 = _fit_and_score(root, False, splatter, background_clearance_px=4)
     _, psnr_on4 = _fit_and_score(root, True, splatter, background_clearance_px=4)
     assert psnr_on4 > psnr_off4 + 1.5, (psnr_off4, psnr_on4)

@@ -158,6 +158,7 @@ def test_stage_builds_reloadable_scene_with_both_lifting_modes(built_scene, tiny
     assert meta["frames_excluded"][0]["name"] == "frame_00003"
     assert meta["n_gaussians"] == len(s.model) and len(meta["T_E_C"]) == 9
     assert {"gautoao", "torch", "numpy"} <= set(meta["versions"])
+    assert meta["rasterizer"] == {"rasterize_mode": "antialiased", "eps2d": 0.1}  # the splatter's defaults
     assert {"poses", "init", "fit", "lift_learning_free", "lift_langsplat"} <= set(meta["timings_s"])
     assert meta["lifting"]["mb_at_100k_gaussians"] < 500
     assert (scene_dir / "ckpt.pt").exists()

@@ -40,6 +40,21 @@ def test_init_points_lie_on_the_object_and_respect_the_budget(tiny_views):
     assert c[0] > c[2] + 0.2 and c[1] > c[2] + 0.15
 
 
+def test_small_captures_start_with_gaussians_a_pixel_can_see(tiny_views):
+    """With fewer masked points than max_points the voxel used to fall to 1e-4 of the extent and the
+    initial scales to a hundredth of a pixel, which the antialiased rasteriser renders almost
+    transparent: the voxel is at least half a pixel's footprint at the median depth."""
+    from gautoao_core.reconstruct.fit import GaussianModel
+
+    views = tiny_views
+    m = views.mask.astype(bool) & (views.depth > 0)
+    footprint = float(np.median(views.depth[m])) / float(np.sqrt(views.intrinsics.K[0, 0] * views.intrinsics.K[1, 1]))
+    cloud = fused_cloud(views, max_points=10 ** 6)  # every point fits: the bisection runs to its floor
+    assert cloud.voxel >= 0.45 * footprint  # (the init takes the median over eroded masks)
+    scales = np.exp(GaussianModel.from_cloud(cloud).log_scales)
+    assert np.median(scales) > 0.1 * footprint
+
+
 APC = Path(__file__).resolve().parents[3] / "shared" / "data" / "apc-shelf-scene-0000"
 
 

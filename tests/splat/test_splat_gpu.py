@@ -18,16 +18,21 @@ def _to(sc, dev):
 
 
 @pytest.mark.parametrize("seed", range(8))
-def test_gsplat_matches_torch_ref(seed):
+@pytest.mark.parametrize("mode", ["antialiased", "classic"])
+def test_gsplat_matches_torch_ref(seed, mode):
     from gautoao_core.registry import load_registry
 
     reg = load_registry()
-    ref, gs = reg.create("splatter", "torch-ref"), reg.create("splatter", "gsplat")
+    opts = {"rasterize_mode": mode, "eps2d": 0.1 if mode == "antialiased" else 0.3}
+    ref, gs = reg.create("splatter", "torch-ref", opts), reg.create("splatter", "gsplat", opts)
     d = (1, 4, 32)[seed % 3]
     sc = hard_scene(seed, d)
     out_r, g_r, meta_r = render_and_grads(ref, sc)
     out_g, g_g, meta_g = render_and_grads(gs, _to(sc, "cuda"))
-    assert (meta_g["radii"].cpu() == meta_r["radii"]).float().mean() > 0.99
+    if mode == "classic":
+        assert (meta_g["radii"].cpu() == meta_r["radii"]).float().mean() > 0.99
+    else:  # our boxes use the unscaled opacity (gsplat may use the scaled one): never smaller
+        assert (meta_g["radii"].cpu() <= meta_r["radii"]).float().mean() > 0.99
     # gsplat uses fast-math exp and its own summation order: a few pixels at the blending thresholds
     # may differ, so the forward check is on the mean and a high quantile, gradients by norm.
     for k in ("colors", "alphas"):
