@@ -22,6 +22,11 @@ Usage::
     out.meta["means2d"].retain_grad()   # before backward, for densification
     # densify with gautoao_core.splat.strategy.DensifyStrategy (works with every backend)
 
+Every backend rasterises in gsplat's "antialiased" mode by default (``rasterize_mode``, ``eps2d``
+0.1 px^2: each opacity scaled so the low-pass keeps the Gaussian's mass; see
+:func:`gautoao_core.splat.projection.antialias`); ``{"rasterize_mode": "classic", "eps2d": 0.3}`` is
+the original 3DGS rasteriser.
+
 Arguments: means (N,3) world; quats (N,4) wxyz (any norm); scales (N,3) linear; opacities (N,)
 in [0,1]; colors (N,D), any D (64 and more is fine); viewmats (C,4,4) world-to-camera (OpenCV);
 Ks (C,3,3). Gradients reach means, quats, scales, opacities and colors.

@@ -88,7 +88,7 @@ def test_extrinsic_correction_undoes_a_calibration_error(miscalibrated, splatter
     on, psnr_on = _fit_and_score(root, True, splatter)
     assert off.camera_correction is None and on.camera_correction is not None
     # 0.90 dB since the eleventh session's antialiased rasteriser and faster scale step (1.5 dB
-    # before; 1.02 dB with the antialiased mode alone): docs/results.md, eleventh session.
+    # before; 1.02 dB with the antialiased mode alone, two threads): docs/results.md, eleventh session.
     assert psnr_on > psnr_off + 0.6, (psnr_off, psnr_on)
     # The correction follows the silhouettes, which the alpha loss holds outside the mask. The
     # default one-pixel background clearance makes the background known on most of the band
