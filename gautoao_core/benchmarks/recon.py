@@ -12,7 +12,6 @@ uses 8 frames at 160x120 and 50 fit steps (a smoke run, not a measurement).
 
 from __future__ import annotations
 
-import json as _json
 import os
 import tempfile
 import time
@@ -64,9 +63,7 @@ def run(json: bool = False, quick: bool = False, out: str | None = None) -> list
     rows.append({"benchmark": "recon", "step": "capture + preprocess (inputs, not part of the stage)",
                  "seconds": round(t_inputs, 3), **info})
     rows.append({"benchmark": "recon", "step": "build_scene wall time (both lifting modes)", "seconds": round(wall, 3), **info})
-    if json:
-        print(_json.dumps(rows, indent=2))
-    else:
+    if not json:  # with --json the bench command prints the rows
         print(f"reconstruct on the demo capture: {info['frames']} frames at {info['size']}, {info['gaussians']} Gaussians, "
               f"{info['iterations']} steps, splatter {info['splatter']}, {info['cpus']} CPUs")
         for r in rows:

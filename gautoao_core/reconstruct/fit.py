@@ -30,9 +30,11 @@ import numpy as np
 
 from ..errors import GautoaoError
 from ..progress import progress
+from .colour import moved_colours
 from .config import ReconstructConfig
 from .data import Views
 from .init import InitCloud
+from .losses import LossWeights, image_loss, ssim_target_stats
 from .poses import world_to_camera
 
 #: Zeroth-order SH basis constant: colour = 0.5 + C0 * f_dc (the 3DGS PLY convention).
@@ -274,47 +276,6 @@ def render(splatter: Any, model: GaussianModel | dict[str, Any], T_E_C: np.ndarr
 
 
 # ----------------------------------------------------------------------------- losses
-def _gauss_window(size: int = 11, sigma: float = 1.5):
-    import torch
-
-    x = torch.arange(size, dtype=torch.float32) - size // 2
-    g = torch.exp(-(x * x) / (2 * sigma * sigma))
-    return g / g.sum()
-
-
-def _blur(t: Any) -> Any:
-    """11-tap Gaussian blur (sigma 1.5) of (C, ch, H, W), separable, replicated borders."""
-    import torch.nn.functional as F
-
-    ch = t.shape[1]
-    g = _gauss_window().to(t)
-    kx = g.view(1, 1, 1, -1).repeat(ch, 1, 1, 1)
-    ky = g.view(1, 1, -1, 1).repeat(ch, 1, 1, 1)
-    t = F.conv2d(F.pad(t, (5, 5, 0, 0), mode="replicate"), kx, groups=ch)
-    return F.conv2d(F.pad(t, (0, 0, 5, 5), mode="replicate"), ky, groups=ch)
-
-
-def ssim_target_stats(b: Any) -> tuple[Any, Any]:
-    """The local mean and mean square of a target image (C, H, W, 3) that :func:`ssim_map` needs;
-    a fit compares each view with the same target again and again, so it keeps these."""
-    y = b.permute(0, 3, 1, 2)
-    return _blur(y), _blur(y * y)
-
-
-def ssim_map(a: Any, b: Any, b_stats: tuple[Any, Any] | None = None) -> Any:
-    """SSIM per pixel of (C, H, W, 3) images in [0, 1] (11x11 Gaussian window, sigma 1.5).
-    ``b_stats``: :func:`ssim_target_stats` of ``b``, when already known."""
-    x, y = a.permute(0, 3, 1, 2), b.permute(0, 3, 1, 2)
-    my, myy = ssim_target_stats(b) if b_stats is None else b_stats
-    mx = _blur(x)
-    sxx = _blur(x * x) - mx * mx
-    syy = myy - my * my
-    sxy = _blur(x * y) - mx * my
-    c1, c2 = 0.01 ** 2, 0.03 ** 2
-    s = ((2 * mx * my + c1) * (2 * sxy + c2)) / ((mx * mx + my * my + c1) * (sxx + syy + c2))
-    return s.permute(0, 2, 3, 1)
-
-
 def masked_psnr(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray) -> float:
     """PSNR (dB) over the mask's pixels of float images in [0, 1]: pred/gt (..., H, W, 3), mask (..., H, W)."""
     m = mask.astype(bool)
@@ -602,7 +563,9 @@ class Fitter:
 
         self.params = {k: torch.nn.Parameter(v.detach().clone()) for k, v in tensors.items()}
         lrs = self._lrs()
-        self.opts = {k: torch.optim.Adam([p], lr=lrs[k], eps=1e-15) for k, p in self.params.items()}
+        # fused: one kernel per parameter instead of a dozen ops (about 1 ms a step at 18k Gaussians)
+        self.opts = {k: torch.optim.Adam([p], lr=lrs[k], eps=1e-15, fused=p.device.type in ("cpu", "cuda"))
+                     for k, p in self.params.items()}
 
     def model_params(self) -> dict[str, Any]:
         """The parameters under the GaussianModel names (means, quats, log_scales, ...)."""
@@ -631,54 +594,42 @@ class Fitter:
         Ks[:, 1, 2] -= y0
         shading = None if self.shading is None else {**self.shading, "model": self.fc.shading}
         R_E_W = None if self.R_E_W is None else self.R_E_W[k]
+        M = None
         if self.cam_xi is not None and self.step >= self.cfg.poses.extrinsic_from:
             # extrinsic lr is in (rad, extent units): scale the translation by the object's extent
             xi = torch.cat([self.cam_xi[:3], self.cam_xi[3:] * self.extent])
             M = self.T_E_C[k] @ torch.linalg.inv(se3_exp(xi)) @ self.T_C_E[k]
-            mp = moved_params(mp, M)
-            R_E_W = None if R_E_W is None else M[:3, :3] @ R_E_W
-        means, quats, scales, opac = activated(mp)
-        colors = rgb_of(mp, self.centres[k], shading, R_E_W)
+        means, quats, colors = moved_colours(mp, self.centres[k], shading, R_E_W, M, fused=self.fc.fused_cpu)
+        scales, opac = torch.exp(mp["log_scales"]), torch.sigmoid(mp["logit_opacities"])
         out = self.splatter.rasterize(means, quats, scales, opac, colors, self.vm[k:k + 1], Ks, x1 - x0, y1 - y0)
         gt, m, dgt = (t[k:k + 1, y0:y1, x0:x1] for t in (self.rgb, self.mask, self.depth))
-        msum = m.sum().clamp_min(1.0)
-        pred = out.colors
-        band = None
+        band = bg = None
         if self.bg is not None:
             band = self.band[k:k + 1, y0:y1, x0:x1]
             bg = self.bg[:, y0:y1, x0:x1]
             if self.bg_unseen is not None:
                 bg = torch.where(self.bg_seen[:, y0:y1, x0:x1], bg, self.bg_unseen[:, y0:y1, x0:x1])
-            pred = pred + (1 - out.alphas) * bg
-        r = m if band is None else m + band  # the pixels the photometric loss compares
-        rsum = r.sum().clamp_min(1.0)
-        l1 = ((pred - gt).abs() * r).sum() / (3 * rsum)
-        loss = (1 - self.fc.ssim_weight) * l1
-        if self.fc.ssim_weight > 0:
-            gt_r = gt * r
-            stats = self._ssim_targets.get(k)
-            if stats is None:  # the same crop of the same view every time it comes up: keep its stats
-                with torch.no_grad():
-                    stats = ssim_target_stats(gt_r)
-                if self._ssim_bytes + 8 * gt_r.numel() <= SSIM_CACHE_BYTES:
-                    self._ssim_targets[k] = stats
-                    self._ssim_bytes += 8 * gt_r.numel()
-            s = ssim_map(pred * r, gt_r, stats)
-            loss = loss + self.fc.ssim_weight * (((1 - s) * r).sum() / (3 * rsum))
-        if self.fc.depth_weight > 0:
-            dv = m * (dgt > 0).float()
-            if float(dv.sum()) > 0:
-                dl = ((out.depths - dgt).abs() * dv).sum() / dv.sum().clamp_min(1.0) / self.extent
-                loss = loss + self.fc.depth_weight * dl
-        if self.fc.alpha_weight > 0:
-            a_err = (out.alphas - m).abs()
-            loss = loss + self.fc.alpha_weight * (a_err.mean() if band is None else (a_err * (1 - band)).mean())
-        psnr = float("nan")
-        if with_psnr:
+        weights = LossWeights(self.fc.ssim_weight, self.fc.depth_weight, self.fc.alpha_weight, self.extent)
+        loss, mse = image_loss(out.colors, out.alphas, out.depths, gt, m, band, bg, dgt, weights,
+                               fused=self.fc.fused_cpu, ssim_stats=lambda: self._ssim_stats(k, gt, m, band))
+        psnr = 10 * math.log10(1.0 / max(float(mse), 1e-12)) if with_psnr else float("nan")
+        msum = float(m.sum())
+        return loss, psnr, out.meta, max(msum, 1.0) / float(m[..., 0].numel())
+
+    def _ssim_stats(self, k: int, gt: Any, m: Any, band: Any) -> tuple[Any, Any]:
+        """SSIM statistics of view k's loss target (torch loss only): the same crop of the same view
+        every time it comes up, so they are kept while they fit in SSIM_CACHE_BYTES."""
+        import torch
+
+        stats = self._ssim_targets.get(k)
+        if stats is None:
+            gt_r = gt * (m if band is None else m + band)
             with torch.no_grad():
-                mse = float((((pred.clamp(0, 1) - gt) ** 2) * m).sum() / (3 * msum))
-            psnr = 10 * math.log10(1.0 / max(mse, 1e-12))
-        return loss, psnr, out.meta, float(msum) / float(m[..., 0].numel())
+                stats = ssim_target_stats(gt_r)
+            if self._ssim_bytes + 8 * gt_r.numel() <= SSIM_CACHE_BYTES:
+                self._ssim_targets[k] = stats
+                self._ssim_bytes += 8 * gt_r.numel()
+        return stats
 
     @property
     def _specular_prior_on(self) -> bool:

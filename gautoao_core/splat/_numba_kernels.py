@@ -5,7 +5,8 @@ conics (C,N,3), opac (C,N), colors (N,D), depths (C,N) float32; radii (C,N,2) in
 ``offsets`` (C*tiles+1,) int64 and ``ids`` (n_isect,) int32, each tile's Gaussians front to back.
 
 Work split: one tile per parallel iteration. Inside a tile the loop runs over the tile's Gaussians
-(outer) and only the pixels of that Gaussian's bounding box (inner): the box holds every pixel
+(outer) and only the pixels of that Gaussian's bounding box (inner), and in each box row only the
+span that the ellipse of alpha >= 1/255 may reach (:func:`_span`): the box holds every pixel
 whose alpha passes 1/255 (see projection.py), so the result equals gsplat's all-pixels-of-the-tile
 rule while doing far less work. The tile stops once all its pixels are saturated (T <= 1e-4).
 Backward walks each tile back to front, rebuilding transmittance by division (alpha <= 0.999),
@@ -104,6 +105,26 @@ def _smax(o):
 
 
 @_jit(inline="always")
+def _span(dy, ca, cb, cc, smax, mx, xa, xb):
+    """The part [xs, xe) of the box row [xa, xb) at offset dy = my - (py + 0.5) where the ellipse
+    sigma(dx) = a dx^2 / 2 + b dx dy + c dy^2 / 2 <= smax may hold (dx = mx - (px + 0.5)), with a
+    pixel of margin; empty when the row misses it. The Gaussians of a fit are a few pixels wide, and
+    about four fifths of their box pixels lie outside the ellipse: this skips them. The exact test
+    still decides the pixels inside, so the result is the same as looping over the whole box."""
+    if ca < _F(1e-4):  # nearly degenerate along x: keep the box row
+        return xa, xb
+    disc = cb * cb * dy * dy - ca * (cc * dy * dy - _F(2.0) * smax)
+    if disc < _ZERO:
+        return xa, xa
+    rt = _F(math.sqrt(disc))
+    d_lo = (-cb * dy - rt) / ca
+    d_hi = (-cb * dy + rt) / ca
+    xs = int(math.floor(mx - _HALF - d_hi)) - 1
+    xe = int(math.ceil(mx - _HALF - d_lo)) + 2
+    return max(xs, xa), min(max(xe, xa), xb)
+
+
+@_jit(inline="always")
 def _tile(t, nt, tiles_x, width, height):
     """(camera, x0, y0, x1, y1) of flat tile index t: the tile's half-open pixel ranges."""
     c = t // nt
@@ -120,7 +141,7 @@ def raster_fwd(means2d, conics, opac, colors, depths, radii, offsets, ids, width
                out_col, out_dep, out_T, out_last):
     """Front-to-back blending. Writes out_col (C,H,W,D) (no background), out_dep (C,H,W) sum of
     w*z, out_T (C,H,W) final transmittance, out_last (C,H,W) int32 = 1 + list index of the last
-    Gaussian blended at each pixel (0 = none)."""
+    Gaussian blended at each pixel (0 = none); every pixel of the tiles is written."""
     D = colors.shape[1]
     nt = tiles_x * tiles_y
     ntot = out_col.shape[0] * nt
@@ -129,6 +150,10 @@ def raster_fwd(means2d, conics, opac, colors, depths, radii, offsets, ids, width
         npix = (x1 - x0) * (y1 - y0)
         T = np.ones(_TS * _TS, np.float32)
         done = np.zeros(_TS * _TS, np.bool_)
+        # the tile's sums stay in local buffers while it blends (written out once at the end)
+        acc = np.zeros((_TS * _TS, D), np.float32)
+        acc_z = np.zeros(_TS * _TS, np.float32)
+        last = np.zeros(_TS * _TS, np.int32)
         ndone = 0
         start = offsets[t]
         end = offsets[t + 1]
@@ -147,7 +172,8 @@ def raster_fwd(means2d, conics, opac, colors, depths, radii, offsets, ids, width
             col = colors[g]
             for py in range(ya, yb):
                 dy = my - (_F(py) + _HALF)
-                for px in range(xa, xb):
+                xs, xe = _span(dy, ca, cb, cc, smax, mx, xa, xb)
+                for px in range(xs, xe):
                     i = (py - y0) * _TS + (px - x0)
                     if done[i]:
                         continue
@@ -164,17 +190,21 @@ def raster_fwd(means2d, conics, opac, colors, depths, radii, offsets, ids, width
                         ndone += 1
                         continue
                     w = alpha * T[i]
-                    row = out_col[c, py, px]
                     for d in range(D):
-                        row[d] += w * col[d]
-                    out_dep[c, py, px] += w * z
+                        acc[i, d] += w * col[d]
+                    acc_z[i] += w * z
                     T[i] = nT
-                    out_last[c, py, px] = k - start + 1
+                    last[i] = k - start + 1
             if ndone == npix:
                 break
         for py in range(y0, y1):
             for px in range(x0, x1):
-                out_T[c, py, px] = T[(py - y0) * _TS + (px - x0)]
+                i = (py - y0) * _TS + (px - x0)
+                out_T[c, py, px] = T[i]
+                out_dep[c, py, px] = acc_z[i]
+                out_last[c, py, px] = last[i]
+                for d in range(D):
+                    out_col[c, py, px, d] = acc[i, d]
 
 
 @_jit(parallel=True)
@@ -195,6 +225,8 @@ def raster_bwd(means2d, conics, opac, colors, depths, radii, offsets, ids, width
         last = np.zeros(_TS * _TS, np.int64)
         GS = np.zeros(_TS * _TS, np.float32)  # sum_d G_d * (blended value behind the current Gaussian)
         R0 = np.zeros(_TS * _TS, np.float32)  # dL/dT_final * T_final
+        Gl = np.zeros((_TS * _TS, D), np.float32)  # the tile's output gradients, local
+        Gz = np.zeros(_TS * _TS, np.float32)
         maxlast = 0
         for py in range(y0, y1):
             for px in range(x0, x1):
@@ -203,6 +235,9 @@ def raster_bwd(means2d, conics, opac, colors, depths, radii, offsets, ids, width
                 last[i] = out_last[c, py, px]
                 R0[i] = g_T[c, py, px] * T[i]
                 maxlast = max(maxlast, last[i])
+                Gz[i] = g_dep[c, py, px]
+                for d in range(D):
+                    Gl[i, d] = g_col[c, py, px, d]
         for j in range(maxlast - 1, -1, -1):
             k = start + j
             g = ids[k]
@@ -227,7 +262,8 @@ def raster_bwd(means2d, conics, opac, colors, depths, radii, offsets, ids, width
             gz = _ZERO
             for py in range(ya, yb):
                 dy = my - (_F(py) + _HALF)
-                for px in range(xa, xb):
+                xs, xe = _span(dy, ca, cb, cc, smax, mx, xa, xb)
+                for px in range(xs, xe):
                     i = (py - y0) * _TS + (px - x0)
                     if j >= last[i]:
                         continue
@@ -243,12 +279,11 @@ def raster_bwd(means2d, conics, opac, colors, depths, radii, offsets, ids, width
                     one_m = _ONE - alpha
                     tb = T[i] / one_m
                     w = alpha * tb
-                    G = g_col[c, py, px]
-                    gd = g_dep[c, py, px]
+                    gd = Gz[i]
                     gdotc = gd * z
                     for d in range(D):
-                        bcol[d] += w * G[d]
-                        gdotc += G[d] * col[d]
+                        bcol[d] += w * Gl[i, d]
+                        gdotc += Gl[i, d] * col[d]
                     gz += w * gd
                     dl_da = tb * gdotc - (GS[i] + R0[i]) / one_m
                     GS[i] += w * gdotc
@@ -302,7 +337,8 @@ def raster_weighted_sums(means2d, conics, opac, radii, offsets, ids, width, heig
             acc = pair_sums[k]
             for py in range(ya, yb):
                 dy = my - (_F(py) + _HALF)
-                for px in range(xa, xb):
+                xs, xe = _span(dy, ca, cb, cc, smax, mx, xa, xb)
+                for px in range(xs, xe):
                     i = (py - y0) * _TS + (px - x0)
                     if done[i]:
                         continue

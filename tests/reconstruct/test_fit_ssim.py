@@ -9,8 +9,9 @@ import torch
 
 import gautoao_core.reconstruct.fit as fitmod
 from gautoao_core.reconstruct.config import ReconstructConfig
-from gautoao_core.reconstruct.fit import Fitter, GaussianModel, ssim_map, ssim_target_stats
+from gautoao_core.reconstruct.fit import Fitter, GaussianModel
 from gautoao_core.reconstruct.init import fused_cloud
+from gautoao_core.reconstruct.losses import ssim_map, ssim_target_stats
 
 
 def test_ssim_with_kept_target_stats_equals_the_full_computation():
@@ -29,7 +30,8 @@ def test_ssim_with_kept_target_stats_equals_the_full_computation():
 
 
 def _fit(views, splatter, steps=30):
-    cfg = ReconstructConfig(iterations=steps, fit={"densify_from": 10, "densify_every": 10, "init_max_points": 400})
+    cfg = ReconstructConfig(iterations=steps, fit={"densify_from": 10, "densify_every": 10, "init_max_points": 400,
+                                                   "fused_cpu": False})  # the kept stats serve the torch loss
     cloud = fused_cloud(views, max_points=cfg.fit.init_max_points)
     init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)
     fitter = Fitter(views, splatter, cfg, init, cloud.extent, seed=0, log=lambda s: None)
