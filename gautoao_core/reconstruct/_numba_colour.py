@@ -237,18 +237,3 @@ def colour_bwd(means, quats, normals, sh0, rest, spec, R, t, qa, centre, L_E, am
         shared[i, 18] = gLz
         shared[i, 19] = g_amb
         shared[i, 20] = g_dif
-
-
-def warm() -> None:
-    """Compile (or load from the cache) on a tiny problem."""
-    f = np.float32
-    N = 2
-    m, q, n = np.ones((N, 3), f), np.tile(np.array([1, 0, 0, 0], f), (N, 1)), np.ones((N, 3), f)
-    sh0, sp = np.zeros((N, 3), f), np.zeros((N, 2), f)
-    R, t, qa, c, L = np.eye(3, dtype=f), np.zeros(3, f), np.array([1, 0, 0, 0], f), np.zeros(3, f), np.array([0, 0, 1], f)
-    for rest in (np.zeros((N, 0, 3), f), np.zeros((N, 3, 3), f)):
-        outs = (np.zeros((N, 3), f), np.zeros((N, 4), f), np.zeros((N, 3), f))
-        colour_fwd(m, q, n, sh0, rest, sp, R, t, qa, c, L, f(0.5), f(0.5), 2, *outs)
-        colour_bwd(m, q, n, sh0, rest, sp, R, t, qa, c, L, f(0.5), f(0.5), 2, *outs,
-                   np.zeros((N, 3), f), np.zeros((N, 4), f), np.zeros((N, 3), f), np.zeros((N, 3), f),
-                   np.zeros_like(rest), np.zeros((N, 2), f), np.zeros((N, SHARED_COLS), f))

@@ -283,16 +283,3 @@ def image_loss(col, alp, dep, gt, m, band, bg, dgt, w, ssim_weight, depth_weight
                 ga += _F(ka) * _sign(d) * keep
             g_alp[y, x] = ga
     return loss + kd * dl + ka * al, sq, msum
-
-
-def warm() -> None:
-    """Compile (or load from the cache) on a tiny problem."""
-    f = np.float32
-    H, W = 4, 13
-    z3, z1 = np.zeros((H, W, 3), f), np.zeros((H, W), f)
-    image_loss(z3, z1, z1, z3, z1 + 1, z1, z3, z1 + 1, _TAPS, 0.2, 0.2, 0.2, 1.0,
-               z3.copy(), z1.copy(), z1.copy(), z3.copy())
-    image_loss(z3, z1, z1, z3, z1 + 1, np.zeros((0, 0), f), np.zeros((0, 0, 3), f), z1, _TAPS, 0.2, 0.2, 0.2, 1.0,
-               z3.copy(), z1.copy(), z1.copy(), z3.copy())
-
-

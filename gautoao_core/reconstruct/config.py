@@ -79,7 +79,7 @@ class FitConfig(BaseModel):
         "On the CPU, compute the image loss (L1, SSIM, depth, alpha; gautoao_core.reconstruct.losses) and the "
         "per-Gaussian colour model with the extrinsic correction's move (gautoao_core.reconstruct.colour) in numba "
         "with hand-written gradients; false: torch ops and autograd, as on a GPU. Same results up to float "
-        "rounding; on the 2-core VM the torch versions cost about 40 % of each fit step."))
+        "rounding; on the 2-core VM the torch versions made each fit step about 1.5x as long."))
     ssim_weight: float = Field(0.2, ge=0, le=1, description="Loss = (1-w) L1 + w (1-SSIM) on masked pixels (3DGS: 0.2).")
     depth_weight: float = Field(0.2, ge=0, description="Weight of the depth L1 on masked pixels with valid depth (depth in units of the object extent).")
     alpha_weight: float = Field(0.2, ge=0, description="Weight of |alpha - mask|: pushes pixels outside the mask to transparency.")
