@@ -39,6 +39,20 @@ def _norm3(x, y, z, floor):
     return max(_F(math.sqrt(x * x + y * y + z * z)), _F(floor))
 
 
+@_jit(inline="always")
+def _facing_normal(normals, i, R, dx, dy, dz, L_E):
+    """(R n0, |R n0|, the sign that makes it face the camera, the unit facing normal, n . L_E) of
+    Gaussian i, for the unit view direction d."""
+    n0x, n0y, n0z = normals[i, 0], normals[i, 1], normals[i, 2]
+    nvx = R[0, 0] * n0x + R[0, 1] * n0y + R[0, 2] * n0z
+    nvy = R[1, 0] * n0x + R[1, 1] * n0y + R[1, 2] * n0z
+    nvz = R[2, 0] * n0x + R[2, 1] * n0y + R[2, 2] * n0z
+    nn = _norm3(nvx, nvy, nvz, 1e-8)
+    s = _F(-1.0) if (nvx * dx + nvy * dy + nvz * dz) / nn >= 0 else _F(1.0)
+    nfx, nfy, nfz = s * nvx / nn, s * nvy / nn, s * nvz / nn
+    return nvx, nvy, nvz, nn, s, nfx, nfy, nfz, nfx * L_E[0] + nfy * L_E[1] + nfz * L_E[2]
+
+
 @_jit(parallel=True)
 def colour_fwd(means, quats, normals, sh0, rest, spec, R, t, qa, centre, L_E, ambient, diffuse, mode,
                out_means, out_quats, out_col):
@@ -64,14 +78,7 @@ def colour_fwd(means, quats, normals, sh0, rest, spec, R, t, qa, centre, L_E, am
         lam = _F(1.0)
         hl = _F(0.0)
         if mode >= 1:
-            n0x, n0y, n0z = normals[i, 0], normals[i, 1], normals[i, 2]
-            nvx = R[0, 0] * n0x + R[0, 1] * n0y + R[0, 2] * n0z
-            nvy = R[1, 0] * n0x + R[1, 1] * n0y + R[1, 2] * n0z
-            nvz = R[2, 0] * n0x + R[2, 1] * n0y + R[2, 2] * n0z
-            nn = _norm3(nvx, nvy, nvz, 1e-8)
-            s = _F(-1.0) if (nvx * dx + nvy * dy + nvz * dz) / nn >= 0 else _F(1.0)
-            nfx, nfy, nfz = s * nvx / nn, s * nvy / nn, s * nvz / nn
-            ndl = nfx * L_E[0] + nfy * L_E[1] + nfz * L_E[2]
+            _, _, _, _, _, nfx, nfy, nfz, ndl = _facing_normal(normals, i, R, dx, dy, dz, L_E)
             lam = ambient + diffuse * max(ndl, _F(0.0))
             if mode == 2 and ndl > 0:
                 hx, hy, hz = L_E[0] - dx, L_E[1] - dy, L_E[2] - dz
@@ -111,14 +118,7 @@ def colour_bwd(means, quats, normals, sh0, rest, spec, R, t, qa, centre, L_E, am
         hx = hy = hz = hn = ndh_raw = ndh = sg = k = pw = zero
         spec_on = False
         if mode >= 1:
-            n0x, n0y, n0z = normals[i, 0], normals[i, 1], normals[i, 2]
-            nvx = R[0, 0] * n0x + R[0, 1] * n0y + R[0, 2] * n0z
-            nvy = R[1, 0] * n0x + R[1, 1] * n0y + R[1, 2] * n0z
-            nvz = R[2, 0] * n0x + R[2, 1] * n0y + R[2, 2] * n0z
-            nn = _norm3(nvx, nvy, nvz, 1e-8)
-            s = _F(-1.0) if (nvx * dx + nvy * dy + nvz * dz) / nn >= 0 else _F(1.0)
-            nfx, nfy, nfz = s * nvx / nn, s * nvy / nn, s * nvz / nn
-            ndl = nfx * L_E[0] + nfy * L_E[1] + nfz * L_E[2]
+            nvx, nvy, nvz, nn, s, nfx, nfy, nfz, ndl = _facing_normal(normals, i, R, dx, dy, dz, L_E)
             lam = ambient + diffuse * max(ndl, zero)
             if mode == 2 and ndl > 0:
                 spec_on = True
