@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from .losses import _np  # tensor -> contiguous float32 array, as the fused loss takes them
+
 
 def moved_colours_torch(params: dict[str, Any], centre: Any, shading: dict[str, Any] | None = None,
                         R_E_W: Any = None, M: Any = None) -> tuple[Any, Any, Any]:
@@ -33,10 +35,6 @@ def fused_supported(params: dict[str, Any], shading: dict[str, Any] | None) -> b
     rest = params.get("sh_rest")
     n_rest = 0 if rest is None else int(rest.shape[1])
     return params["means"].device.type == "cpu" and n_rest in (0, 3)
-
-
-def _np(t: Any) -> np.ndarray:
-    return np.ascontiguousarray(t.detach().numpy(), dtype=np.float32)
 
 
 _FN = None

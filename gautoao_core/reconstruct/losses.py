@@ -104,6 +104,7 @@ def image_loss_torch(colors: Any, alphas: Any, depths: Any, gt: Any, mask: Any, 
 
 
 def _np(t: Any) -> np.ndarray:
+    """A CPU tensor as a contiguous float32 array for the numba kernels (a copy only when needed)."""
     return np.ascontiguousarray(t.detach().numpy(), dtype=np.float32)
 
 
