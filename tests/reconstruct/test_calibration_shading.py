@@ -87,15 +87,13 @@ def test_extrinsic_correction_undoes_a_calibration_error(miscalibrated, splatter
     off, psnr_off = _fit_and_score(root, False, splatter)
     on, psnr_on = _fit_and_score(root, True, splatter)
     assert off.camera_correction is None and on.camera_correction is not None
-    # 0.90 dB since the eleventh session's antialiased rasteriser and faster scale step (1.5 dB
-    # before; 1.02 dB with the antialiased mode alone, two threads): docs/results.md, eleventh session.
+    # Measured gain on the defaults: 0.90 dB (antialiased rasteriser, lr_scales 4e-2).
     assert psnr_on > psnr_off + 0.6, (psnr_off, psnr_on)
     # The correction follows the silhouettes, which the alpha loss holds outside the mask. The
     # default one-pixel background clearance makes the background known on most of the band
-    # around the mask, where that loss is lifted, so the correction gains less here than with the
-    # earlier 4 px (2.1 dB; docs/results.md, ninth session; 2.0 dB since the specular prior, tenth
-    # session; 1.40 dB in the eleventh, bar 1.0 dB, was 1.5): the mechanism itself must keep its larger effect where the
-    # alpha loss holds.
+    # around the mask, where that loss is lifted, so the correction gains less here than with a
+    # 4 px clearance (measured 1.40 dB, bar 1.0 dB): the mechanism itself must keep its larger
+    # effect where the alpha loss holds.
     _, psnr_off4 = _fit_and_score(root, False, splatter, background_clearance_px=4)
     _, psnr_on4 = _fit_and_score(root, True, splatter, background_clearance_px=4)
     assert psnr_on4 > psnr_off4 + 1.0, (psnr_off4, psnr_on4)
@@ -171,7 +169,7 @@ def test_shared_highlight_prior_generalises_to_held_out_views(glossy, splatter):
     """Fitted per Gaussian, the highlight strengths and shininesses scatter, since each Gaussian sees
     its highlight in few views; the neighbour prior (the default) makes one surface share them, and the
     held-out views, whose highlights fall between the training views', match better (measured: +0.67 dB,
-    shininess 10-90 % range 5-53 without, 12-33 with; docs/results.md, tenth session)."""
+    shininess 10-90 % range 5-53 without, 12-33 with)."""
     psnr_off, off = _glossy_fit(glossy, splatter, 0.0)
     psnr_on, on = _glossy_fit(glossy, splatter, 0.1)
     assert psnr_on > psnr_off + 0.3, (psnr_off, psnr_on)
