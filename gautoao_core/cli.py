@@ -27,6 +27,7 @@ COMMAND_MODULES = (
     "query",
     "eval",
     "bench",
+    "export",
     "export_onnx",
 )
 

@@ -23,6 +23,9 @@ from .engine import QueryResult, QueryScene, query_gautoao, query_langsplat, ren
 from .pose import part_pose
 from .relevancy import CANONICAL_NEGATIVES
 
+#: part.ply's colours: the part's Gaussians, the rest of the object's, the others' (``gautoao export --part`` reads them).
+PART_RGB, OBJECT_RGB, OTHER_RGB = (230, 40, 30), (110, 150, 220), (150, 150, 150)
+
 
 def slug(text: str) -> str:
     s = re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")
@@ -125,9 +128,9 @@ def answer_task(sc: SceneContext, object_phrase: str, task: str, cfg: QueryConfi
     timings["pose_s"] = time.perf_counter() - t2
     out_dir.mkdir(parents=True, exist_ok=True)
     t3 = time.perf_counter()
-    cols = np.full((len(sc.scene), 3), 150, np.uint8)
-    cols[res.object_set] = (110, 150, 220)
-    cols[res.part_set] = (230, 40, 30)
+    cols = np.full((len(sc.scene), 3), OTHER_RGB, np.uint8)
+    cols[res.object_set] = OBJECT_RGB
+    cols[res.part_set] = PART_RGB
     write_points_ply(out_dir / "part.ply", sc.scene.means, cols)
     heat_files = []
     for k, img in enumerate(render_heatmaps(sc, res, cfg.heatmap_views)):

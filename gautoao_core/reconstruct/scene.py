@@ -1,8 +1,12 @@
 """Scene files of the reconstruct stage, in ``RUN/scene/``::
 
     point_cloud.ply   standard 3DGS PLY (binary little-endian float32: x y z nx ny nz f_dc_0..2
-                      opacity scale_0..2 rot_0..3; opacity is a logit, scales are logs, rot is wxyz),
-                      the layout the INRIA 3DGS code and common splat viewers read (SH degree 0)
+                      f_rest_* opacity scale_0..2 rot_0..3; opacity is a logit, scales are logs, rot
+                      is wxyz), exactly the attributes of the INRIA 3DGS code, in its order: readers
+                      that take a fixed float count per vertex from the SH degree read it as is
+    extras.npz        the per-Gaussian parameters that are not INRIA attributes (same npz rules):
+                        specular           float32 (N, 2) highlight of shading 'phong' (logit
+                                           strength, log shininess)
     features.npz      lifted features (uncompressed zip of .npy, fixed timestamps: byte-stable):
                         sets               str (S,) names: clip_subpart, clip_part, clip_whole, dino
                         <set>              float16 (N, D)                     storage "fp16"
@@ -13,6 +17,7 @@
     meta.json         frames used, poses, intrinsics, config, versions, timings, sizes, and the
                       ``rasterizer`` the model was fitted with (rasterize_mode, eps2d): queries
                       render the scene that way (:func:`splatter_for_scene`)
+    fit_history.json  the fit's loss and training PSNR every 10 steps (report.html plots it)
     ckpt.pt           fit checkpoint (``--resume``)
 
 The Gaussians are fitted with the splatters' default "antialiased" mode (each opacity scaled per
@@ -21,7 +26,9 @@ render the classic 3DGS way show sub-pixel Gaussians slightly thicker and bright
 saw them.
 
 Loading returns the stored arrays unchanged (bit-identical to what was saved) and decodes
-features on access: ``load_scene(d).features["clip_part"]`` is float32 (N, D).
+features on access: ``load_scene(d).features["clip_part"]`` is float32 (N, D). Scenes written
+with ``spec_*`` properties in the PLY (and no extras.npz) still load; their highlight comes from
+the PLY.
 """
 
 from __future__ import annotations
@@ -43,6 +50,8 @@ from .fit import GaussianModel
 
 PLY_NAME = "point_cloud.ply"
 FEATURES_NAME = "features.npz"
+EXTRAS_NAME = "extras.npz"
+HISTORY_NAME = "fit_history.json"
 META_NAME = "meta.json"
 CKPT_NAME = "ckpt.pt"
 PLY_FIELDS = (["x", "y", "z", "nx", "ny", "nz", "f_dc_0", "f_dc_1", "f_dc_2", "opacity"]
@@ -52,7 +61,7 @@ _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
 
 # ----------------------------------------------------------------------------- PLY
-#: Extra vertex properties of shading 'phong' (logit highlight strength, log shininess); viewers skip them.
+#: Vertex properties of shading 'phong' in PLYs of older scenes (read, never written: extras.npz holds them).
 SPEC_FIELDS = ["spec_strength", "spec_shininess"]
 
 
@@ -85,19 +94,21 @@ def splatter_for_scene(ref: Any, registry: Any, meta: Mapping[str, Any]) -> Any:
 
 def ply_fields(n_rest: int) -> list[str]:
     """Vertex properties for ``n_rest`` higher-order SH coefficients per channel (INRIA order)."""
-    return PLY_FIELDS[:9] + [f"f_rest_{i}" for i in range(3 * n_rest)] + PLY_FIELDS[9:] + SPEC_FIELDS
+    return PLY_FIELDS[:9] + [f"f_rest_{i}" for i in range(3 * n_rest)] + PLY_FIELDS[9:]
 
 
-def ply_bytes(model: GaussianModel) -> bytes:
-    """The binary PLY of ``model`` (nx ny nz = the shading normals, zero without shading, as 3DGS
-    writes them; f_rest_* only for SH degree > 0)."""
+def ply_bytes(model: GaussianModel, sh_rest: np.ndarray | None = None) -> bytes:
+    """The binary PLY of ``model``: the INRIA attributes only (nx ny nz = the shading normals, zero
+    without shading, as 3DGS writes them; f_rest_* only for SH degree > 0). ``sh_rest`` (N, K - 1, 3)
+    replaces the model's higher-order SH (the INRIA export pads them to degree 3)."""
     model.validate()
     n = len(model)
-    n_rest = model.sh_rest.shape[1]
+    sh = model.sh_rest if sh_rest is None else sh_rest
+    n_rest = sh.shape[1]
     fields = ply_fields(n_rest)
     rec = np.zeros(n, np.dtype([(f, "<f4") for f in fields]))
     # INRIA layout: f_rest index = channel * (K - 1) + coefficient.
-    rest = model.sh_rest.transpose(0, 2, 1).reshape(n, -1)
+    rest = sh.transpose(0, 2, 1).reshape(n, -1)
     for i in range(3 * n_rest):
         rec[f"f_rest_{i}"] = rest[:, i]
     for i, a in enumerate("xyz"):
@@ -110,8 +121,6 @@ def ply_bytes(model: GaussianModel) -> bytes:
     for i in range(4):
         rec[f"rot_{i}"] = model.quats[:, i]
     rec["opacity"] = model.logit_opacities
-    for i, a in enumerate(SPEC_FIELDS):
-        rec[a] = model.specular[:, i]
     header = "ply\nformat binary_little_endian 1.0\n" f"element vertex {n}\n"
     header += "".join(f"property float {f}\n" for f in fields) + "end_header\n"
     return header.encode("ascii") + rec.tobytes()
@@ -122,7 +131,8 @@ def write_ply(path: str | Path, model: GaussianModel) -> None:
 
 
 def read_ply(path: str | Path) -> GaussianModel:
-    """Read a 3DGS PLY (ours, or one from the INRIA code: extra properties such as f_rest_* are skipped)."""
+    """Read a 3DGS PLY (ours, one from the INRIA code, or an older scene's with ``spec_*``; other
+    extra properties are skipped). Without ``spec_*`` the highlight is the model's default."""
     path = Path(path)
     try:
         data = path.read_bytes()
@@ -280,6 +290,37 @@ def bytes_per_gaussian(arrays: dict[str, np.ndarray], n: int) -> dict[str, float
     return {"ply": float(PLY_DTYPE.itemsize), "features": per / max(n, 1), "shared_bytes": float(shared)}
 
 
+def read_npz(path: Path) -> dict[str, np.ndarray]:
+    """Every array of a scene .npz (no pickles: data never runs code)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise GautoaoError(f"{path}: corrupt ({exc}); re-run the reconstruct stage") from None
+
+
+# ----------------------------------------------------------------------------- extras
+#: GaussianModel fields stored in extras.npz rather than the PLY, with their per-Gaussian shape.
+EXTRA_FIELDS = {"specular": 2}
+
+
+def extra_arrays(model: GaussianModel) -> dict[str, np.ndarray]:
+    """The arrays extras.npz stores for ``model``."""
+    return {k: np.asarray(getattr(model, k), np.float32) for k in EXTRA_FIELDS}
+
+
+def apply_extras(model: GaussianModel, arrays: Mapping[str, np.ndarray], path: Path) -> None:
+    """Set the model's extra fields from extras.npz (checked against the PLY's Gaussian count)."""
+    for k, width in EXTRA_FIELDS.items():
+        if k not in arrays:
+            continue
+        a = arrays[k]
+        if a.shape != (len(model), width) or a.dtype != np.float32:
+            raise GautoaoError(f"{path}: {k} is {a.dtype} {a.shape}, expected float32 ({len(model)}, {width}) for "
+                               "the PLY's Gaussians; the files are from different runs, re-run the reconstruct stage")
+        setattr(model, k, a)
+
+
 # ----------------------------------------------------------------------------- scene
 @dataclass
 class Scene:
@@ -292,11 +333,12 @@ class Scene:
 
 def save_scene(scene_dir: str | Path, model: GaussianModel, feature_arrays_: dict[str, np.ndarray] | None,
                meta: dict[str, Any]) -> dict[str, Any]:
-    """Write the PLY, the features sidecar (if any) and meta.json atomically; returns file sizes."""
+    """Write the PLY, extras.npz, the features sidecar (if any) and meta.json atomically; returns file sizes."""
     d = Path(scene_dir)
     d.mkdir(parents=True, exist_ok=True)
     write_ply(d / PLY_NAME, model)
-    sizes = {PLY_NAME: (d / PLY_NAME).stat().st_size}
+    atomic_write_bytes(d / EXTRAS_NAME, npz_bytes(extra_arrays(model)))
+    sizes = {PLY_NAME: (d / PLY_NAME).stat().st_size, EXTRAS_NAME: (d / EXTRAS_NAME).stat().st_size}
     if feature_arrays_ is not None:
         atomic_write_bytes(d / FEATURES_NAME, npz_bytes(feature_arrays_))
         sizes[FEATURES_NAME] = (d / FEATURES_NAME).stat().st_size
@@ -306,17 +348,33 @@ def save_scene(scene_dir: str | Path, model: GaussianModel, feature_arrays_: dic
     return sizes
 
 
+def save_fit_history(scene_dir: str | Path, history: list[dict[str, Any]], densify: list[dict[str, Any]]) -> None:
+    """fit_history.json: the Fitter's record (``step``, ``loss``, ``psnr`` of the batch view over its
+    object mask in dB, ``n`` Gaussians; every 10 steps and at the last) and its densification events."""
+    atomic_write_json(Path(scene_dir) / HISTORY_NAME, {"points": history, "densify": densify})
+
+
+def load_fit_history(scene_dir: str | Path) -> list[dict[str, Any]]:
+    """The fit's points of fit_history.json (``[]`` when the scene has none)."""
+    path = Path(scene_dir) / HISTORY_NAME
+    if not path.exists():
+        return []
+    try:
+        pts = json.loads(path.read_text()).get("points", [])
+    except (json.JSONDecodeError, AttributeError) as exc:
+        raise GautoaoError(f"{path}: corrupt ({exc}); re-run the reconstruct stage") from None
+    return [p for p in pts if isinstance(p, dict) and "step" in p]
+
+
 def load_scene(scene_dir: str | Path) -> Scene:
     """Read a scene folder written by :func:`save_scene` (features optional)."""
     d = Path(scene_dir)
     model = read_ply(d / PLY_NAME)
+    if (d / EXTRAS_NAME).exists():
+        apply_extras(model, read_npz(d / EXTRAS_NAME), d / EXTRAS_NAME)
     raw: dict[str, np.ndarray] = {}
     if (d / FEATURES_NAME).exists():
-        try:
-            with np.load(d / FEATURES_NAME, allow_pickle=False) as z:
-                raw = {k: z[k] for k in z.files}
-        except (OSError, ValueError, zipfile.BadZipFile) as exc:
-            raise GautoaoError(f"{d / FEATURES_NAME}: corrupt ({exc}); re-run the reconstruct stage") from None
+        raw = read_npz(d / FEATURES_NAME)
         for k, v in raw.items():
             if v.ndim >= 1 and v.dtype.kind == "f" and not k.startswith("langsplat.decoder") and not k.endswith(
                     (".basis", ".mean")) and v.shape[0] != len(model):

@@ -121,9 +121,9 @@ def test_phong_highlight_where_the_normal_bisects_light_and_view():
     assert float(hl[1]) < 1e-3
 
 
-def test_specular_parameters_survive_the_ply(tmp_path):
+def test_specular_parameters_survive_the_scene_files(tmp_path):
     from gautoao_core.reconstruct.fit import GaussianModel
-    from gautoao_core.reconstruct.scene import read_ply, write_ply
+    from gautoao_core.reconstruct.scene import load_scene, save_scene
 
     rng = np.random.default_rng(0)
     n = 5
@@ -131,8 +131,8 @@ def test_specular_parameters_survive_the_ply(tmp_path):
     m = GaussianModel(rng.normal(size=(n, 3)).astype(np.float32), q, rng.normal(size=(n, 3)).astype(np.float32),
                       rng.normal(size=n).astype(np.float32), rng.normal(size=(n, 3)).astype(np.float32),
                       specular=rng.normal(size=(n, 2)).astype(np.float32))
-    write_ply(tmp_path / "m.ply", m)
-    back = read_ply(tmp_path / "m.ply")
+    save_scene(tmp_path, m, None, {})
+    back = load_scene(tmp_path).model
     np.testing.assert_array_equal(back.specular, m.specular)
 
 

@@ -39,9 +39,73 @@ def test_ply_header_is_the_3dgs_layout():
     data = ply_bytes(_model(3, sh_degree=0))
     head = data[: data.index(b"end_header\n")].decode().splitlines()
     assert head[:3] == ["ply", "format binary_little_endian 1.0", "element vertex 3"]
-    # the INRIA layout, then the two highlight parameters of shading 'phong' (viewers skip extras)
-    assert [ln.split()[-1] for ln in head[3:]] == PLY_FIELDS + SPEC_FIELDS
-    assert len(data) - data.index(b"end_header\n") - len(b"end_header\n") == 3 * 19 * 4
+    # exactly the INRIA attributes in the INRIA order: nothing project-specific
+    assert [ln.split()[-1] for ln in head[3:]] == PLY_FIELDS
+    assert len(data) - data.index(b"end_header\n") - len(b"end_header\n") == 3 * 17 * 4
+
+
+def _inria_read(data: bytes) -> tuple[int, np.ndarray]:
+    """A reader in the INRIA viewers' way: the SH degree from the f_rest count, then a fixed
+    (3 + 3 + 3 + 3 * (K - 1) + 1 + 3 + 4) floats per vertex; the property names are not used."""
+    end = data.index(b"end_header\n")
+    head = data[:end].decode().splitlines()
+    n = int(next(ln.split()[2] for ln in head if ln.startswith("element vertex")))
+    n_rest = sum("f_rest_" in ln for ln in head)
+    per = 3 + 3 + 3 + n_rest + 1 + 3 + 4
+    return n_rest, np.frombuffer(data[end + len(b"end_header\n"):], "<f4").reshape(n, per)
+
+
+def test_a_fixed_float_count_reader_gets_every_vertex_of_the_default_ply():
+    m = _model(40, sh_degree=1)
+    n_rest, v = _inria_read(ply_bytes(m))
+    assert n_rest == 9
+    np.testing.assert_array_equal(v[:, 0:3], m.means)
+    np.testing.assert_array_equal(v[:, 6:9], m.sh0)
+    np.testing.assert_array_equal(v[:, 9:18], m.sh_rest.transpose(0, 2, 1).reshape(40, 9))
+    np.testing.assert_array_equal(v[:, 18], m.logit_opacities)
+    np.testing.assert_array_equal(v[:, 19:22], m.log_scales)
+    np.testing.assert_array_equal(v[:, 22:26], m.quats)  # the last vertex too: nothing misaligns
+
+
+def test_extras_live_beside_the_ply_and_reload_bit_identically(tmp_path):
+    m = _model(33, sh_degree=1)
+    m.specular = np.random.default_rng(5).normal(size=(33, 2)).astype(np.float32)
+    save_scene(tmp_path, m, None, {})
+    assert b"spec" not in (tmp_path / "point_cloud.ply").read_bytes()[:2000]
+    with np.load(tmp_path / "extras.npz", allow_pickle=False) as z:
+        assert z.files == ["specular"]
+    back = load_scene(tmp_path).model
+    for k, v in m.arrays().items():
+        got = getattr(back, k)
+        assert got.dtype == v.dtype and got.shape == v.shape and got.tobytes() == v.tobytes(), k
+
+
+def test_old_scenes_with_spec_in_the_ply_still_load(tmp_path):
+    """Scenes written before extras.npz carried spec_* after rot_3 in the PLY."""
+    m = _model(6, sh_degree=1)
+    m.specular = np.random.default_rng(2).normal(size=(6, 2)).astype(np.float32)
+    fields = [ln.split()[-1] for ln in ply_bytes(m).split(b"end_header")[0].decode().splitlines()[3:]] + SPEC_FIELDS
+    rec = np.zeros(6, np.dtype([(f, "<f4") for f in fields]))
+    rest = m.sh_rest.transpose(0, 2, 1).reshape(6, -1)
+    cols = {"x": m.means[:, 0], "y": m.means[:, 1], "z": m.means[:, 2], "opacity": m.logit_opacities,
+            **{f"f_rest_{i}": rest[:, i] for i in range(9)}, **{f"f_dc_{i}": m.sh0[:, i] for i in range(3)},
+            **{f"scale_{i}": m.log_scales[:, i] for i in range(3)}, **{f"rot_{i}": m.quats[:, i] for i in range(4)},
+            "spec_strength": m.specular[:, 0], "spec_shininess": m.specular[:, 1]}
+    for k, v in cols.items():
+        rec[k] = v
+    head = "ply\nformat binary_little_endian 1.0\nelement vertex 6\n" + "".join(f"property float {f}\n" for f in fields)
+    (tmp_path / "point_cloud.ply").write_bytes((head + "end_header\n").encode() + rec.tobytes())
+    back = load_scene(tmp_path).model
+    for k, v in m.arrays().items():
+        assert getattr(back, k).tobytes() == v.tobytes(), k
+
+
+def test_mismatched_extras_are_reported(tmp_path):
+    save_scene(tmp_path, _model(10), None, {})
+    save_scene(tmp_path / "other", _model(11), None, {})
+    (tmp_path / "extras.npz").write_bytes((tmp_path / "other" / "extras.npz").read_bytes())
+    with pytest.raises(GautoaoError, match="different runs"):
+        load_scene(tmp_path)
 
 
 def test_save_load_is_bit_identical_and_byte_stable(tmp_path):
@@ -58,7 +122,7 @@ def test_save_load_is_bit_identical_and_byte_stable(tmp_path):
     np.testing.assert_array_equal(s.features["dino"], feats["dino"].astype(np.float16).astype(np.float32))
     # Saving what was loaded reproduces the files byte for byte.
     save_scene(tmp_path / "b", s.model, dict(s.features.raw), s.meta)
-    for name in ("point_cloud.ply", "features.npz", "meta.json"):
+    for name in ("point_cloud.ply", "extras.npz", "features.npz", "meta.json"):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
 
 
