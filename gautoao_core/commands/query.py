@@ -50,7 +50,8 @@ def _run(args: argparse.Namespace) -> int:
                          log=(lambda m: None) if args.json else print)
     from gautoao_core.query.answer import slug
 
-    write_report(out, results, [out / "results" / slug(r["task"]) for r in results], capture_views=[])
+    write_report(out, results, [out / "results" / slug(r["task"]) for r in results], capture_views=[],
+                 scene_dir=scene_dir)
     if args.json:
         print(json.dumps([{k: r[k] for k in ("object", "task", "part", "T_E_O", "confidence", "counts")} for r in results],
                          indent=2))

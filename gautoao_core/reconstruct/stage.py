@@ -24,7 +24,7 @@ from .data import Views, load_views, preprocess_frames, used_indices
 from .fit import FitResult, Fitter, GaussianModel, torch_threads
 from .init import fused_cloud
 from .poses import PoseCorrection, correction_of, poses_from_capture, refine_icp
-from .scene import CKPT_NAME, bytes_per_gaussian, feature_arrays, rasterizer_of, save_scene
+from .scene import CKPT_NAME, bytes_per_gaussian, feature_arrays, rasterizer_of, save_fit_history, save_scene
 
 SCENE_FORMAT = 1
 
@@ -155,6 +155,7 @@ def build_scene(cap: Capture, rc: ReconstructConfig, registry: Any, *, scene_dir
     }
     t0 = time.perf_counter()
     sizes = save_scene(scene_dir, model, arrays, meta)
+    save_fit_history(scene_dir, fit.history, fit.densify_log)
     timings["save"] = round(time.perf_counter() - t0, 3)
     meta["files_bytes"] = sizes
     meta["timings_s"] = timings

@@ -158,3 +158,20 @@ def test_errors_exit_2_with_the_fix(run_dir, tmp_path, capsys):
     (run / "scene" / "point_cloud.ply").write_bytes(ply[:ply.index(b"end_header\n") + 100])
     assert main(["export", str(run)]) == 2
     assert "truncated" in capsys.readouterr().err
+
+
+def test_a_fitted_scene_exports_and_reads_back(built_scene, tiny_run, tmp_path):
+    """The reconstruct stage's own scene (SH degree as configured, fitted highlight and normals)."""
+    from gautoao_core.reconstruct.scene import load_scene
+
+    model = load_scene(tiny_run / "scene").model
+    assert main(["export", str(tiny_run), "--format", "inria", "--out", str(tmp_path / "inria")]) == 0
+    ply = next((tmp_path / "inria" / "point_cloud").glob("iteration_*/point_cloud.ply"))
+    assert ply.parent.name == "iteration_80"
+    degree, v = _read_inria_ply(ply)
+    assert degree == 3
+    np.testing.assert_array_equal(v[:, 0:3], model.means)
+    np.testing.assert_array_equal(v[:, 58:62], model.quats)
+    assert len(json.loads((tmp_path / "inria" / "cameras.json").read_text())) == 9
+    assert main(["export", str(tiny_run), "--format", "splat", "--out", str(tmp_path)]) == 0
+    _check_splat(tmp_path / "scene.splat", model)

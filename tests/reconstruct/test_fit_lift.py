@@ -147,7 +147,7 @@ def _cos_to_parts(features, model, part_vecs):
 
 def test_stage_builds_reloadable_scene_with_both_lifting_modes(built_scene, tiny_run):
     from gautoao_core.query.stage import load_query_scene
-    from gautoao_core.reconstruct.scene import load_scene
+    from gautoao_core.reconstruct.scene import load_fit_history, load_scene
     from gautoao_core.reconstruct.synthetic import part_features
 
     ctx, logs = built_scene
@@ -162,6 +162,10 @@ def test_stage_builds_reloadable_scene_with_both_lifting_modes(built_scene, tiny
     assert {"poses", "init", "fit", "lift_learning_free", "lift_langsplat"} <= set(meta["timings_s"])
     assert meta["lifting"]["mb_at_100k_gaussians"] < 500
     assert (scene_dir / "ckpt.pt").exists()
+    hist = load_fit_history(scene_dir)  # every 10 steps, for report.html's curves
+    assert [h["step"] for h in hist] == list(range(10, 81, 10))
+    assert all(np.isfinite(h["loss"]) and 5 < h["psnr"] < 80 for h in hist)
+    assert hist[-1]["loss"] < hist[0]["loss"]
     # Parts: sphere 0 = part 0 (head), spheres 1-2 = part 1 (stem), sphere 3 = part 2 (leaf).
     want = [0, 1, 1, 2]
     for name in ("clip_part", "langsplat_clip_part"):
