@@ -26,3 +26,8 @@ def test_eval_json_and_query_on_built_scene(tmp_path, capsys):
     ans = json.loads(capsys.readouterr().out)
     assert ans[0]["task"] == "hand it to a person" and ans[0]["part"] == "handle" and len(ans[0]["T_E_O"]) == 4
     assert (run / "results" / "hand-it-to-a-person" / "result.json").exists() and (run / "report.html").exists()
+    page = (run / "report.html").read_text()
+    assert page.count('<svg class="fit-curve"') == 2 and '<svg class="colour-bar"' in page  # loss, PSNR; heat scale
+    # the answer's Gaussians alone, as a .splat: one 32-byte record per part Gaussian
+    assert main(["export", str(run), "--format", "splat", "--part", "handle", "--out", str(tmp_path / "x")]) == 0
+    assert (tmp_path / "x" / "hand-it-to-a-person.splat").stat().st_size == 32 * ans[0]["counts"]["part"] > 0
