@@ -95,7 +95,7 @@ def write_inria(out: Path, model: GaussianModel, meta: dict[str, Any]) -> Path:
     iteration = int((meta.get("fit") or {}).get("steps") or 0)
     ply = out / "point_cloud" / f"iteration_{iteration}" / PLY_NAME
     ply.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_bytes(ply, ply_bytes(model, pad_sh(model.sh_rest)))
+    atomic_write_bytes(ply, ply_bytes(model, pad_sh(np.asarray(model.sh_rest))))
     atomic_write_json(out / "cameras.json", inria_cameras(meta))
     # the INRIA code writes str(Namespace) of its arguments; its viewer reads sh_degree and source_path
     args = argparse.Namespace(data_device="cuda", eval=False, images="images", model_path=str(out.resolve()),

@@ -103,7 +103,7 @@ def ply_bytes(model: GaussianModel, sh_rest: np.ndarray | None = None) -> bytes:
     replaces the model's higher-order SH (the INRIA export pads them to degree 3)."""
     model.validate()
     n = len(model)
-    sh = model.sh_rest if sh_rest is None else sh_rest
+    sh = np.asarray(model.sh_rest if sh_rest is None else sh_rest)
     n_rest = sh.shape[1]
     fields = ply_fields(n_rest)
     rec = np.zeros(n, np.dtype([(f, "<f4") for f in fields]))
