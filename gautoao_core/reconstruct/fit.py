@@ -698,12 +698,12 @@ class Fitter:
 
         if self.ckpt_path is None or not self.ckpt_path.exists():
             return False
-        try:
-            state = torch.load(self.ckpt_path, weights_only=False)
-        except Exception as exc:  # a truncated file is not fatal: start over, and say so
-            self.log(f"[reconstruct] checkpoint {self.ckpt_path} unreadable ({type(exc).__name__}); starting over")
-            return False
-        if state.get("fingerprint") != self._fingerprint():
+        try:  # weights_only: a checkpoint is data, and unpickling anything else could run code
+            state = torch.load(self.ckpt_path, map_location="cpu", weights_only=True)
+        except Exception as exc:  # tampered, truncated or from another program: never fall back to full pickle
+            raise GautoaoError(f"checkpoint {self.ckpt_path} does not load as plain tensors and containers "
+                               f"({type(exc).__name__}); delete it, or rerun without --resume to start the fit over") from exc
+        if not isinstance(state, dict) or state.get("fingerprint") != self._fingerprint():
             self.log(f"[reconstruct] checkpoint {self.ckpt_path} is from another fit (frames or iterations differ); "
                      "starting over")
             return False
