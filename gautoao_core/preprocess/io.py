@@ -24,12 +24,14 @@ preprocessing also keeps): exact, and ~100x smaller than dense 512-d maps.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..cachefile import UNREADABLE, npz_arrays, read_cache
 from ..errors import CaptureError
 from ..types import LEVELS
 
@@ -69,23 +71,22 @@ def save_frame_features(path: Path, seg: dict[str, np.ndarray], emb: dict[str, n
     atomic_write_bytes(path, buf.getvalue(), durable=False)
 
 
-def cached_key(path: Path) -> str | None:
-    """The cache key stored in a features file, or None if absent/unreadable."""
-    try:
-        with np.load(path) as z:
-            return str(z["key"])
-    except (OSError, KeyError, ValueError):
-        return None
+def cached_key(path: Path, log: Callable[[str], None] | None = None) -> str | None:
+    """The cache key stored in a features file, or None if absent or damaged (every array is read,
+    so a damaged one is found here and recomputed, not later by the reconstruct stage)."""
+    names = ["key", "dino", *(f"{p}_{lv}" for lv in LEVELS for p in ("seg", "emb"))]
+    z = read_cache(path, lambda p: npz_arrays(p, *names), log)
+    return None if z is None else str(z["key"])
 
 
 def load_frame_features(preprocess_dir: str | Path, name: str) -> FrameFeatures:
     path = Path(preprocess_dir) / "features" / f"{name}.npz"
     try:
-        with np.load(path) as z:
+        with np.load(path, allow_pickle=False) as z:
             seg = {lv: z[f"seg_{lv}"] for lv in LEVELS}
             emb = {lv: z[f"emb_{lv}"].astype(np.float32) for lv in LEVELS}
             dino = z["dino"].astype(np.float32)
-    except (OSError, KeyError, ValueError) as exc:
+    except UNREADABLE as exc:
         raise CaptureError(f"{path}: missing or corrupt preprocess output ({exc}); re-run the preprocess stage") from None
     return FrameFeatures(seg, emb, dino)
 

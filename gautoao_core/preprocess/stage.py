@@ -13,11 +13,13 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..cachefile import StaleCache, npz_arrays, read_cache
 from ..capture import Capture, atomic_write_bytes, atomic_write_json, atomic_write_png, read_capture
 from ..errors import ConfigError
 from ..progress import progress
@@ -35,6 +37,17 @@ def _label_names(cap: Capture) -> tuple[dict[int, str] | None, str | None]:
     if names is not None:
         names.setdefault(1, "gripper")
     return names, info.get("description") or info.get("object")
+
+
+_ENTRY_KEYS = {"index", "name", "key", "used", "reason", "n_masks", "masks"}
+
+
+def _cached_entry(path: Path) -> dict[str, Any]:
+    """A frame's cached decisions (frames/<name>.json); StaleCache when they are not an object."""
+    entry = json.loads(path.read_text())
+    if not isinstance(entry, dict) or not _ENTRY_KEYS <= set(entry) or not isinstance(entry["masks"], list):
+        raise StaleCache("not a frame entry")
+    return entry
 
 
 def frame_key(rgb: np.ndarray, depth: np.ndarray, labels: np.ndarray | None, T_E_C: np.ndarray,
@@ -59,8 +72,11 @@ class Preprocessor:
         self.cfg, self.segmenter, self.clip, self.dino = cfg, segmenter, clip, dino
         self.identities = [segmenter.identity(), clip.identity(), dino.identity()]
         self.options = cfg.model_dump(mode="json", exclude={"segmenter", "clip", "dino"})
+        self.log: Callable[[str], None] = print
 
-    def run(self, cap: Capture, out: Path, show_progress: bool = True) -> dict[str, Any]:
+    def run(self, cap: Capture, out: Path, show_progress: bool = True,
+            log: Callable[[str], None] = print) -> dict[str, Any]:
+        self.log = log
         (out / "masks").mkdir(parents=True, exist_ok=True)
         (out / "features").mkdir(parents=True, exist_ok=True)
         (out / "frames").mkdir(parents=True, exist_ok=True)
@@ -100,14 +116,18 @@ class Preprocessor:
         for i in picks:
             h.update(cap.load_rgb(int(i)).tobytes())
         key = h.hexdigest()[:32]
+        def cached(path: Path) -> np.ndarray | None:
+            z = npz_arrays(path, "key", "components")
+            if str(z["key"]) != key:
+                return None
+            if z["components"].shape != (k, self.dino.dim):
+                raise StaleCache(f"components of shape {z['components'].shape}")
+            return z["components"].astype(np.float32)
+
         path = out / "dino_pca.npz"
-        if path.exists():
-            try:
-                with np.load(path) as z:
-                    if str(z["key"]) == key:
-                        return z["components"].astype(np.float32)
-            except (OSError, KeyError, ValueError):
-                pass
+        comps = read_cache(path, cached, self.log)
+        if comps is not None:
+            return comps
         rng = np.random.default_rng(0)
         samples = []
         for i in picks:
@@ -134,13 +154,9 @@ class Preprocessor:
         key = frame_key(rgb, depth, labels, f.T_E_C, self.identities + [basis_id], self.options)
         entry_path = out / "frames" / f"{f.name}.json"
         feat_path = out / "features" / f"{f.name}.npz"
-        if entry_path.exists():
-            try:
-                entry = json.loads(entry_path.read_text())
-            except json.JSONDecodeError:
-                entry = {}
-            if entry.get("key") == key and (not entry.get("used") or cached_key(feat_path) == key):
-                return entry, True
+        cached = read_cache(entry_path, _cached_entry, self.log)
+        if cached is not None and cached["key"] == key and (not cached["used"] or cached_key(feat_path, self.log) == key):
+            return cached, True
         t0 = time.perf_counter()
         K = cap.intrinsics.K
         iso_opts = self.cfg.isolation
@@ -197,7 +213,7 @@ def run(ctx: Any) -> dict[str, Any]:
     cap = read_capture(ctx.capture_dir, verify="header")
     pre = Preprocessor(cfg, cfg.segmenter.create(ctx.registry), cfg.clip.create(ctx.registry),
                        cfg.dino.create(ctx.registry))
-    index = pre.run(cap, ctx.preprocess_dir)
+    index = pre.run(cap, ctx.preprocess_dir, log=ctx.log)
     used = sum(f["used"] for f in index["frames"])
     ctx.log(f"preprocess: {used}/{len(index['frames'])} frames usable ({index['reused_from_cache']} from cache); "
             f"report: {ctx.preprocess_dir / 'report.md'}")

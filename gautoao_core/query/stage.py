@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..cachefile import StaleCache, read_cache
 from ..capture import read_capture
 from ..errors import GautoaoError
 from .answer import SceneContext, answer_task, slug
@@ -18,9 +20,11 @@ from .report import write_report
 GRAPH_FILE = "knn_graph.npz"
 
 
-def cached_graph(scene: QueryScene, scene_dir: Path, k: int, radius: float) -> None:
+def cached_graph(scene: QueryScene, scene_dir: Path, k: int, radius: float,
+                 log: Callable[[str], None] | None = print) -> None:
     """Load the kNN graph of ``scene`` from ``scene_dir`` (or build and save it), so repeated queries
-    on a built scene skip the neighbour search. The file is keyed by the means and (k, radius)."""
+    on a built scene skip the neighbour search. The file is keyed by the means and (k, radius); a
+    damaged one is rebuilt (:mod:`gautoao_core.cachefile`)."""
     import hashlib
     import io
 
@@ -31,12 +35,22 @@ def cached_graph(scene: QueryScene, scene_dir: Path, k: int, radius: float) -> N
     key = hashlib.sha256(scene.means.tobytes() + f"{k}/{radius}".encode()).hexdigest()[:32]
     path = scene_dir / GRAPH_FILE
     tag = scene_dir / (GRAPH_FILE + ".key")
-    if path.exists() and tag.exists() and tag.read_text().strip() == key:
-        try:
-            scene.graphs[(int(k), float(radius))] = load_npz(path).tocsr()
-            return
-        except (OSError, ValueError):
-            pass
+    n = len(scene.means)
+
+    def cached(p: Path) -> Any:
+        if not tag.exists() or tag.read_text().strip() != key:
+            return None
+        with open(p, "rb") as f:  # scipy reads it with allow_pickle=False
+            g = load_npz(f).tocsr()
+        if g.shape != (n, n):
+            raise StaleCache(f"a graph of shape {g.shape} for {n} Gaussians")
+        g.check_format(full_check=True)  # indices in range, sorted pointers: ValueError otherwise
+        return g
+
+    g = read_cache(path, cached, log)
+    if g is not None:
+        scene.graphs[(int(k), float(radius))] = g
+        return
     g = scene.graph(k, radius)
     buf = io.BytesIO()
     save_npz(buf, g)

@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from ..cachefile import UNREADABLE
 from ..errors import GautoaoError
 from ..progress import progress
 from ..types import LEVELS, Intrinsics
@@ -94,7 +95,7 @@ def load_view_features(preprocess_dir: Path, name: str) -> ViewFeatures:
     """Read ``features/<name>.npz`` in either layout (see module docstring)."""
     path = Path(preprocess_dir) / "features" / f"{name}.npz"
     try:
-        with np.load(path) as z:
+        with np.load(path, allow_pickle=False) as z:
             keys = set(z.files)
             vf = ViewFeatures()
             for lv in LEVELS:
@@ -106,7 +107,7 @@ def load_view_features(preprocess_dir: Path, name: str) -> ViewFeatures:
                 vf.dense["dino"] = z["dino"].astype(np.float32)
     except FileNotFoundError:
         raise GautoaoError(f"{path} is missing: run the preprocess stage first") from None
-    except (OSError, ValueError, KeyError) as exc:
+    except UNREADABLE as exc:
         raise GautoaoError(f"{path}: corrupt preprocess output ({exc}); re-run the preprocess stage") from None
     if not vf.sets():
         raise GautoaoError(f"{path}: no clip_<level>/seg_<level> or dino arrays; re-run the preprocess stage")

@@ -315,7 +315,7 @@ def load_scene(scene_dir: str | Path) -> Scene:
         try:
             with np.load(d / FEATURES_NAME, allow_pickle=False) as z:
                 raw = {k: z[k] for k in z.files}
-        except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
             raise GautoaoError(f"{d / FEATURES_NAME}: corrupt ({exc}); re-run the reconstruct stage") from None
         for k, v in raw.items():
             if v.ndim >= 1 and v.dtype.kind == "f" and not k.startswith("langsplat.decoder") and not k.endswith(
