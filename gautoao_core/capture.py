@@ -52,10 +52,21 @@ def atomic_write_bytes(path: Path, data: bytes, *, durable: bool = True) -> None
     """Write ``data`` to ``path`` via a temporary file in the same folder and a rename.
 
     ``durable`` also fsyncs before the rename (survives power loss: used for captured data);
-    derived files that a stage can recompute skip it, which is much faster.
+    derived files that a stage can recompute skip it, which is much faster. The file gets the mode
+    a plain ``open()`` would give it (0666 & ~umask): mkstemp's 0600 would keep a report or a
+    capture from being shared or served.
     """
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
+    for _ in range(100):  # O_EXCL: never opens an existing file or a planted symlink; a clash retries
+        tmp = str(path.parent / f".{path.name}.{os.urandom(6).hex()}.tmp")
+        try:
+            fd = os.open(tmp, flags, 0o666)  # the kernel applies the umask, as for open(path, "wb")
+            break
+        except FileExistsError:
+            continue
+    else:
+        raise FileExistsError(f"no free temporary name for {path} after 100 tries")
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
