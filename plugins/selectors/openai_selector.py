@@ -2,7 +2,9 @@
 
 Works with OpenAI, Ollama, vLLM, LM Studio and anything speaking the same protocol. Standard
 library only (urllib). The API key is read from the environment variable named by
-``api_key_env`` at request time; it never appears in a config, a log or an error message.
+``api_key_env`` at request time, checked (printable ASCII, no whitespace) before it is used, and
+never appears in a config, a log or an error message. Redirects are refused (the key goes only to
+``base_url``'s origin) and ``timeout_s`` is a deadline for the whole request (:mod:`._http`).
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ from gautoao_core.errors import SelectionError
 from gautoao_core.interfaces import PartSelector
 from gautoao_core.registry import PluginOptions
 from gautoao_core.types import PartAnswer
+
+from ._http import build_opener
 
 DEFAULT_SYSTEM_PROMPT = (
     "You help a robot reason about objects. You answer with the name of one object part and nothing else."
@@ -51,7 +55,9 @@ class OpenAIOptions(PluginOptions):
     api_key_env: str | None = Field("OPENAI_API_KEY", description=(
         "Name of the environment variable holding the API key (the key itself never goes in a config); "
         "null or empty for local servers that need no key."))
-    timeout_s: float = Field(30.0, gt=0, le=600, description="Timeout of one HTTP request in seconds.")
+    timeout_s: float = Field(30.0, gt=0, le=600, description=(
+        "Deadline of one HTTP request in seconds: connecting, sending and the whole answer, however slowly "
+        "the server sends it."))
     retries: int = Field(2, ge=0, le=10, description=(
         "Extra attempts after a timeout, connection error or HTTP 408/409/425/429/5xx (0 = try once)."))
     backoff_s: float = Field(1.0, ge=0, le=60, description=(
@@ -105,8 +111,7 @@ class OpenAISelector(PartSelector):
         self.url = base if base.endswith("/chat/completions") else base + "/chat/completions"
         host = urllib.parse.urlsplit(self.url).hostname or ""
         # No proxy for loopback servers (Ollama, vLLM, tests), whatever http_proxy says.
-        handlers = [urllib.request.ProxyHandler({})] if _is_loopback(host) else []
-        self._opener = urllib.request.build_opener(*handlers)
+        self._opener = build_opener(use_env_proxies=not _is_loopback(host))
 
     # -- prompt ----------------------------------------------------------------------------
     def build_messages(self, object_phrase: str, task: str, vocabulary: Sequence[str] | None = None,
@@ -131,16 +136,23 @@ class OpenAISelector(PartSelector):
             raise SelectionError(
                 f"openai part selector: the environment variable {env} (named by api_key_env) is not set or empty; "
                 f"export {env}=<your key>, or set api_key_env: null for a local server that needs no key")
+        bad = next((i for i, ch in enumerate(key) if not "!" <= ch <= "~"), None)
+        if bad is not None:  # it would break (or inject into) the header; the message never shows it
+            kind = "not ASCII" if ord(key[bad]) > 127 else "whitespace or a control character"
+            raise SelectionError(
+                f"openai part selector: the value of {env} is not a usable API key: character {bad + 1} is {kind} "
+                f"(an API key is printable ASCII without spaces); export {env} again with the key alone")
         return key
 
     def redact(self, text: str) -> str:
-        """``text`` with the current API key (if any) replaced by ``***``."""
+        """``text`` with the current API key (if any) replaced by ``***``: as it is, as JSON and
+        ``repr`` quote it, and each of its runs between whitespace/control characters."""
         env = (self.options.api_key_env or "").strip()
         key = os.environ.get(env, "").strip() if env else ""
-        if len(key) < 4:
-            return text
-        # Case-insensitive: answer validation lower-cases text, and a lower-cased key is still a leak.
-        return re.sub(re.escape(key), "***", text, flags=re.IGNORECASE)
+        for variant in _key_variants(key):
+            # Case-insensitive: answer validation lower-cases text, and a lower-cased key is still a leak.
+            text = re.sub(re.escape(variant), "***", text, flags=re.IGNORECASE)
+        return text
 
     # -- request ---------------------------------------------------------------------------
     def select(self, object_phrase: str, task: str, vocabulary: Sequence[str] | None = None,
@@ -169,6 +181,8 @@ class OpenAISelector(PartSelector):
                 return self._parse(payload, o.model)
             except urllib.error.HTTPError as exc:
                 detail = _error_detail(exc)
+                if 300 <= exc.code < 400:
+                    detail = f"redirect to {(exc.headers.get('Location') if exc.headers else None) or '(no Location)'}"[:300]
                 transport.append({"attempt": attempt + 1, "status": exc.code, "seconds": _dt(t0),
                                   "error": self.redact(detail)})
                 last_problem = f"HTTP {exc.code} {exc.reason}: {detail}"
@@ -184,9 +198,13 @@ class OpenAISelector(PartSelector):
                 msg = f"timeout after {o.timeout_s:g} s" if timed_out else f"connection failed: {reason}"
                 transport.append({"attempt": attempt + 1, "error": self.redact(msg), "seconds": _dt(t0)})
                 last_problem = msg
-            except (http.client.HTTPException, ConnectionError) as exc:
-                transport.append({"attempt": attempt + 1, "error": f"{type(exc).__name__}: {exc}", "seconds": _dt(t0)})
+            except (http.client.HTTPException, OSError) as exc:  # ConnectionError, a shut TLS stream, ...
+                transport.append({"attempt": attempt + 1, "error": self.redact(f"{type(exc).__name__}: {exc}"),
+                                  "seconds": _dt(t0)})
                 last_problem = f"connection broke: {type(exc).__name__}: {exc}"
+            except Exception as exc:  # e.g. http.client refusing a header: its text may quote the key
+                raise SelectionError(self.redact(
+                    f"openai part selector: the request to {self.url} failed: {type(exc).__name__}: {exc}")) from None
             if attempt < o.retries:
                 delay = min(o.max_backoff_s, o.backoff_s * (2 ** attempt))
                 if wait is not None:
@@ -213,6 +231,9 @@ class OpenAISelector(PartSelector):
 
     def _hint(self, code: int, problem: str) -> str:
         env = self.options.api_key_env
+        if 300 <= code < 400:
+            return (f"openai part selector: {problem}; {self.url} answered with a redirect, and redirects are never "
+                    "followed (the API key goes only to base_url's origin): set base_url to the final address")
         hints = {
             401: f"the server refused the API key; check the key in ${env}" if env else
                  "the server wants an API key; set api_key_env to the variable that holds it",
@@ -221,6 +242,15 @@ class OpenAISelector(PartSelector):
             400: "the server rejected the request; check model and max_tokens",
         }
         return f"openai part selector: {problem}; {hints.get(code, 'see the server log')}"
+
+
+def _key_variants(key: str) -> list[str]:
+    """The forms in which a key can show up in a log line or a message, longest first."""
+    if len(key) < 4:
+        return []
+    forms = {key, json.dumps(key)[1:-1], repr(key)[1:-1], repr(key.encode("utf-8", "replace"))[2:-1]}
+    forms |= {run for run in re.split(r"[\s\x00-\x1f\x7f]+", key) if len(run) >= 6}
+    return sorted(forms, key=len, reverse=True)
 
 
 def _dt(t0: float) -> float:

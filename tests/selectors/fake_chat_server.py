@@ -2,7 +2,7 @@
 
 Each POST takes the next :class:`Reply` of the script (an exhausted script answers HTTP 500 so a
 test that asks too often fails loudly). Requests are recorded (path, headers, JSON body). Slow
-replies wait on an event, so stopping the server releases them at once.
+and dripping replies wait on an event, so stopping the server releases them at once.
 """
 
 from __future__ import annotations
@@ -22,6 +22,8 @@ class Reply:
     headers: dict[str, str] = field(default_factory=dict)
     #: Raw body instead of a chat completion; "{auth}" is replaced by the Authorization header received.
     body: str | None = None
+    #: > 0: send the whole response (status line, headers, body) one byte per drip_s seconds.
+    drip_s: float = 0.0
 
 
 class FakeChatServer:
@@ -58,6 +60,9 @@ class FakeChatServer:
                                                  "content": None if reply.content is None
                                                  else reply.content.replace("{auth}", auth)}}],
                     }).encode()
+                if reply.drip_s:
+                    self._drip(reply, payload)
+                    return
                 try:
                     self.send_response(reply.status)
                     self.send_header("Content-Type", "application/json")
@@ -68,6 +73,18 @@ class FakeChatServer:
                     self.wfile.write(payload)
                 except (BrokenPipeError, ConnectionResetError):
                     pass  # the client gave up (timeout test): nothing to answer
+
+            def _drip(self, reply: Reply, payload: bytes) -> None:
+                head = f"HTTP/1.1 {reply.status} OK\r\nContent-Type: application/json\r\n" \
+                       f"Content-Length: {len(payload)}\r\n\r\n".encode()
+                raw = head + payload
+                try:
+                    for i in range(len(raw)):
+                        if server._release.wait(reply.drip_s):
+                            return  # the server stops
+                        self.wfile.write(raw[i:i + 1])
+                except (BrokenPipeError, ConnectionResetError):
+                    pass  # the client gave up
 
         class Server(ThreadingHTTPServer):
             daemon_threads = True
@@ -91,3 +108,10 @@ class FakeChatServer:
         self.httpd.shutdown()
         self.httpd.server_close()
         self.thread.join(timeout=5)
+
+
+def make_openai(registry: Any, server: FakeChatServer, **options: Any) -> Any:
+    """The registry's openai selector pointed at ``server`` (no key, 2 s deadline, no retries unless given)."""
+    opts = {"base_url": server.base_url, "model": "test-model", "api_key_env": None,
+            "timeout_s": 2.0, "retries": 0, "backoff_s": 0.0, **options}
+    return registry.create("part_selector", "openai", opts)

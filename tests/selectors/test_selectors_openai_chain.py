@@ -5,39 +5,17 @@ from __future__ import annotations
 import json
 import time
 
-import gautoao_plugins.selectors as selectors_plugin
 import pytest
-from fake_chat_server import FakeChatServer, Reply
+from fake_chat_server import Reply, make_openai
 from pydantic import ValidationError
 
 from gautoao_core.errors import SelectionError
-from gautoao_core.registry import Registry
 from gautoao_core.selection import select_part
 
 SUNFLOWER = "a bouquet of sunflowers"
 VOCAB = ["blossoms", "stems", "leaves"]
 KEY_ENV = "GAUTOAO_TEST_LLM_KEY"
 SECRET = "sk-test-SECRET-0123456789abcdef"
-
-
-@pytest.fixture
-def server():
-    s = FakeChatServer().start()
-    yield s
-    s.stop()
-
-
-@pytest.fixture
-def registry():
-    reg = Registry()
-    reg.register_plugin(selectors_plugin, distribution="gautoao")
-    return reg
-
-
-def make_openai(registry, server, **options):
-    opts = {"base_url": server.base_url, "model": "test-model", "api_key_env": None,
-            "timeout_s": 2.0, "retries": 0, "backoff_s": 0.0, **options}
-    return registry.create("part_selector", "openai", opts)
 
 
 def read_log(path):
