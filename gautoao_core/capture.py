@@ -24,16 +24,18 @@ from __future__ import annotations
 import json
 import os
 import struct
-import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
 from .errors import CaptureError
-from .geometry import CV_TO_GL, T_E_C_from_arm, rigidity_error
+from .geometry import CV_TO_GL, ORTHONORMAL_TOL, T_E_C_from_arm, nearest_rigid, rigidity_error
 from .types import ArmState, Frame, Intrinsics
+
+_Made = TypeVar("_Made")
 
 TRANSFORMS = "transforms.json"
 SIDECAR = "gautoao_capture.json"
@@ -41,7 +43,8 @@ LABELS_INFO = "labels.json"
 #: Key of transforms.json that records where the poses of a ``gautoao capture poses`` output came from.
 POSE_SOURCE_KEY = "gautoao_pose_source"
 FORMAT_VERSION = 1
-#: Allowed deviation from a rigid transform (rotation orthonormality, det, last row).
+#: Allowed deviation from a rigid transform (rotation orthonormality, det, last row) when writing;
+#: a reader accepts geometry.ORTHONORMAL_TOL and orthonormalises (Capture.pose_correction).
 RIGID_TOL = 1e-4
 #: Allowed disagreement between transforms.json and inv(T_W_E) @ T_W_C from the sidecar (m / unitless).
 CONSISTENCY_TOL = 1e-5
@@ -58,15 +61,9 @@ def atomic_write_bytes(path: Path, data: bytes, *, durable: bool = True) -> None
     """
     path.parent.mkdir(parents=True, exist_ok=True)
     flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
-    for _ in range(100):  # O_EXCL: never opens an existing file or a planted symlink; a clash retries
-        tmp = str(path.parent / f".{path.name}.{os.urandom(6).hex()}.tmp")
-        try:
-            fd = os.open(tmp, flags, 0o666)  # the kernel applies the umask, as for open(path, "wb")
-            break
-        except FileExistsError:
-            continue
-    else:
-        raise FileExistsError(f"no free temporary name for {path} after 100 tries")
+    # O_EXCL: never opens an existing file or a planted symlink; the kernel applies the umask to
+    # 0666, as for open(path, "wb")
+    tmp, fd = hidden_sibling(path, lambda p: os.open(p, flags, 0o666))
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
@@ -77,6 +74,18 @@ def atomic_write_bytes(path: Path, data: bytes, *, durable: bool = True) -> None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def hidden_sibling(path: Path, create: Callable[[str], _Made]) -> tuple[str, _Made]:
+    """``create(name)`` for a fresh hidden name ``.<path.name>.<random>.tmp`` beside ``path``;
+    ``create`` must raise FileExistsError when the name is taken (then another is tried)."""
+    for _ in range(100):
+        name = str(path.parent / f".{path.name}.{os.urandom(6).hex()}.tmp")
+        try:
+            return name, create(name)
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary name beside {path} after 100 tries")
 
 
 def atomic_write_json(path: Path, obj: Any) -> None:
@@ -175,6 +184,22 @@ class Capture:
     #: ``transforms.json[POSE_SOURCE_KEY]`` of a capture posed by ``gautoao capture poses`` (its poses
     #: are in the estimator's object frame, not E), else None.
     pose_source: dict[str, Any] | None = None
+    #: Largest entry change made by re-orthonormalising the poses (0: all were rigid); set on creation.
+    pose_correction: float = 0.0
+
+    def __post_init__(self) -> None:
+        # Poses within ORTHONORMAL_TOL (float-precision data) become exactly rigid here, after the
+        # reader compared them as stored, so downstream code may invert them by transposing.
+        def fix(T: np.ndarray | None) -> np.ndarray | None:
+            if T is None or rigidity_error(T) <= 1e-12:  # rigid to double precision: kept bit for bit
+                return T
+            out, change = nearest_rigid(T)
+            self.pose_correction = max(self.pose_correction, change)
+            return out
+
+        self.T_W_C = fix(self.T_W_C)
+        for f in self.frames:
+            f.T_E_C, f.T_W_E = fix(f.T_E_C), fix(f.T_W_E)
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -344,9 +369,9 @@ def _matrix(value: Any, where: str) -> np.ndarray:
     if not np.all(np.isfinite(T)):
         raise CaptureError(f"{where}: contains NaN or inf")
     err = rigidity_error(T)
-    if err > RIGID_TOL:
-        raise CaptureError(f"{where}: not a rigid transform (error {err:.2e}: rotation not orthonormal, "
-                           "scaled, or last row not 0 0 0 1)")
+    if err > ORTHONORMAL_TOL:  # within it: float-precision noise, orthonormalised by Capture
+        raise CaptureError(f"{where}: not a rigid transform (error {err:.2e} > {ORTHONORMAL_TOL:g}: rotation not "
+                           "orthonormal, scaled, or last row not 0 0 0 1)")
     return T
 
 
@@ -499,7 +524,7 @@ def write_posed_capture(src: Capture, T_E_C: np.ndarray, keep: np.ndarray, dst: 
         raise CaptureError(f"{dst} is inside the source capture {src.root}; write the output elsewhere")
     tf_src = _load_json(src.root / TRANSFORMS)
     dst.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{dst.name}.", suffix=".tmp", dir=dst.parent))
+    tmp = Path(hidden_sibling(dst, lambda p: os.mkdir(p, 0o777))[0])  # umask applies (mkdtemp's is 0700)
     try:
         frames_out = []
         for i, f in enumerate(src.frames):

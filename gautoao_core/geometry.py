@@ -70,6 +70,27 @@ def rigidity_error(T: np.ndarray) -> float:
                      np.abs(T[3] - np.array([0.0, 0.0, 0.0, 1.0])).max()))
 
 
+#: Largest rigidity error (see :func:`rigidity_error`) of a pose read from a file that counts as
+#: float-precision noise: such a pose is accepted and replaced by :func:`nearest_rigid` (poses
+#: stored as float32 by a tracker are off by ~1e-4); beyond it the pose is refused.
+ORTHONORMAL_TOL = 1e-3
+
+
+def nearest_rigid(T: np.ndarray) -> tuple[np.ndarray, float]:
+    """(the rigid transform nearest to ``T``, the largest change of an entry).
+
+    The rotation block becomes the nearest rotation in the Frobenius norm (U V^T of its SVD, with
+    det +1), the last row 0 0 0 1; the translation is kept. Meant for ``T`` within
+    :data:`ORTHONORMAL_TOL` of rigid (a reflection stays a rotation away from it).
+    """
+    T = np.asarray(T, dtype=np.float64)
+    U, _, Vt = np.linalg.svd(T[:3, :3])
+    if np.linalg.det(U @ Vt) < 0:
+        U[:, -1] *= -1.0
+    out = make_T(U @ Vt, T[:3, 3])
+    return out, float(np.abs(out - T).max())
+
+
 def T_E_C_from_arm(T_W_E: np.ndarray, T_W_C: np.ndarray) -> np.ndarray:
     """Camera pose in the end-effector frame for a static camera: ``inv(T_W_E) @ T_W_C``."""
     return invert(T_W_E) @ T_W_C

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..capture import Capture, read_capture
 from ..errors import GautoaoError
+from ..geometry import ORTHONORMAL_TOL
 from .config import ReconstructConfig
 from .data import Views, load_views, preprocess_frames, used_indices
 from .fit import FitResult, Fitter, GaussianModel, torch_threads
@@ -98,6 +99,9 @@ def build_scene(cap: Capture, rc: ReconstructConfig, registry: Any, *, scene_dir
                 config: dict[str, Any] | None = None) -> BuildResult:
     """The whole stage on a capture: poses, init, fit, lifting, scene files in ``scene_dir``."""
     timings: dict[str, float] = {}
+    if cap.pose_correction > 0:
+        log(f"[reconstruct] capture poses re-orthonormalised (float-precision data): largest entry change "
+            f"{cap.pose_correction:.2e} (accepted up to rigidity error {ORTHONORMAL_TOL:g})")
     pre_meta = preprocess_frames(preprocess_dir)
     indices = used_indices(cap, preprocess_dir)
     masks_dir = preprocess_dir / "masks" if preprocess_dir is not None else None
@@ -142,6 +146,7 @@ def build_scene(cap: Capture, rc: ReconstructConfig, registry: Any, *, scene_dir
         "capture": str(cap.root), "frames_used": views.names, "frame_indices": views.indices,
         "frames_excluded": excluded, "T_E_C": views.T_E_C.tolist(),
         "pose_refinement": {"method": rc.poses.refine, "corrections": [c.as_dict() for c in corrections]},
+        "pose_orthonormalisation": {"largest_correction": cap.pose_correction, "tolerance": ORTHONORMAL_TOL},
         "intrinsics": {"width": intr.width, "height": intr.height, "fx": intr.fx, "fy": intr.fy, "cx": intr.cx,
                        "cy": intr.cy, "distortion": list(intr.distortion)},
         "fit_size": [views.width, views.height], "labels_info": cap.labels_info, "shading": fit.shading,

@@ -49,3 +49,18 @@ def test_a_failed_write_leaves_no_temporary_file(tmp_path, umask):
     with pytest.raises(TypeError):
         atomic_write_bytes(tmp_path / "x.bin", object())  # type: ignore[arg-type]
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_posed_capture_folder_gets_the_umask_not_mkdtemp_0700(tmp_path, umask):
+    import numpy as np
+
+    from gautoao_core.capture import read_capture, write_posed_capture
+    from gautoao_core.reconstruct.synthetic import write_synthetic_capture
+
+    src = read_capture(write_synthetic_capture(tmp_path / "src", 2, 16, 12))
+    umask(0o022)
+    dst = write_posed_capture(src, np.stack([f.T_E_C for f in src.frames]), np.ones(2, bool), tmp_path / "dst",
+                              {"estimator": "test"})
+    assert stat.S_IMODE(dst.stat().st_mode) == 0o755
+    assert stat.S_IMODE((dst / "transforms.json").stat().st_mode) == 0o644
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # the hidden folder was renamed
