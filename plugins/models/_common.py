@@ -59,6 +59,37 @@ def file_reason(path: Path, what: str, how: str = "") -> str | None:
     return None if path.is_file() else missing_file_message(path, what, how)
 
 
+def load_weights(path: Path, what: str, extra: str) -> dict[str, Any]:
+    """The tensors of a checkpoint file, read without running code from it.
+
+    ``.safetensors`` files are plain tensors by format; anything else goes through
+    ``torch.load(weights_only=True)``, which refuses pickled objects other than tensors and plain
+    containers (a crafted ``.pth`` could otherwise run code when unpickled). A training checkpoint's
+    ``state_dict`` / ``model`` entry is unwrapped and a ``module.`` prefix (DataParallel) dropped.
+    Raises PluginError naming the file when it does not load that way.
+    """
+    try:
+        if path.suffix == ".safetensors":
+            st = import_module("safetensors.torch", "safetensors", extra, what)
+            state: Any = st.load_file(str(path), device="cpu")
+        else:
+            import torch
+
+            state = torch.load(path, map_location="cpu", weights_only=True)
+    except (MissingDependencyError, PluginError):
+        raise
+    except Exception as exc:  # unpickling refused, truncated or not a checkpoint: never retried unsafely
+        raise PluginError(f"{what}: '{path}' does not load as plain tensors ({type(exc).__name__}); use the "
+                          "released weights file or a .safetensors copy (a checkpoint that needs full unpickling "
+                          "could run code)") from None
+    for key in ("state_dict", "model"):
+        if isinstance(state, dict) and isinstance(state.get(key), dict):
+            state = state[key]
+    if not isinstance(state, dict):
+        raise PluginError(f"{what}: '{path}' holds a {type(state).__name__}, not a dict of tensors")
+    return {k.removeprefix("module."): v for k, v in state.items()}
+
+
 def has_module(name: str) -> bool:
     try:
         return importlib.util.find_spec(name) is not None

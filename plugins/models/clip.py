@@ -194,6 +194,9 @@ def make_open_clip(opt: OpenClipOptions) -> TorchClipExtractor:
     files: dict[str, Path] = {}
     if opt.checkpoint:
         path = C.require_file(C.resolve_model_path(opt.checkpoint, opt.checkpoint), "OpenCLIP checkpoint", HOW_OPEN_CLIP)
+        # OpenCLIP adapts a checkpoint to the model (position embeddings, old key layouts) as it
+        # loads it; the file must first load as plain tensors, so its own loader unpickles nothing else
+        C.load_weights(path, "OpenCLIP checkpoint", "clip")
         pretrained, files = str(path), {"checkpoint": path}
     model = open_clip.create_model_and_transforms(opt.model_name, pretrained=pretrained, device=device)[0]
     tokenizer = open_clip.get_tokenizer(opt.model_name)

@@ -165,16 +165,26 @@ def make_dino_torch(opt: DinoTorchOptions) -> TorchDinoExtractor:
     device = C.torch_device(opt.device)
     files: dict[str, Path] = {}
     kwargs: dict[str, Any] = {"pretrained": opt.pretrained and not opt.checkpoint, "num_classes": 0}
-    if opt.checkpoint:
+    state = None
+    if opt.checkpoint:  # loaded here, not by timm: its loader unpickles with weights_only=False
         path = C.require_file(C.resolve_model_path(opt.checkpoint, opt.checkpoint), "DINO checkpoint", HOW_TIMM)
-        kwargs["checkpoint_path"], files = str(path), {"checkpoint": path}
+        state, files = C.load_weights(path, "DINO checkpoint", "dino"), {"checkpoint": path}
     try:  # ViTs accept any input size with dynamic_img_size (timm >= 0.9)
         model = timm.create_model(opt.model_name, dynamic_img_size=True, **kwargs)
     except TypeError:
         model = timm.create_model(opt.model_name, **kwargs)
+    if state is not None:
+        _load_state(model, state, "DINO checkpoint")
     patch, prefix = timm_patch_info(model)
     ident = C.identity_string("dino-torch", opt, files, timm=getattr(timm, "__version__", "?"))
     return TorchDinoExtractor(model, patch, prefix, opt.input_long_side, device, identity=ident)
+
+
+def _load_state(model: Any, state: dict[str, Any], what: str) -> None:
+    try:
+        model.load_state_dict(state)
+    except (RuntimeError, KeyError, ValueError) as exc:
+        raise PluginError(f"{what} does not fit model_name: {' '.join(str(exc).split())[:300]}") from None
 
 
 def check_dino_torch(opt: DinoTorchOptions | None = None) -> str | None:

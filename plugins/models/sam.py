@@ -290,7 +290,13 @@ def make_sam_torch(opt: SamTorchOptions) -> TorchSamSegmenter:
         raise PluginError(f"unknown SAM model_type '{opt.model_type}'; valid: {', '.join(sorted(sa.sam_model_registry))}")
     path = C.require_file(sam_checkpoint_path(opt), f"SAM {opt.model_type} checkpoint", HOW_SAM)
     device = C.torch_device(opt.device)
-    sam = sa.sam_model_registry[opt.model_type](checkpoint=str(path))
+    state = C.load_weights(path, f"SAM {opt.model_type} checkpoint", "sam")  # tensors only, whatever torch.load defaults to
+    sam = sa.sam_model_registry[opt.model_type](checkpoint=None)
+    try:
+        sam.load_state_dict(state)
+    except (RuntimeError, KeyError, ValueError) as exc:
+        raise PluginError(f"SAM checkpoint '{path}' does not fit model_type {opt.model_type}: "
+                          f"{' '.join(str(exc).split())[:300]}") from None
     return TorchSamSegmenter(sam, opt.amg, device, C.identity_string("sam-torch", opt, {"checkpoint": path}))
 
 

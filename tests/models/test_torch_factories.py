@@ -10,17 +10,32 @@ asks for and what it builds.
 from __future__ import annotations
 
 import importlib.machinery
+import os
 import sys
 import types
 
 import numpy as np
 import pytest
+import torch
 from gautoao_plugins.models import _common
 from gautoao_plugins.models.clip_tokenizer import ClipTokenizer
 from tiny_models import TinyCLIP, TinySam, TinyViT
 
 from gautoao_core.errors import PluginError
 from gautoao_core.types import ImageInput, Prompts
+
+
+class _Payload:
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):  # unpickling runs a shell command: what a crafted .pth would do
+        return (os.system, (f"touch '{self.marker}'",))
+
+
+def _pickle_payload(path, marker):
+    torch.save({"state_dict": {"w": torch.zeros(1)}, "extra": _Payload(marker)}, path)
+    return path
 
 
 def _module(monkeypatch, name, **attrs):
@@ -53,11 +68,17 @@ def test_open_clip_factory(monkeypatch, bpe_file, tmp_path, models_registry, rgb
     assert ext.embed_masks(ImageInput(rgb), masks).shape == (2, 16)
     assert ext.embed_text(["a stem"]).shape == (1, 16)
     assert '"pretrained": "laion2b_s34b_b88k"' in ext.identity()
-    # a local checkpoint is passed as the pretrained path and fingerprinted in the identity
+    # a local checkpoint (tensors only) is passed as the pretrained path and fingerprinted in the identity
     ckpt = tmp_path / "clip.pt"
-    ckpt.write_bytes(b"weights")
+    torch.save({"state_dict": {"w": torch.ones(2)}}, ckpt)
     ext2 = models_registry.create("feature_extractor", "open-clip", {"device": "cpu", "checkpoint": str(ckpt)})
     assert calls[-1][1] == str(ckpt) and "sha256_head" in ext2.identity()
+    # one that needs full unpickling never reaches OpenCLIP's loader
+    n_calls = len(calls)
+    evil = _pickle_payload(tmp_path / "evil_clip.pt", tmp_path / "code-ran")
+    with pytest.raises(PluginError, match=r"OpenCLIP checkpoint: '.*evil_clip.pt' does not load as plain tensors"):
+        models_registry.create("feature_extractor", "open-clip", {"device": "cpu", "checkpoint": str(evil)})
+    assert len(calls) == n_calls and not (tmp_path / "code-ran").exists()
     with pytest.raises(PluginError, match=r"OpenCLIP checkpoint not found at '.*nope.pt'"):
         models_registry.create("feature_extractor", "open-clip", {"checkpoint": str(tmp_path / "nope.pt")})
 
@@ -75,10 +96,25 @@ def test_timm_factory(monkeypatch, tmp_path, models_registry, rgb):
     assert name == "vit_small_patch14_dinov2.lvd142m" and kw["pretrained"] is True and kw["dynamic_img_size"] is True
     assert ext.patch == 4 and ext.num_prefix == 3
     assert ext.dense(ImageInput(rgb)).shape == (6, 8, 24)
-    ckpt = tmp_path / "dino.safetensors"
-    ckpt.write_bytes(b"weights")
-    models_registry.create("feature_extractor", "dino-torch", {"checkpoint": str(ckpt), "device": "cpu"})
-    assert calls[-1][1]["checkpoint_path"] == str(ckpt) and calls[-1][1]["pretrained"] is False
+    # a local checkpoint is loaded by the factory (tensors only), not by timm's unpickling loader
+    from safetensors.torch import save_file
+
+    trained = TinyViT(patch=4)
+    for suffix in (".safetensors", ".pth"):
+        ckpt = tmp_path / f"dino{suffix}"
+        state = {k: v.contiguous() for k, v in trained.state_dict().items()}
+        save_file(state, ckpt) if suffix == ".safetensors" else torch.save({"model": state}, ckpt)
+        ext2 = models_registry.create("feature_extractor", "dino-torch", {"checkpoint": str(ckpt), "device": "cpu"})
+        assert "checkpoint_path" not in calls[-1][1] and calls[-1][1]["pretrained"] is False
+        for k, v in trained.state_dict().items():
+            assert torch.equal(ext2.model.state_dict()[k], v), (suffix, k)
+    evil = _pickle_payload(tmp_path / "evil.pth", tmp_path / "code-ran")
+    with pytest.raises(PluginError, match=r"DINO checkpoint: '.*evil.pth' does not load as plain tensors"):
+        models_registry.create("feature_extractor", "dino-torch", {"checkpoint": str(evil), "device": "cpu"})
+    assert not (tmp_path / "code-ran").exists()
+    torch.save({"other": torch.zeros(1)}, tmp_path / "wrong.pth")
+    with pytest.raises(PluginError, match="DINO checkpoint does not fit model_name"):
+        models_registry.create("feature_extractor", "dino-torch", {"checkpoint": str(tmp_path / "wrong.pth"), "device": "cpu"})
 
 
 def test_segment_anything_factory(monkeypatch, tmp_path, models_registry, rgb):
@@ -92,9 +128,16 @@ def test_segment_anything_factory(monkeypatch, tmp_path, models_registry, rgb):
     monkeypatch.setenv(_common.MODELS_DIR_ENV, str(tmp_path))
     with pytest.raises(PluginError, match=r"SAM vit_b checkpoint not found at '.*sam_vit_b_01ec64.pth'.*release page"):
         models_registry.create("segmenter", "sam-torch", {"model_type": "vit_b"})
-    (tmp_path / "sam_vit_b_01ec64.pth").write_bytes(b"weights")
+    trained = TinySam()
+    torch.save(trained.state_dict(), tmp_path / "sam_vit_b_01ec64.pth")
     seg = models_registry.create("segmenter", "sam-torch", {"model_type": "vit_b", "device": "cpu"})
-    assert loaded == [str(tmp_path / "sam_vit_b_01ec64.pth")]
+    assert loaded == [None]  # built empty: the factory loads the weights itself, as tensors only
+    for k, v in trained.state_dict().items():
+        assert torch.equal(seg.sam.state_dict()[k], v), k
+    _pickle_payload(tmp_path / "sam_vit_b_01ec64.pth", tmp_path / "code-ran")
+    with pytest.raises(PluginError, match=r"SAM vit_b checkpoint: '.*sam_vit_b_01ec64.pth' does not load as plain"):
+        models_registry.create("segmenter", "sam-torch", {"model_type": "vit_b", "device": "cpu"})
+    assert not (tmp_path / "code-ran").exists() and loaded == [None]
     ms = seg.segment(ImageInput(rgb), Prompts(points=np.array([[10.0, 10.0]])))
     assert ms.levels["whole"].masks.shape == (1, *rgb.shape[:2])
     (tmp_path / "sam_vit_q.pth").write_bytes(b"weights")
