@@ -83,7 +83,7 @@ def _deadline_connection(base: type[http.client.HTTPConnection], deadline: float
         def connect(self) -> None:
             self.timeout = max(1e-3, deadline - time.monotonic())  # connecting (and TLS) gets the time left
             super().connect()
-            self.sock = DeadlineSocket(self.sock, deadline)
+            self.sock = DeadlineSocket(self.sock, deadline)  # type: ignore[has-type]
 
     return Connection
 

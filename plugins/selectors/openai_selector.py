@@ -202,6 +202,8 @@ class OpenAISelector(PartSelector):
                 transport.append({"attempt": attempt + 1, "error": self.redact(f"{type(exc).__name__}: {exc}"),
                                   "seconds": _dt(t0)})
                 last_problem = f"connection broke: {type(exc).__name__}: {exc}"
+            except SelectionError:
+                raise
             except Exception as exc:  # e.g. http.client refusing a header: its text may quote the key
                 raise SelectionError(self.redact(
                     f"openai part selector: the request to {self.url} failed: {type(exc).__name__}: {exc}")) from None

@@ -110,3 +110,23 @@ def test_a_slow_but_steady_answer_within_the_deadline_is_read(registry, servers)
     server.script = [Reply("stems", drip_s=0.002)]  # about 0.5 s for the whole response
     sel = _openai(registry, server, api_key_env=None, timeout_s=10.0)
     assert sel.select(SUNFLOWER, "put it into the vase", VOCAB).part == "stems"
+
+
+def test_any_failure_inside_a_request_is_a_redacted_selection_error(registry, servers, monkeypatch):
+    monkeypatch.setenv(KEY_ENV, SECRET)
+    server = servers()
+    sel = _openai(registry, server)
+    # an answer that is no chat completion keeps its own message
+    server.script = [Reply(body="<html>no</html>")]
+    with pytest.raises(SelectionError, match="did not return a chat completion"):
+        sel.select(SUNFLOWER, "put it into the vase", VOCAB)
+
+    # an unexpected error whose text quotes the key (as http.client's header check does)
+    def broken_open(req, timeout):
+        raise ValueError(f"Invalid header value {req.headers['Authorization']!r}")
+
+    monkeypatch.setattr(sel._opener, "open", broken_open)
+    with pytest.raises(SelectionError) as info:
+        sel.select(SUNFLOWER, "put it into the vase", VOCAB)
+    assert "ValueError: Invalid header value" in str(info.value) and SECRET not in str(info.value)
+    assert info.value.__cause__ is None and info.value.__suppress_context__
