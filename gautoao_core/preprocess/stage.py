@@ -116,6 +116,7 @@ class Preprocessor:
         for i in picks:
             h.update(cap.load_rgb(int(i)).tobytes())
         key = h.hexdigest()[:32]
+
         def cached(path: Path) -> np.ndarray | None:
             z = npz_arrays(path, "key", "components")
             if str(z["key"]) != key:

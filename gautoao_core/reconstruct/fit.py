@@ -707,6 +707,11 @@ class Fitter:
             self.log(f"[reconstruct] checkpoint {self.ckpt_path} is from another fit (frames or iterations differ); "
                      "starting over")
             return False
+        missing = sorted({"step", "extent", "params", "opts", "strategy", "rng", "torch_rng", "order", "history",
+                          "densify_log"} - set(state))
+        if missing:
+            raise GautoaoError(f"checkpoint {self.ckpt_path} lacks {', '.join(missing)}; delete it, or rerun without "
+                               "--resume to start the fit over")
         self.extent = float(state["extent"])
         self._set_params(state["params"])
         for k, o in self.opts.items():

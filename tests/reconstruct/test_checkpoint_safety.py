@@ -61,3 +61,25 @@ def test_a_truncated_checkpoint_is_named_not_a_traceback(tmp_path, tiny_capture,
     capsys.readouterr()
     assert main(["run", str(cfg), "--out", str(run), "--resume"]) == 2
     assert str(ckpt) in capsys.readouterr().err
+
+
+def test_a_checkpoint_of_this_fit_missing_entries_is_named(tiny_views, splatter, tmp_path):
+    from gautoao_core.errors import GautoaoError
+    from gautoao_core.reconstruct.config import ReconstructConfig
+    from gautoao_core.reconstruct.fit import Fitter, GaussianModel
+    from gautoao_core.reconstruct.init import fused_cloud
+
+    views = tiny_views.subset([1, 2])
+    cfg = ReconstructConfig(iterations=4, fit={"checkpoint_every": 2, "init_max_points": 100})
+    cloud = fused_cloud(views, max_points=100)
+
+    def fitter():
+        return Fitter(views, splatter, cfg, GaussianModel.from_cloud(cloud, 0.5), cloud.extent, seed=0,
+                      log=lambda s: None, ckpt_path=tmp_path / "ckpt.pt")
+
+    fitter().run()
+    state = torch.load(tmp_path / "ckpt.pt", weights_only=True)
+    del state["opts"]
+    torch.save(state, tmp_path / "ckpt.pt")
+    with pytest.raises(GautoaoError, match=r"ckpt.pt lacks opts; delete it, or rerun without --resume"):
+        fitter().run(resume=True)
