@@ -1,12 +1,29 @@
 """GauTOAO: task-oriented understanding of an object held in a robot's gripper.
 
-The public facade; see docs/architecture.md. Importing this package loads no model, no device
-SDK and no torch; plugins are discovered only when :func:`load_registry` is called.
+The public facade; see docs/architecture.md and docs/python-api.md. Importing this package loads
+no model, no device SDK and no torch; plugins are discovered only when :func:`load_registry` is
+called, and :class:`Scene`, :class:`Answer` and :func:`run` (gautoao_core.api) import on first use.
 """
+
+from typing import TYPE_CHECKING, Any
 
 from .errors import GautoaoError
 from .hookspec import hookimpl
 from .registry import ComponentSpec, PluginOptions, Registry, load_registry
 
+if TYPE_CHECKING:
+    from .api import Answer, Scene, run
+
 __version__ = "0.1.0"
-__all__ = ["ComponentSpec", "GautoaoError", "PluginOptions", "Registry", "__version__", "hookimpl", "load_registry"]
+__all__ = ["Answer", "ComponentSpec", "GautoaoError", "PluginOptions", "Registry", "Scene", "__version__", "hookimpl",
+           "load_registry", "run"]
+
+_API = ("Answer", "Scene", "run")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _API:
+        from . import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'gautoao_core' has no attribute {name!r}")

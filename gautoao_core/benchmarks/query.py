@@ -1,23 +1,37 @@
-"""Query time on a 100k-Gaussian scene (the LLM call aside): `gautoao bench query`.
+"""Query latency through the Python API on a 100k-Gaussian scene: `gautoao bench query`.
 
-The scene is synthetic (a stand-in, named as one): N Gaussians on a rod-and-gripper shape with
-512-d CLIP features at three levels and 64-d DINO features, built from concept vectors plus noise
-(as tests/query/test_engine.py does at small size). The timing covers what `gautoao query` does
-per task once the scene is loaded: both relevancy passes, the virtual-view render, the flood
-fill, the part selection and the part pose. The kNN graph depends only on the Gaussians' centres:
-it is built once per scene (timed on its own row) and cached beside the scene files.
+The scene is synthetic (a stand-in, named as one): N Gaussians in the shape of a knife held by a
+gripper block (a rod whose upper part is the blade, lower part the handle), with 512-d CLIP
+features at three levels and 64-d DINO features. Its CLIP features are made the way learning-free
+lifting makes them: each Gaussian averages a few "mask embeddings" of its region (the region's
+phrase embedded by the ``sim-clip`` text model, plus per-mask noise), so they span a few dozen
+dimensions, as lifted features do. The scene is wrapped in :class:`gautoao_core.api.Scene` as
+:meth:`Scene.load` wraps a built one (kNN graph, feature compression, text LRU, once).
+
+Timed: :meth:`Scene.answer` for 20 (object, task) pairs that the scene has not answered before
+(10 phrasings of the object, 2 tasks each; the ``expert`` selector picks the part), after one
+warm-up pair that loads the numba kernels. Reported: median and p90 (seconds) per mode, the
+one-off per-scene preparation, and the load average.
 """
 
 from __future__ import annotations
 
 import os
 import time
+from typing import Any
 
 import numpy as np
 
+OBJECTS = ["knife", "kitchen knife", "a knife", "bread knife", "chef's knife", "the knife", "a kitchen knife",
+           "a bread knife", "a chef's knife", "the kitchen knife"]
+TASKS = ["cut bread", "slice bread", "cut the vegetables", "spread butter", "chop onions", "dice carrots",
+         "peel an apple", "cut cheese", "slice ham", "slice tomatoes", "hand it over", "hand it to someone",
+         "give it to someone", "pass it", "pass it to me", "hand it to the chef", "give it to the cook",
+         "hand it over please", "chop herbs", "cut the cake"]
 
-def synthetic_scene(n: int = 100_000, clip_dim: int = 512, dino_dim: int = 64, seed: int = 0):
-    """A QueryScene stand-in with a rod (object, two parts) and a gripper block, in metres."""
+
+def synthetic_scene(clip: Any, n: int = 100_000, dino_dim: int = 64, masks: int = 6, seed: int = 0) -> Any:
+    """A QueryScene stand-in: a knife (blade above z = 14 cm, handle below) and a gripper block, metres."""
     from gautoao_core.query.engine import QueryScene
 
     rng = np.random.default_rng(seed)
@@ -26,53 +40,82 @@ def synthetic_scene(n: int = 100_000, clip_dim: int = 512, dino_dim: int = 64, s
     m = n - n_rod
     grip = np.stack([rng.uniform(-0.04, 0.04, m), rng.uniform(-0.015, 0.015, m), rng.uniform(-0.03, 0.03, m)], 1)
     means = np.concatenate([rod, grip]).astype(np.float32)
-    concepts = rng.normal(size=(5, clip_dim)).astype(np.float32)
     is_rod = np.arange(n) < n_rod
-    is_tip = is_rod & (means[:, 2] > 0.14)
-    base = np.where(is_rod[:, None], concepts[0], concepts[3])
-    sub = np.where(is_tip[:, None], concepts[1], np.where(is_rod[:, None], concepts[2], concepts[3]))
-    clip = {lv: (f + rng.normal(0, 0.3, f.shape)).astype(np.float32)
-            for lv, f in (("whole", base), ("part", base), ("subpart", sub))}
+    region = np.where(is_rod, np.where(means[:, 2] > 0.14, 0, 1), 2)  # blade, handle, gripper
+    text = np.asarray(clip.embed_text(["blade", "handle", "gripper", "kitchen knife"]), np.float32)
+    per_level = {"whole": np.where(is_rod, 3, 2), "part": np.where(is_rod, 3, 2), "subpart": region}
+    feats = {}
+    for lv, concept in per_level.items():
+        # masks x concepts mask embeddings; each Gaussian blends three masks of its concept
+        bank = text[None] + rng.normal(0, 0.3 / np.sqrt(text.shape[1]), (masks,) + text.shape).astype(np.float32)
+        pick = rng.integers(0, masks, (n, 3))
+        feats[lv] = bank[pick, concept[:, None]].mean(1).astype(np.float32)
     dino = rng.normal(0, 0.1, (n, dino_dim)).astype(np.float32)
     dino[is_rod, 0] += 1
     dino[~is_rod, 1] += 1
     quats = np.tile(np.float32([1, 0, 0, 0]), (n, 1))
     return QueryScene(means, quats, np.full((n, 3), 0.003, np.float32), np.full(n, 0.8, np.float32),
-                      np.full((n, 3), 0.5, np.float32), clip, dino), concepts
+                      np.full((n, 3), 0.5, np.float32), feats, dino)
 
 
-def run(json: bool = False, quick: bool = False, n: int = 100_000, repeats: int = 3) -> list[dict]:
-    from gautoao_core.query.engine import TwoStageOptions, query_gautoao, query_langsplat
-    from gautoao_core.query.pose import part_pose
+def synthetic_api_scene(n: int = 100_000, overrides: tuple[str, ...] = ()) -> tuple[Any, float]:
+    """The synthetic scene as an API :class:`~gautoao_core.api.Scene`; also the preparation seconds."""
+    from gautoao_core.api import Scene
+    from gautoao_core.config import load_config, resolve
+    from gautoao_core.query.answer import SceneContext
     from gautoao_core.registry import load_registry
 
-    if quick:
-        n, repeats = 10_000, 1
-    scene, concepts = synthetic_scene(n)
-    splatter = load_registry().create("splatter", "cpu")
-    neg = np.random.default_rng(1).normal(size=(4, concepts.shape[1])).astype(np.float32)
-    opts = TwoStageOptions()
+    reg = load_registry()
+    cfg = load_config(data={"preprocess": {"clip": {"plugin": "sim-clip"}}, "reconstruct": {"splatter": {"plugin": "cpu"}},
+                            "query": {"heatmap_views": 0}}, overrides=overrides)
+    resolve(cfg, reg, stages=["preprocess", "reconstruct", "query"])
+    clip = cfg.preprocess.clip.create(reg)
+    q = synthetic_scene(clip, n)
+    K = np.array([[300.0, 0, 160], [0, 300.0, 120], [0, 0, 1]])
+    sc = SceneContext(scene=q, splatter=cfg.reconstruct.splatter.create(reg), clip=clip, T_E_C=np.zeros((0, 4, 4)),
+                      K=K, width=320, height=240, T_W_E=None, vocabulary=["blade", "handle"],
+                      description="a kitchen knife")
     t0 = time.perf_counter()
-    scene.graph(opts.knn, opts.fill_radius_m)
-    t_graph = time.perf_counter() - t0
-    query_gautoao(scene, splatter, concepts[0], concepts[1], neg, opts)  # numba kernels loaded outside the timing
-    rows = [{"benchmark": "query", "mode": "kNN graph (once per scene, cached in scene/knn_graph.npz)",
-             "gaussians": n, "seconds": t_graph, "cpus": os.cpu_count()}]
+    scene = Scene.from_context(sc, cfg, reg)
+    return scene, time.perf_counter() - t0
+
+
+def time_queries(scene: Any, pairs: list[tuple[str, str]]) -> list[float]:
+    """Seconds of each :meth:`Scene.answer` call (wall clock)."""
+    out = []
+    for obj, task in pairs:
+        t0 = time.perf_counter()
+        scene.answer(obj, task)
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def run(json: bool = False, quick: bool = False, n: int = 100_000, queries: int = 20) -> list[dict]:
+    from gautoao_core.api import Scene
+
+    if quick:
+        n, queries = 10_000, 4
+    pairs = [(OBJECTS[i % len(OBJECTS)], TASKS[i % len(TASKS)]) for i in range(queries)]
+    scene, prep = synthetic_api_scene(n)
+    basis = scene.gaussians.clip_basis
+    rows: list[dict] = [{"benchmark": "query", "mode": "scene preparation (once: kNN graph, feature compression)",
+                         "gaussians": n, "seconds": prep, "clip_dim": None if basis is None else basis.dim}]
     for mode in ("gautoao", "langsplat"):
-        times = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            if mode == "gautoao":
-                res = query_gautoao(scene, splatter, concepts[0], concepts[1], neg, opts)
-            else:
-                res = query_langsplat(scene, concepts[1], neg, opts)
-            part_pose(scene.means[res.part_set].astype(np.float64), res.part_relevancy[res.part_set])
-            times.append(time.perf_counter() - t0)
-        rows.append({"benchmark": "query", "mode": mode, "gaussians": n, "seconds": float(np.median(times)),
-                     "part_gaussians": int(len(res.part_set)), "cpus": os.cpu_count(),
-                     "scene": "synthetic stand-in (rod + gripper), 3x512-d CLIP, 64-d DINO"})
+        s = scene if mode == "gautoao" else Scene(scene.context, scene.config.model_copy(deep=True), scene.registry)
+        s.config.query.mode = mode
+        s.answer("a warm-up knife", "warm it up", part="blade")  # numba kernels load outside the timing
+        times = time_queries(s, pairs)
+        ans = s.answer(*pairs[0])
+        rows.append({"benchmark": "query", "mode": mode, "gaussians": n, "queries": len(times),
+                     "seconds": float(np.median(times)), "p90_s": float(np.percentile(times, 90)),
+                     "part": ans.part, "part_gaussians": int(len(ans.indices)), "cpus": os.cpu_count(),
+                     "load_average": [round(x, 2) for x in os.getloadavg()],
+                     "scene": "synthetic stand-in (knife + gripper), 3 CLIP levels 512-d lifted-like, 64-d DINO"})
     if not json:
-        print(f"{'mode':<58} {'Gaussians':>10} {'seconds':>8}  (median of {repeats}; the LLM call aside)")
+        print(f"{'mode':<58} {'Gaussians':>9} {'median s':>9} {'p90 s':>7}  (Scene.answer, {queries} new pairs)")
         for r in rows:
-            print(f"{r['mode']:<58} {r['gaussians']:>10} {r['seconds']:>8.3f}")
+            p90 = f"{r['p90_s']:>7.3f}" if "p90_s" in r else ""
+            print(f"{r['mode']:<58} {r['gaussians']:>9} {r['seconds']:>9.3f} {p90}")
+        print(f"load average {os.getloadavg()[0]:.2f} / {os.getloadavg()[1]:.2f} / {os.getloadavg()[2]:.2f} "
+              f"on {os.cpu_count()} CPUs")
     return rows

@@ -23,33 +23,21 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from gautoao_core.config import load_config, resolve
-    from gautoao_core.errors import GautoaoError
-    from gautoao_core.query.report import write_report
-    from gautoao_core.query.stage import answer_all, scene_context
-
-    run_dir = args.run
-    scene_dir = run_dir / "scene" if (run_dir / "scene").is_dir() else run_dir
-    if not scene_dir.is_dir():
-        raise GautoaoError(f"{run_dir}: no such run folder")
-    cfg_path = run_dir / "config.yaml"
-    overrides = list(args.override) + ([f"query.mode={args.mode}"] if args.mode else [])
-    cfg = load_config(cfg_path if cfg_path.exists() else None, overrides)
-    reg = registry()
-    resolve(cfg, reg, stages=["preprocess", "reconstruct", "query"])
-    cap_dir = run_dir / "capture"
-    if cfg.capture.input is not None:
-        cap_dir = cfg.capture.input if cfg.capture.input.is_absolute() else (run_dir / cfg.capture.input)
-    sc = scene_context(scene_dir, cap_dir if cap_dir.exists() else None, reg, cfg.preprocess.clip,
-                       cfg.reconstruct.splatter, cfg.query)
-    tasks = [(t, args.part) for t in args.task] if args.task else None
-    if tasks is None and args.part:
-        tasks = [(t.task, args.part) for t in (cfg.query.tasks or [])] or [(t["task"], args.part) for t in sc.tasks]
-    out = args.out or run_dir
-    results = answer_all(sc, cfg.query, reg, out, object_phrase=args.object, tasks=tasks,
-                         log=(lambda m: None) if args.json else print)
+    from gautoao_core.api import Scene
     from gautoao_core.query.answer import slug
+    from gautoao_core.query.report import write_report
 
+    overrides = list(args.override) + ([f"query.mode={args.mode}"] if args.mode else [])
+    scene = Scene.load(args.run, overrides=overrides, registry=registry())
+    if args.task:
+        tasks = [(t, args.part) for t in args.task]
+    else:
+        tasks = scene.configured_tasks()
+        if args.part:
+            tasks = [(t, args.part) for t, _ in tasks]
+    out = args.out or args.run
+    results = scene.answer_tasks(tasks, object=args.object, T_W_E=scene.capture_T_W_E, out=out,
+                                 log=(lambda m: None) if args.json else print)
     write_report(out, results, [out / "results" / slug(r["task"]) for r in results], capture_views=[])
     if args.json:
         print(json.dumps([{k: r[k] for k in ("object", "task", "part", "T_E_O", "confidence", "counts")} for r in results],

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import re
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,7 +19,6 @@ from ..capture import atomic_write_bytes, atomic_write_json, encode_png
 from ..geometry import raster_K
 from .config import QueryConfig
 from .engine import QueryResult, QueryScene, query_gautoao, query_langsplat, render_channels, text_embeddings
-from .pose import part_pose
 from .relevancy import CANONICAL_NEGATIVES
 
 
@@ -53,6 +51,7 @@ def run_query(sc: SceneContext, object_phrase: str, part: str, cfg: QueryConfig,
     """The 3D query for a known part phrase."""
     mode = mode or cfg.mode
     (q_obj, q_part), neg = text_embeddings(sc.clip, [object_phrase, part], CANONICAL_NEGATIVES)
+    (q_obj, q_part), neg = sc.scene.text(np.stack([q_obj, q_part])), sc.scene.text(neg)
     if mode == "gautoao":
         return query_gautoao(sc.scene, sc.splatter, q_obj, q_part, neg, cfg.two_stage)
     return query_langsplat(sc.scene, q_part, neg, cfg.two_stage)
@@ -103,46 +102,22 @@ def write_points_ply(path: Path, points: np.ndarray, colours: np.ndarray) -> Non
     atomic_write_bytes(path, header + rec.tobytes())
 
 
-def answer_task(sc: SceneContext, object_phrase: str, task: str, cfg: QueryConfig, selectors: Sequence[Any],
-                out_dir: Path, *, forced_part: str | None = None, log_path: Path | None = None) -> dict[str, Any]:
-    """Select the part, query it, compute its pose, and write the result folder. Returns result.json."""
-    from ..selection import select_part
-
-    timings: dict[str, float] = {}
-    t0 = time.perf_counter()
-    if forced_part:
-        part, source, raw = forced_part, "config", forced_part
-    else:
-        ans = select_part(selectors, object_phrase, task, sc.vocabulary or None, sc.synonyms or None, log_path)
-        part, source, raw = ans.part, ans.source, ans.raw
-    timings["select_s"] = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    res = run_query(sc, object_phrase, part, cfg)
-    timings["query_s"] = time.perf_counter() - t1
-    t2 = time.perf_counter()
-    pts = sc.scene.means[res.part_set].astype(np.float64)
-    pose = part_pose(pts, res.part_relevancy[res.part_set], sc.T_W_E)
-    timings["pose_s"] = time.perf_counter() - t2
+def write_result(sc: SceneContext, res: QueryResult, result: dict[str, Any], out_dir: Path, heatmap_views: int
+                 ) -> dict[str, Any]:
+    """Write a result folder (part.ply, heatmap_<k>.png, result.json) under ``out_dir``; returns
+    ``result`` with the heat-map file names and the time the outputs took added."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    t3 = time.perf_counter()
+    t0 = time.perf_counter()
     cols = np.full((len(sc.scene), 3), 150, np.uint8)
     cols[res.object_set] = (110, 150, 220)
     cols[res.part_set] = (230, 40, 30)
     write_points_ply(out_dir / "part.ply", sc.scene.means, cols)
     heat_files = []
-    for k, img in enumerate(render_heatmaps(sc, res, cfg.heatmap_views)):
+    for k, img in enumerate(render_heatmaps(sc, res, heatmap_views)):
         name = f"heatmap_{k}.png"
         atomic_write_bytes(out_dir / name, encode_png(img))
         heat_files.append(name)
-    timings["outputs_s"] = time.perf_counter() - t3
-    result = {
-        "object": object_phrase, "task": task, "part": part, "part_source": source, "part_raw": raw,
-        "mode": res.mode, "level": res.level,
-        "T_E_O": pose.T_E_O.tolist(), "T_W_O": None if pose.T_W_O is None else pose.T_W_O.tolist(),
-        "grasp": sc.grasp, "extents_m": pose.extents.tolist(), "confidence": round(res.confidence, 4),
-        "counts": {"gaussians": len(sc.scene), "object": int(len(res.object_set)), "part": int(len(res.part_set))},
-        "timings_s": {k: round(v, 4) for k, v in timings.items()}, "versions": sc.versions,
-        "query_info": res.info, "heatmaps": heat_files, "pose": pose.to_dict(),
-    }
+    timings = {**result.get("timings_s", {}), "outputs_s": round(time.perf_counter() - t0, 4)}
+    result = {**result, "heatmaps": heat_files, "timings_s": timings}
     atomic_write_json(out_dir / "result.json", result)
     return result

@@ -106,6 +106,11 @@ class TwoStageOptions(BaseModel):
         "The part keeps the connected pieces of its candidates holding at least this fraction of the largest piece "
         "(a bouquet has several blossoms; specks of stray relevancy are dropped)."))
     min_opacity: float = Field(0.05, ge=0, le=1, description="Gaussians below this opacity are ignored by queries.")
+    view_max_gaussians: int = Field(20_000, ge=0, description=(
+        "The virtual view for the DINO mask renders at most this many Gaussians (a fixed random subset of the "
+        "scene's, their radii grown by sqrt(count / this) so they cover the same area); 0 = all. The view only "
+        "picks the seed pixel, and past this size its render dominated a query's time (about 0.5 s of it at "
+        "100k Gaussians on 2 cores)."))
 
 
 @dataclass
@@ -125,6 +130,10 @@ class QueryScene:
     dino: np.ndarray
     #: (knn, radius) -> cached kNN graph; filled by :meth:`graph` (and by the scene loader from disk).
     graphs: dict[tuple[int, float], Any] = field(default_factory=dict)
+    #: per-scene values derived once and reused by every query (row norms, the solid piece, ...)
+    cache: dict[Any, Any] = field(default_factory=dict, repr=False)
+    #: the FeatureBasis when ``clip`` holds compressed features (query/compress.py), else None
+    clip_basis: Any = None
 
     def __len__(self) -> int:
         return int(self.means.shape[0])
@@ -135,6 +144,18 @@ class QueryScene:
         if key not in self.graphs:
             self.graphs[key] = knn_graph(self.means, k, radius)
         return self.graphs[key]
+
+    def text(self, embeddings: np.ndarray) -> np.ndarray:
+        """(M, D) CLIP text embeddings in the space of ``clip`` (the same unless it is compressed)."""
+        return embeddings if self.clip_basis is None else self.clip_basis.text(embeddings)
+
+    def norms(self, name: str) -> np.ndarray:
+        """(N,) float32 L2 norms of the rows of feature ``name`` ('dino' or a CLIP level), once per scene."""
+        key = ("norms", name)
+        if key not in self.cache:
+            x = _fill_features(self, name)
+            self.cache[key] = np.sqrt(np.einsum("ij,ij->i", x, x, dtype=np.float32)).astype(np.float32)
+        return self.cache[key]
 
 
 @dataclass
@@ -179,17 +200,6 @@ def knn_graph(points: np.ndarray, k: int, radius: float) -> Any:
     return ((a + a.T) > 0).astype(np.int8).tocsr()
 
 
-def _restrict(graph: Any, nodes_mask: np.ndarray) -> Any:
-    """The graph with every edge touching a node outside ``nodes_mask`` removed (CSR in, CSR out)."""
-    from scipy.sparse import csr_matrix
-
-    if nodes_mask.all():
-        return graph
-    rows = np.repeat(np.arange(graph.shape[0]), np.diff(graph.indptr))
-    ok = nodes_mask[rows] & nodes_mask[graph.indices]
-    return csr_matrix((graph.data[ok], (rows[ok], graph.indices[ok])), shape=graph.shape)
-
-
 def flood_fill(seed: int, graph: Any, dino: np.ndarray, similarity: float,
                allowed: np.ndarray | None = None, reference: np.ndarray | None = None) -> np.ndarray:
     """Breadth-first region growing from ``seed`` over ``graph``, accepting Gaussians whose DINO
@@ -199,26 +209,26 @@ def flood_fill(seed: int, graph: Any, dino: np.ndarray, similarity: float,
     passes the DINO feature *rendered* at the seed pixel, which averages the Gaussians there and is
     far less noisy than any single lifted Gaussian (edge Gaussians carry mixed features).
     """
-    from scipy.sparse.csgraph import breadth_first_order
+    from ._graph_kernels import masked_bfs
 
-    d = _unit(dino)
-    ref = d[seed] if reference is None else _unit(np.asarray(reference, np.float64))
-    ok = (d @ ref) >= similarity
+    if similarity == -np.inf:  # membership alone decides: no similarity pass over every Gaussian
+        ok = np.ones(len(dino), bool)
+    else:
+        d = _unit(dino)
+        ref = d[seed] if reference is None else _unit(np.asarray(reference, np.float64))
+        ok = (d @ ref) >= similarity
     if allowed is not None:
         ok &= allowed
     ok[seed] = True
-    # the graph is symmetric (knn_graph, _restrict keeps it so): a directed search is the same and 3x faster
-    order = breadth_first_order(_restrict(graph, ok), seed, directed=True, return_predecessors=False)
-    return np.sort(order)
+    return np.flatnonzero(masked_bfs(graph.indptr, graph.indices, ok, int(seed)))
 
 
 def components(graph: Any, nodes_mask: np.ndarray | None = None) -> np.ndarray:
-    """Connected-component label of every node (of the graph restricted to ``nodes_mask``)."""
-    from scipy.sparse.csgraph import connected_components
+    """Connected-component label of every node of the graph restricted to ``nodes_mask`` (-1 outside it)."""
+    from ._graph_kernels import masked_labels
 
-    g = graph if nodes_mask is None else _restrict(graph, nodes_mask)
-    # on a symmetric graph the strong components are the connected ones, and scipy finds them ~3x faster
-    return connected_components(g, directed=True, connection="strong")[1]
+    mask = np.ones(graph.shape[0], bool) if nodes_mask is None else np.asarray(nodes_mask, bool)
+    return masked_labels(graph.indptr, graph.indices, mask)
 
 
 def largest_component(nodes: np.ndarray, graph: Any, min_fraction: float = 1.0) -> np.ndarray:
@@ -268,20 +278,27 @@ def virtual_view(means: np.ndarray, size: int, fov_margin: float = 1.15) -> tupl
 
 
 def render_channels(splatter: Any, scene: QueryScene, channels: np.ndarray, viewmat: np.ndarray, K: np.ndarray,
-                    width: int, height: int, keep: np.ndarray | None = None, chunk: int = 64
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Render (N, D) per-Gaussian channels; returns (image (H, W, D), depth (H, W), alpha (H, W))."""
+                    width: int, height: int, keep: np.ndarray | None = None, chunk: int = 64,
+                    scale_factor: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Render (N, D) per-Gaussian channels; returns (image (H, W, D), depth (H, W), alpha (H, W)).
+
+    keep: indices of the Gaussians to render (default all); ``channels`` is (N, D) for all of
+    them, or (len(keep), D) already restricted. scale_factor multiplies every radius."""
     import torch
 
     sel = np.arange(len(scene)) if keep is None else keep
+    if channels.shape[0] != len(sel):
+        channels = channels[sel]
     t = {k: torch.as_tensor(np.ascontiguousarray(v[sel]), dtype=torch.float32)
          for k, v in (("m", scene.means), ("q", scene.quats), ("s", scene.scales), ("o", scene.opacities))}
+    if scale_factor != 1.0:
+        t["s"] = t["s"] * float(scale_factor)
     vm = torch.as_tensor(viewmat, dtype=torch.float32)[None]
     Ks = torch.as_tensor(K, dtype=torch.float32)[None]
     parts, depth, alpha = [], None, None
     with torch.no_grad():
         for s in range(0, channels.shape[1], chunk):
-            col = torch.as_tensor(np.ascontiguousarray(channels[sel, s:s + chunk]), dtype=torch.float32)
+            col = torch.as_tensor(np.ascontiguousarray(channels[:, s:s + chunk]), dtype=torch.float32)
             out = splatter.rasterize(t["m"], t["q"], t["s"], t["o"], col, vm, Ks, width, height)
             parts.append(out.colors[0].numpy())
             if depth is None:
@@ -289,13 +306,27 @@ def render_channels(splatter: Any, scene: QueryScene, channels: np.ndarray, view
     return np.concatenate(parts, axis=2), depth, alpha
 
 
+def view_subset(scene: QueryScene, keep: np.ndarray, max_gaussians: int) -> tuple[np.ndarray, float]:
+    """The Gaussians of ``keep`` the virtual view renders and their radius factor (see
+    ``TwoStageOptions.view_max_gaussians``); a fixed random subset, drawn once per scene."""
+    if max_gaussians <= 0 or len(keep) <= max_gaussians:
+        return keep, 1.0
+    key = ("view_subset", len(keep), int(keep[0]), int(keep[-1]), int(max_gaussians))
+    if key not in scene.cache:
+        pick = np.sort(np.random.default_rng(0).choice(len(keep), max_gaussians, replace=False))
+        scene.cache[key] = keep[pick]
+    return scene.cache[key], float(np.sqrt(len(keep) / max_gaussians))
+
+
 def dino_foreground(splatter: Any, scene: QueryScene, obj_rel: np.ndarray, keep: np.ndarray, size: int,
-                    frame_on: np.ndarray | None = None) -> dict[str, Any]:
-    """Render DINO + object relevancy of ``keep`` from the virtual view framed on ``frame_on``;
-    PCA-1 mask with an automatic sign."""
+                    frame_on: np.ndarray | None = None, max_gaussians: int = 0) -> dict[str, Any]:
+    """Render DINO + object relevancy of ``keep`` (at most ``max_gaussians`` of them, 0 = all, see
+    :func:`view_subset`) from the virtual view framed on ``frame_on``; PCA-1 mask with an automatic sign."""
     view, K = virtual_view(scene.means[keep if frame_on is None else frame_on], size)
-    chans = np.concatenate([scene.dino, obj_rel[:, None]], axis=1).astype(np.float32)
-    img, depth, alpha = render_channels(splatter, scene, chans, view, K, size, size, keep=keep)
+    sub, grow = view_subset(scene, keep, max_gaussians)
+    chans = np.concatenate([scene.dino[sub], obj_rel[sub, None]], axis=1).astype(np.float32)
+    img, depth, alpha = render_channels(splatter, scene, chans, view, K, size, size, keep=sub, chunk=chans.shape[1],
+                                        scale_factor=grow)
     covered = alpha > 0.5
     if covered.sum() < 4:
         raise GautoaoError("query: the virtual view sees nothing of the scene (empty or degenerate model)")
@@ -324,8 +355,8 @@ def _mean_direction(x: np.ndarray, norms: np.ndarray, idx: np.ndarray) -> np.nda
     return _unit((w @ x).astype(np.float64))
 
 
-def contrast_members(features: np.ndarray, obj_rel: np.ndarray, solid: np.ndarray, opts: TwoStageOptions
-                     ) -> tuple[np.ndarray, dict[str, Any]]:
+def contrast_members(features: np.ndarray, obj_rel: np.ndarray, solid: np.ndarray, opts: TwoStageOptions,
+                     norms: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, Any]]:
     """(N,) bool: Gaussians whose feature is closer to the object prototype than to the other one.
 
     features: (N, D) per-Gaussian DINO or CLIP features. The prototypes are the mean unit features
@@ -333,7 +364,8 @@ def contrast_members(features: np.ndarray, obj_rel: np.ndarray, solid: np.ndarra
     ``object_relevancy_min`` (object-like) or <= ``other_relevancy_max`` (other). One mean per side:
     k-means centroids were tried and are less robust, since a few gripper Gaussians pass the
     object-like bar and get a centroid of their own (docs/results.md). Everything passes when there
-    is nothing to contrast. Also returns a summary.
+    is nothing to contrast. Also returns a summary. norms: (N,) the rows' L2 norms when the caller
+    has them cached (:meth:`QueryScene.norms`).
     """
     n = len(features)
     r = _normalise(obj_rel[solid])
@@ -343,7 +375,9 @@ def contrast_members(features: np.ndarray, obj_rel: np.ndarray, solid: np.ndarra
         info["reason"] = "too few clearly-not-object Gaussians"
         return np.ones(n, bool), info
     x = np.asarray(features, np.float32)  # no float64 copy: 100k x 512 CLIP features would be 400 MB
-    norms = np.maximum(np.sqrt(np.einsum("ij,ij->i", x, x)), 1e-12)  # 4x faster than np.linalg.norm here
+    if norms is None:
+        norms = np.sqrt(np.einsum("ij,ij->i", x, x))  # 4x faster than np.linalg.norm here
+    norms = np.maximum(norms, 1e-12)
     p_obj, p_other = _mean_direction(x, norms, objlike), _mean_direction(x, norms, other)
     info["prototype_cosine"] = float(p_obj @ p_other)
     if info["prototype_cosine"] > opts.contrast_max_cosine:
@@ -380,27 +414,37 @@ def text_embeddings(clip: Any, phrases: list[str], negatives: tuple[str, ...]) -
     return emb[: len(phrases)], emb[len(phrases):]
 
 
+def _solid(scene: QueryScene, graph: Any, opts: TwoStageOptions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(keep, allowed, solid), once per scene and options: the Gaussians passing min_opacity (indices,
+    and as an (N,) mask) and the solid part of the model, the largest connected piece of the graph
+    among them (the held object is connected to the gripper through the grasp). Floating clumps
+    (background that leaked into a few views) neither frame the virtual view nor can capture the seed."""
+    key = ("solid", float(opts.min_opacity), int(opts.knn), float(opts.fill_radius_m))
+    if key not in scene.cache:
+        keep = np.flatnonzero(scene.opacities >= opts.min_opacity)
+        if len(keep) < 3:
+            raise GautoaoError("query: fewer than 3 Gaussians pass min_opacity; the scene is empty")
+        allowed = np.zeros(len(scene), bool)
+        allowed[keep] = True
+        lab = components(graph, allowed)
+        scene.cache[key] = (keep, allowed, keep[lab[keep] == np.bincount(lab[keep]).argmax()])
+    return scene.cache[key]
+
+
 def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part: np.ndarray, negatives: np.ndarray,
                   opts: TwoStageOptions) -> QueryResult:
     """The two-stage query (see the module docstring)."""
     for lv in (opts.object_level, opts.part_level):
         if lv not in scene.clip:
             raise GautoaoError(f"query: the scene has no CLIP features at level '{lv}' (has {sorted(scene.clip)})")
-    keep = np.flatnonzero(scene.opacities >= opts.min_opacity)
-    if len(keep) < 3:
-        raise GautoaoError("query: fewer than 3 Gaussians pass min_opacity; the scene is empty")
-    allowed = np.zeros(len(scene), bool)
-    allowed[keep] = True
     graph = scene.graph(opts.knn, opts.fill_radius_m)
-    # The solid part of the model: the largest connected piece of the graph (the held object is
-    # connected to the gripper through the grasp). Floating clumps (background that leaked into a
-    # few views) neither frame the virtual view nor can capture the seed.
-    lab = components(graph, allowed)
-    solid = keep[lab[keep] == np.bincount(lab[keep]).argmax()]
-    obj_rel = relevancy(scene.clip[opts.object_level], q_object, negatives).astype(np.float32)
+    keep, allowed, solid = _solid(scene, graph, opts)
+    lv_obj = opts.object_level
+    obj_rel = relevancy(scene.clip[lv_obj], q_object, negatives, norms=scene.norms(lv_obj)).astype(np.float32)
     r = _normalise(obj_rel[solid])
     frame = solid[r >= 0.5] if (r >= 0.5).sum() >= 3 else solid
-    fg = dino_foreground(splatter, scene, obj_rel, keep, opts.view_size, frame_on=frame)
+    fg = dino_foreground(splatter, scene, obj_rel, keep, opts.view_size, frame_on=frame,
+                         max_gaussians=opts.view_max_gaussians)
     score = np.where(fg["mask"], fg["relevancy"], -np.inf)
     v, u = np.unravel_index(int(np.argmax(score)), score.shape)
     z = float(fg["depth"][v, u])
@@ -415,7 +459,7 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
         join = np.zeros(len(scene), bool)
         contrast = {}
         for name in opts.contrast_features:
-            j, contrast[name] = contrast_members(_fill_features(scene, name), obj_rel, solid, opts)
+            j, contrast[name] = contrast_members(_fill_features(scene, name), obj_rel, solid, opts, scene.norms(name))
             join |= j
         seed = snap_seed(seed, scene.means, solid[join[solid]])
         obj = flood_fill(seed, graph, scene.dino, -np.inf, allowed & join)  # membership alone decides
@@ -423,7 +467,8 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
         contrast = {"used": False}
         obj = flood_fill(seed, graph, scene.dino, opts.fill_similarity, allowed, reference=fg["dino"][v, u])
     part_neg = np.concatenate([negatives, np.asarray(q_object, np.float32)[None]]) if opts.object_as_negative else negatives
-    part_rel = relevancy(scene.clip[opts.part_level], q_part, part_neg).astype(np.float32)
+    part_rel = relevancy(scene.clip[opts.part_level], q_part, part_neg, norms=scene.norms(opts.part_level)
+                         ).astype(np.float32)
     norm = _normalise(part_rel[obj])
     cand = obj[norm > opts.part_threshold]
     part = largest_component(cand, graph, opts.part_min_piece) if len(cand) else cand

@@ -75,6 +75,7 @@ def relevancy(
     *,
     temperature: float = TEMPERATURE,
     chunk: int = 1 << 16,
+    norms: Any = None,
 ) -> Any:
     """Relevancy of every feature for every positive query against the negatives.
 
@@ -82,6 +83,8 @@ def relevancy(
     positives: (D,) one query -> result (...); or (P, D) -> result (..., P).
     negatives: (K, D), K >= 1, e.g. the embeddings of :data:`CANONICAL_NEGATIVES`.
     chunk: rows processed at a time, which bounds the temporary memory (two (chunk, D) copies).
+    norms: the L2 norms of the feature rows (shape ``features.shape[:-1]``) when the caller has them
+    (a loaded scene caches them); None computes them.
 
     Returns float32 relevancy in (0, 1) of the same library as ``features`` (0 for zero-norm rows).
     """
@@ -117,7 +120,10 @@ def relevancy(
     for start in range(0, rows, max(1, int(chunk))):
         f = to(flat[start:start + chunk])
         # Normalise the similarities, not the features: one matmul and one norm pass per chunk.
-        norm = f.norm(dim=-1) if torch_mode else np.sqrt(np.einsum("ij,ij->i", f, f))
+        if norms is not None:
+            norm = to(norms).reshape(-1)[start:start + chunk]
+        else:
+            norm = f.norm(dim=-1) if torch_mode else np.sqrt(np.einsum("ij,ij->i", f, f))
         sims = (f @ texts) / (norm.clamp_min(1e-12) if torch_mode else np.maximum(norm, 1e-12))[:, None]
         s_neg = sims[:, p:].amax(-1) if torch_mode else sims[:, p:].max(-1)  # hardest negative decides the min
         z = temperature * (sims[:, :p] - s_neg[:, None])

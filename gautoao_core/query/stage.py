@@ -1,4 +1,5 @@
-"""The query stage: answers every configured task on the built scene, writes results and report.html."""
+"""The query stage (answers every configured task through :class:`gautoao_core.api.Scene`, writes
+results/ and report.html) and the loader of a built scene for queries."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import numpy as np
 
 from ..capture import read_capture
 from ..errors import GautoaoError
-from .answer import SceneContext, answer_task, slug
+from .answer import SceneContext, slug
 from .config import QueryConfig
 from .engine import QueryScene
 from .report import write_report
@@ -40,8 +41,11 @@ def cached_graph(scene: QueryScene, scene_dir: Path, k: int, radius: float) -> N
     g = scene.graph(k, radius)
     buf = io.BytesIO()
     save_npz(buf, g)
-    atomic_write_bytes(path, buf.getvalue(), durable=False)
-    atomic_write_bytes(tag, key.encode(), durable=False)
+    try:
+        atomic_write_bytes(path, buf.getvalue(), durable=False)
+        atomic_write_bytes(tag, key.encode(), durable=False)
+    except OSError:  # a read-only scene folder: the graph stays in memory only
+        pass
 
 
 def load_query_scene(scene_dir: Path) -> tuple[QueryScene, dict[str, Any]]:
@@ -100,43 +104,14 @@ def scene_context(scene_dir: Path, capture_dir: Path | None, registry: Any, clip
                         versions={"gautoao": __version__, "scene": str(meta.get("versions", {}).get("gautoao", ""))})
 
 
-def answer_all(sc: SceneContext, cfg: QueryConfig, registry: Any, out: Path, *, object_phrase: str | None = None,
-               tasks: list[tuple[str, str | None]] | None = None, log: Any = print) -> list[dict[str, Any]]:
-    """Answer each task; write results/<slug>/ and report.html under ``out``. Returns the results."""
-    phrase = object_phrase or cfg.object or sc.description
-    if not phrase:
-        raise GautoaoError("query: no object phrase; set query.object (or --object), or use a capture whose "
-                           "labels.json has a description")
-    selectors = [(f"{r.plugin}", r.create(registry)) for r in cfg.part_selectors]
-    if tasks is not None:
-        todo = tasks
-    elif cfg.tasks is not None:
-        todo = [(t.task, t.part) for t in cfg.tasks]
-    else:  # the capture's own tasks; their labelled parts are ground truth, so the selectors still answer
-        todo = [(str(t["task"]), None) for t in sc.tasks]
-    if not todo:
-        raise GautoaoError("query: no tasks; list them under query.tasks (or pass --task), or use a capture whose "
-                           "labels.json lists tasks")
-    results, dirs = [], []
-    log_path = out / "results" / "selection_log.jsonl"
-    log_path.parent.mkdir(parents=True, exist_ok=True)
-    for task, forced in todo:
-        d = out / "results" / slug(task)
-        res = answer_task(sc, phrase, task, cfg, selectors, d, forced_part=forced, log_path=log_path)
-        results.append(res)
-        dirs.append(d)
-        o = np.asarray(res["T_E_O"])[:3, 3] * 100
-        log(f"task '{task}': part '{res['part']}' ({res['counts']['part']} Gaussians, confidence "
-            f"{res['confidence']:.2f}), origin in E [{o[0]:+.1f}, {o[1]:+.1f}, {o[2]:+.1f}] cm")
-    return results
-
-
 def run(ctx: Any) -> list[dict[str, Any]]:
     """Pipeline entry point."""
-    cfg: QueryConfig = ctx.cfg.query
-    sc = scene_context(ctx.scene_dir, ctx.capture_dir, ctx.registry, ctx.cfg.preprocess.clip,
-                       ctx.cfg.reconstruct.splatter, cfg)
-    results = answer_all(sc, cfg, ctx.registry, ctx.run_dir, log=ctx.log)
+    from ..api import Scene, load_context
+
+    scene = Scene.from_context(load_context(ctx, ctx.scene_dir), ctx.cfg, ctx.registry, run_dir=ctx.run_dir,
+                               capture_dir=ctx.capture_dir)
+    # result.json's T_W_O is for the arm pose of the capture's last frame (the arm has not moved since)
+    results = scene.answer_tasks(T_W_E=scene.capture_T_W_E, out=ctx.run_dir, log=ctx.log)
     views = []
     cap_dir = ctx.capture_dir
     if cap_dir.exists():
