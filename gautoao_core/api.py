@@ -133,7 +133,7 @@ class Scene:
     # ------------------------------------------------------------------ loading
     @classmethod
     def load(cls, run_dir: str | Path, *, overrides: Sequence[str] = (), registry: Any = None,
-             compress_tolerance: float = 1e-4, text_cache: int = 256) -> Scene:
+             compress_tolerance: float = 1e-5, text_cache: int = 256) -> Scene:
         """Load the scene of a run folder (``RUN/scene/``, its ``config.yaml`` and capture).
 
         overrides: ``key=value`` config overrides, as ``-o`` on the CLI (e.g. ``query.mode=langsplat``).
@@ -163,7 +163,7 @@ class Scene:
 
     @classmethod
     def from_context(cls, context: SceneContext, config: RunConfig, registry: Any, *, run_dir: Path | None = None,
-                     capture_dir: Path | None = None, compress_tolerance: float = 1e-4,
+                     capture_dir: Path | None = None, compress_tolerance: float = 1e-5,
                      text_cache: int = 256) -> Scene:
         """A Scene around an already loaded :class:`SceneContext` (as :meth:`load` does; a test or a
         benchmark builds the context from arrays)."""

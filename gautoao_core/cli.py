@@ -25,6 +25,7 @@ COMMAND_MODULES = (
     "capture",
     "calibrate",
     "query",
+    "view",
     "eval",
     "bench",
     "export_onnx",

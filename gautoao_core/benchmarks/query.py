@@ -53,7 +53,7 @@ def synthetic_scene(clip: Any, n: int = 100_000, dino_dim: int = 64, masks: int 
     dino = rng.normal(0, 0.1, (n, dino_dim)).astype(np.float32)
     dino[is_rod, 0] += 1
     dino[~is_rod, 1] += 1
-    quats = np.tile(np.float32([1, 0, 0, 0]), (n, 1))
+    quats = np.tile(np.array([1, 0, 0, 0], np.float32), (n, 1))
     return QueryScene(means, quats, np.full((n, 3), 0.003, np.float32), np.full(n, 0.8, np.float32),
                       np.full((n, 3), 0.5, np.float32), feats, dino)
 

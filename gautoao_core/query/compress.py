@@ -43,7 +43,7 @@ class FeatureBasis:
         return np.concatenate([c, rest], axis=-1).astype(np.float32)
 
 
-def compress_clip(scene: QueryScene, tolerance: float = 1e-4, sample: int = 20_000, seed: int = 0
+def compress_clip(scene: QueryScene, tolerance: float = 1e-5, sample: int = 20_000, seed: int = 0
                   ) -> FeatureBasis | None:
     """Replace ``scene.clip`` by its coordinates in the features' own subspace (module docstring).
 
