@@ -9,9 +9,11 @@ dimensions, as lifted features do. The scene is wrapped in :class:`gautoao_core.
 :meth:`Scene.load` wraps a built one (kNN graph, feature compression, text LRU, once).
 
 Timed: :meth:`Scene.answer` for 20 (object, task) pairs that the scene has not answered before
-(10 phrasings of the object, 2 tasks each; the ``expert`` selector picks the part), after one
-warm-up pair that loads the numba kernels. Reported: median and p90 (seconds) per mode, the
-one-off per-scene preparation, and the load average.
+(10 phrasings of the object, 20 tasks; the ``expert`` selector picks the part), after one warm-up
+pair that loads the numba kernels. Reported: median and p90 wall seconds per mode, the median CPU
+seconds of the process, the one-off per-scene preparation, and the load average. On a machine
+shared by many processes, set ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 NUMBA_NUM_THREADS=1``:
+threads that spin-wait for a busy core cost more than they gain there.
 """
 
 from __future__ import annotations
@@ -80,14 +82,16 @@ def synthetic_api_scene(n: int = 100_000, overrides: tuple[str, ...] = ()) -> tu
     return scene, time.perf_counter() - t0
 
 
-def time_queries(scene: Any, pairs: list[tuple[str, str]]) -> list[float]:
-    """Seconds of each :meth:`Scene.answer` call (wall clock)."""
-    out = []
+def time_queries(scene: Any, pairs: list[tuple[str, str]]) -> tuple[list[float], list[float]]:
+    """Seconds of each :meth:`Scene.answer` call: wall clock, and CPU time of this process (all its
+    threads; on a shared machine the wall time also holds the waits for a core)."""
+    wall, cpu = [], []
     for obj, task in pairs:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         scene.answer(obj, task)
-        out.append(time.perf_counter() - t0)
-    return out
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return wall, cpu
 
 
 def run(json: bool = False, quick: bool = False, n: int = 100_000, queries: int = 20) -> list[dict]:
@@ -104,18 +108,20 @@ def run(json: bool = False, quick: bool = False, n: int = 100_000, queries: int 
         s = scene if mode == "gautoao" else Scene(scene.context, scene.config.model_copy(deep=True), scene.registry)
         s.config.query.mode = mode
         s.answer("a warm-up knife", "warm it up", part="blade")  # numba kernels load outside the timing
-        times = time_queries(s, pairs)
+        times, cpu = time_queries(s, pairs)
         ans = s.answer(*pairs[0])
         rows.append({"benchmark": "query", "mode": mode, "gaussians": n, "queries": len(times),
                      "seconds": float(np.median(times)), "p90_s": float(np.percentile(times, 90)),
+                     "cpu_s": float(np.median(cpu)),
                      "part": ans.part, "part_gaussians": int(len(ans.indices)), "cpus": os.cpu_count(),
                      "load_average": [round(x, 2) for x in os.getloadavg()],
                      "scene": "synthetic stand-in (knife + gripper), 3 CLIP levels 512-d lifted-like, 64-d DINO"})
     if not json:
-        print(f"{'mode':<58} {'Gaussians':>9} {'median s':>9} {'p90 s':>7}  (Scene.answer, {queries} new pairs)")
+        print(f"{'mode':<58} {'Gaussians':>9} {'median s':>9} {'p90 s':>7} {'CPU s':>7}  "
+              f"(Scene.answer, {queries} new pairs)")
         for r in rows:
-            p90 = f"{r['p90_s']:>7.3f}" if "p90_s" in r else ""
-            print(f"{r['mode']:<58} {r['gaussians']:>9} {r['seconds']:>9.3f} {p90}")
+            more = f"{r['p90_s']:>7.3f} {r['cpu_s']:>7.3f}" if "p90_s" in r else ""
+            print(f"{r['mode']:<58} {r['gaussians']:>9} {r['seconds']:>9.3f} {more}")
         print(f"load average {os.getloadavg()[0]:.2f} / {os.getloadavg()[1]:.2f} / {os.getloadavg()[2]:.2f} "
               f"on {os.cpu_count()} CPUs")
     return rows

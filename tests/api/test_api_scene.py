@@ -114,7 +114,7 @@ def test_bench_query_measures_through_the_api(capsys):
     rows = json.loads(capsys.readouterr().out)
     by_mode = {r["mode"]: r for r in rows if r["mode"] in ("gautoao", "langsplat")}
     for r in by_mode.values():
-        assert r["queries"] == 4 and 0 < r["seconds"] <= r["p90_s"] and len(r["load_average"]) == 3
+        assert r["queries"] == 4 and 0 < r["seconds"] <= r["p90_s"] and r["cpu_s"] > 0 and len(r["load_average"]) == 3
     # the synthetic knife: cutting tasks find the blade, the part above z = 14 cm
     assert by_mode["gautoao"]["part"] == "blade" and by_mode["gautoao"]["part_gaussians"] > 0
     assert rows[0]["clip_dim"] is not None and rows[0]["clip_dim"] < 512
