@@ -1,4 +1,5 @@
-"""Answering one (object, task): part selection, query, pose, and the files of a result folder.
+"""The 3D query of one (object, part) on a loaded scene, and the files of a result folder
+(:class:`gautoao_core.api.Scene` selects the part, calls :func:`run_query`, computes the pose).
 
 ``results/<task-slug>/`` gets ``result.json`` (object, task, part, T_E_O 4x4, T_W_O, grasp,
 confidence, counts, timings, versions), ``part.ply`` (the scene's Gaussian centres, the part in
