@@ -13,12 +13,14 @@ arrival time.
 Faults: an arm fault (protective/emergency stop, lost connection, not settling) stops the capture
 at once; the arm is told to stop, every complete frame stays on disk and ``--resume`` continues
 after it. Any other interruption (camera fault, Ctrl-C, a full disk) also stops the arm before the
-error propagates. The exception carries the summary so far as ``exc.summary``.
+error propagates; a frame that cannot be written (a full disk) becomes a CaptureError that says
+the frames already on disk are valid and resumable. The exception carries the summary so far as
+``exc.summary``.
 """
 
 from __future__ import annotations
 
-import json
+import errno
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -175,23 +177,24 @@ def _safe_stop(arm: Arm) -> None:
         pass
 
 
-def _existing_records(out: Path) -> list[dict[str, Any]]:
-    """Sidecar frame records of a capture being resumed ([] if none)."""
-    from .capture import SIDECAR, TRANSFORMS
+def _resume_state(out: Path) -> tuple[list[dict[str, Any]], list[float] | None]:
+    """(committed sidecar records, start joints) of a capture being resumed (([], None) if none)."""
+    from .capture import committed_frames
 
-    side = out / SIDECAR
-    if not side.exists():
-        return []
-    try:
-        data = json.loads(side.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise CaptureError(f"{side}: cannot resume, the sidecar is unreadable ({exc})") from None
-    frames = data.get("frames") or []
-    if not frames:
-        # Interrupted before its first frame: nothing to keep, start it afresh.
-        side.unlink()
-        (out / TRANSFORMS).unlink(missing_ok=True)
-    return list(frames)
+    _, records, meta = committed_frames(out)
+    q0 = meta.get("start_joints")
+    if q0 is None and records:  # captures written before the sidecar recorded start_joints
+        q0 = records[0].get("q0")
+    return records, q0
+
+
+def _write_failed(out: Path, n_frames: int, k: int, n_targets: int, exc: OSError) -> CaptureError:
+    """The error for a frame that could not be written (disk full, read-only, I/O error)."""
+    why = exc.strerror or str(exc)
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        why += ": the disk is full"
+    return CaptureError(f"capture stopped at pose {k}/{n_targets}: writing into {out} failed ({why}). The {n_frames} "
+                        f"frames already in {out} are complete and valid; free space and re-run with --resume")
 
 
 def run_capture(camera: Camera, arm: Arm, out: str | Path, T_W_C: np.ndarray, *,
@@ -211,9 +214,9 @@ def run_capture(camera: Camera, arm: Arm, out: str | Path, T_W_C: np.ndarray, *,
     out = Path(out)
     start = arm.state()
     q0 = np.asarray(start.joints, dtype=np.float64)
-    previous = _existing_records(out) if resume else []
-    if previous:  # plan from the original start pose, not where the arm is now
-        q0 = np.asarray(previous[0].get("q0", q0), dtype=np.float64)
+    previous, q_start = _resume_state(out) if resume else ([], None)
+    if q_start is not None:  # plan from the original start pose, not where the arm is now
+        q0 = np.asarray(q_start, dtype=np.float64)
     targets = plan_targets(q0, trajectory, arm.wrist_joint)
     for k, q in enumerate(targets):  # all targets checked before anything moves
         try:
@@ -228,9 +231,13 @@ def run_capture(camera: Camera, arm: Arm, out: str | Path, T_W_C: np.ndarray, *,
         if int(t_idx) >= len(targets) or np.abs(np.asarray(q_rec) - targets[int(t_idx)]).max() > 1e-6:
             raise CaptureError(f"{out}: cannot resume, the trajectory differs from the one this capture was "
                                f"started with (pose {t_idx}); use the same capture.trajectory or a new folder")
-    fresh_folder = not previous
-    writer = CaptureWriter(out, camera.intrinsics(), T_W_C, depth_scale=camera.depth_scale(),
-                           camera_serial=camera.serial(), sources=sources, labels_info=labels_info, resume=resume)
+    fresh_folder = not previous and q_start is None  # a started capture keeps its start joints
+    try:
+        writer = CaptureWriter(out, camera.intrinsics(), T_W_C, depth_scale=camera.depth_scale(),
+                               camera_serial=camera.serial(), sources=sources, labels_info=labels_info,
+                               start_joints=q0, resume=resume)
+    except OSError as exc:
+        raise _write_failed(out, len(previous), 0, len(targets), exc) from exc
     done = writer.completed_targets()
     summary = CaptureSummary(out, writer.n_frames, 0, len(targets),
                              wrist_deg=[float(f.get("wrist_deg", 0.0)) for f in writer.frame_records()])
@@ -259,9 +266,12 @@ def run_capture(camera: Camera, arm: Arm, out: str | Path, T_W_C: np.ndarray, *,
                 summary.dropped.append({"target": k, "reason": f"camera timed out {loop.retries + 1} times ({last})"})
                 continue
             wrist_deg = float(np.degrees(q[arm.wrist_joint] - q0[arm.wrist_joint]))
-            writer.write_frame(frame, state, extra={"target": k, "wrist_deg": wrist_deg, "q0": q0.tolist(),
-                                                    "q_target": q.tolist(), "t_host_pose": t_pose,
-                                                    "t_host_frame": t_frame})
+            try:
+                writer.write_frame(frame, state, extra={"target": k, "wrist_deg": wrist_deg, "q0": q0.tolist(),
+                                                        "q_target": q.tolist(), "t_host_pose": t_pose,
+                                                        "t_host_frame": t_frame})
+            except OSError as exc:
+                raise _write_failed(out, writer.n_frames, k, len(targets), exc) from exc
             summary.frames_new += 1
             summary.wrist_deg.append(wrist_deg)
             if hasattr(bar, "set_postfix"):

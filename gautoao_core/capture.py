@@ -13,10 +13,12 @@ Layout (docs/capture-format.md)::
       labels/frame_00000.png   optional ground truth: 0 background, 1 gripper, 10+k part k
       labels.json              optional: object, description, parts, synonyms, tasks
 
-Writes are atomic: every file is written under a temporary name and renamed; a frame counts only
-once its entry is in both JSON files, which are rewritten (atomically) after its image files. An
-interrupted capture is therefore never corrupt, and ``CaptureWriter(..., resume=True)`` continues
-after the last complete frame.
+Writes are atomic: every file is written under a temporary name and renamed. A frame's files are
+written in a fixed order (its images, then the sidecar, then ``transforms.json``) and
+``transforms.json`` is the commit record: a frame exists once it lists it. A crash can only leave
+the next frame's image files and one sidecar record beyond the committed frames; readers ignore
+both and ``CaptureWriter(..., resume=True)`` removes them and continues after the last committed
+frame. Paths in the JSON files must stay inside the folder.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from .errors import CaptureError
+from .findings import Findings, Problem
 from .geometry import CV_TO_GL, T_E_C_from_arm, rigidity_error
 from .types import ArmState, Frame, Intrinsics
 
@@ -164,6 +167,9 @@ class Capture:
     #: ``transforms.json[POSE_SOURCE_KEY]`` of a capture posed by ``gautoao capture poses`` (its poses
     #: are in the estimator's object frame, not E), else None.
     pose_source: dict[str, Any] | None = None
+    #: Sidecar records beyond the committed frames (0, or 1 after a crash between the two JSON
+    #: writes of a frame); they are not frames, and ``--resume`` removes them.
+    uncommitted: int = 0
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -213,14 +219,16 @@ class CaptureWriter:
 
     intrinsics: colour-stream intrinsics; T_W_C: 4x4 static camera pose in the robot base frame;
     sources: plugins and options used (stored in the sidecar); labels_info: the ``labels.json``
-    content when ground-truth labels are written. ``resume=True`` reopens an existing capture
-    (its intrinsics and T_W_C must match) and continues after its last complete frame.
+    content when ground-truth labels are written; start_joints: the arm's joints when the capture
+    began (the capture loop plans its poses from them; a resumed capture keeps the stored ones).
+    ``resume=True`` reopens an existing capture (its intrinsics and T_W_C must match), repairs what
+    an interrupted write left (see :meth:`write_frame`) and continues after its last committed frame.
     """
 
     def __init__(self, root: str | Path, intrinsics: Intrinsics, T_W_C: np.ndarray, *,
                  depth_scale: float = 0.001, camera_serial: str = "", arm_serial: str = "",
                  sources: dict[str, Any] | None = None, labels_info: dict[str, Any] | None = None,
-                 resume: bool = False) -> None:
+                 start_joints: Any = None, resume: bool = False) -> None:
         self.root = Path(root)
         self.intrinsics = intrinsics
         self.T_W_C = np.asarray(T_W_C, dtype=np.float64)
@@ -229,6 +237,7 @@ class CaptureWriter:
         self.depth_scale = depth_scale
         self._frames_tf: list[dict[str, Any]] = []
         self._frames_raw: list[dict[str, Any]] = []
+        self.start_joints = None if start_joints is None else np.asarray(start_joints, float).tolist()
         exists = (self.root / SIDECAR).exists() or (self.root / TRANSFORMS).exists()
         if exists and not resume:
             raise CaptureError(f"{self.root} already holds a capture; use --resume to continue it "
@@ -237,32 +246,39 @@ class CaptureWriter:
             self._reopen()
         else:
             self.root.mkdir(parents=True, exist_ok=True)
+        if resume:
+            _discard_uncommitted(self.root, frame_name(self.n_frames))
         self._meta = {
             "format": "gautoao-capture", "version": FORMAT_VERSION, "T_W_C": self.T_W_C.tolist(),
             "depth_scale": depth_scale, "camera_serial": camera_serial, "arm_serial": arm_serial,
             "sources": sources or {},
         }
+        if self.start_joints is not None:
+            self._meta["start_joints"] = self.start_joints
         if labels_info is not None:
             atomic_write_json(self.root / LABELS_INFO, labels_info)
         self._labels = labels_info is not None or (self.root / LABELS_INFO).exists()
-        self._flush()
+        self._commit(self._frames_tf, self._frames_raw)
 
     def _reopen(self) -> None:
-        cap = read_capture(self.root, verify="header")
-        if cap.sidecar is None or cap.T_W_C is None:
-            raise CaptureError(f"{self.root}: cannot resume a capture without its sidecar {SIDECAR}")
-        if cap.intrinsics != self.intrinsics:
-            raise CaptureError(f"{self.root}: cannot resume, the camera intrinsics differ from the existing capture "
-                               f"({cap.intrinsics} vs {self.intrinsics})")
-        if np.abs(cap.T_W_C - self.T_W_C).max() > 1e-9:
-            raise CaptureError(f"{self.root}: cannot resume, T_W_C differs from the existing capture")
-        tf = json.loads((self.root / TRANSFORMS).read_text())
-        self._frames_tf = list(tf["frames"])
-        self._frames_raw = list(cap.sidecar["frames"])
+        tf_frames, raw_frames, meta = committed_frames(self.root)
+        if tf_frames:  # frames to keep: they must be sound and from this camera
+            cap = read_capture(self.root, verify="header")
+            if cap.sidecar is None or cap.T_W_C is None:
+                raise CaptureError(f"{self.root}: cannot resume a capture without its sidecar {SIDECAR}")
+            if cap.intrinsics != self.intrinsics:
+                raise CaptureError(f"{self.root}: cannot resume, the camera intrinsics differ from the existing "
+                                   f"capture ({cap.intrinsics} vs {self.intrinsics})")
+            if np.abs(cap.T_W_C - self.T_W_C).max() > 1e-9:
+                raise CaptureError(f"{self.root}: cannot resume, T_W_C differs from the existing capture")
+        if meta.get("start_joints") is not None:
+            self.start_joints = meta["start_joints"]
+        self._frames_tf, self._frames_raw = tf_frames, raw_frames
 
     @property
     def n_frames(self) -> int:
-        return len(self._frames_raw)
+        """Frames committed (listed in transforms.json)."""
+        return len(self._frames_tf)
 
     def frame_records(self) -> list[dict[str, Any]]:
         """The sidecar entries of the frames written so far (copies)."""
@@ -274,7 +290,14 @@ class CaptureWriter:
 
     def write_frame(self, frame: Frame, arm: ArmState, *, mask: np.ndarray | None = None,
                     extra: dict[str, Any] | None = None) -> int:
-        """Write one frame (images first, then the JSON entries). Returns its index."""
+        """Write one frame and commit it. Returns its index.
+
+        Order: the image files (rgb, depth, mask, labels; each atomic), then the sidecar with the
+        frame's record, then ``transforms.json`` listing the frame: the commit record. Until that
+        last rename the frame does not exist; a crash before it leaves at most image files of the
+        next frame name and one sidecar record beyond the committed frames, which readers ignore
+        and ``resume=True`` removes.
+        """
         frame.validate()
         h, w = frame.rgb.shape[:2]
         if (w, h) != (self.intrinsics.width, self.intrinsics.height):
@@ -296,22 +319,41 @@ class CaptureWriter:
         entry["transform_matrix"] = (T_E_C @ CV_TO_GL).tolist()
         raw = {"name": name, "T_W_E": T_W_E.tolist(), "joints": np.asarray(arm.joints, float).tolist(),
                "t_cam": float(frame.timestamp), "t_arm": float(arm.timestamp), **(extra or {})}
-        self._frames_tf.append(entry)
-        self._frames_raw.append(raw)
-        self._flush()
+        self._commit(self._frames_tf + [entry], self._frames_raw + [raw])
         return idx
 
-    def _flush(self) -> None:
+    def _commit(self, frames_tf: list[dict[str, Any]], frames_raw: list[dict[str, Any]]) -> None:
+        """Write the sidecar, then transforms.json (the commit record); the lists count once both are written."""
         k = self.intrinsics
         tf = {"camera_model": "OPENCV", "fl_x": k.fx, "fl_y": k.fy, "cx": k.cx, "cy": k.cy, "w": k.width,
               "h": k.height, "k1": k.distortion[0], "k2": k.distortion[1], "p1": k.distortion[2],
-              "p2": k.distortion[3], "depth_unit_scale_factor": self.depth_scale, "frames": self._frames_tf}
-        # Sidecar first: a frame listed in transforms.json always has its raw data.
-        atomic_write_json(self.root / SIDECAR, {**self._meta, "frames": self._frames_raw})
+              "p2": k.distortion[3], "depth_unit_scale_factor": self.depth_scale, "frames": frames_tf}
+        atomic_write_json(self.root / SIDECAR, {**self._meta, "frames": frames_raw})
         atomic_write_json(self.root / TRANSFORMS, tf)
+        self._frames_tf, self._frames_raw = frames_tf, frames_raw
+
+
+#: Folders that hold one PNG per frame.
+FRAME_FOLDERS = ("images", "depth", "masks", "labels")
+
+
+def _discard_uncommitted(root: Path, next_name: str) -> None:
+    """Remove what an interrupted write can leave: the next frame's image files and the temporary
+    files of atomic_write_bytes (``.NAME.*.tmp``) of the capture's own files."""
+    for name in (SIDECAR, TRANSFORMS, LABELS_INFO):
+        for tmp in root.glob(f".{name}.*.tmp"):
+            tmp.unlink(missing_ok=True)
+    for folder in (root / d for d in FRAME_FOLDERS):
+        if folder.is_dir():
+            (folder / f"{next_name}.png").unlink(missing_ok=True)
+            for tmp in folder.glob(".frame_*.png.*.tmp"):
+                tmp.unlink(missing_ok=True)
 
 
 # ----------------------------------------------------------------------------- reader
+_RESTORE = "restore the file from the original capture (copy it again) or re-capture"
+
+
 def _load_json(path: Path) -> Any:
     try:
         return json.loads(path.read_text())
@@ -319,6 +361,15 @@ def _load_json(path: Path) -> Any:
         raise CaptureError(f"{path} is missing") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise CaptureError(f"{path}: not valid JSON ({exc})") from None
+
+
+def json_or_problem(path: Path, found: Findings, fix: str = _RESTORE) -> Any:
+    """The parsed JSON file, or None after reporting why it does not read (missing, not JSON)."""
+    try:
+        return _load_json(path)
+    except CaptureError as exc:
+        found.add(str(exc), fix)
+        return None
 
 
 def _matrix(value: Any, where: str) -> np.ndarray:
@@ -339,90 +390,297 @@ def _matrix(value: Any, where: str) -> np.ndarray:
     return T
 
 
+def _checked_matrix(value: Any, where: str, found: Findings) -> np.ndarray | None:
+    try:
+        return _matrix(value, where)
+    except CaptureError as exc:
+        found.add(str(exc), _RESTORE)
+        return None
+
+
 def _intrinsics(tf: dict[str, Any], where: Path) -> Intrinsics:
     try:
         w, h = int(tf["w"]), int(tf["h"])
         fx, fy, cx, cy = (float(tf[k]) for k in ("fl_x", "fl_y", "cx", "cy"))
+        dist = tuple(float(tf.get(k, 0.0)) for k in ("k1", "k2", "p1", "p2"))
     except KeyError as exc:
         raise CaptureError(f"{where}: missing camera key {exc.args[0]!r} (need fl_x, fl_y, cx, cy, w, h)") from None
     except (TypeError, ValueError) as exc:
-        raise CaptureError(f"{where}: bad camera value ({exc})") from None
-    if w <= 0 or h <= 0 or fx <= 0 or fy <= 0 or not all(np.isfinite([fx, fy, cx, cy])):
-        raise CaptureError(f"{where}: invalid intrinsics w={w} h={h} fl_x={fx} fl_y={fy} cx={cx} cy={cy}")
-    dist = tuple(float(tf.get(k, 0.0)) for k in ("k1", "k2", "p1", "p2"))
+        raise CaptureError(f"{where}: bad camera value ({exc}); fl_x, fl_y, cx, cy, w, h, k1, k2, p1, p2 "
+                           "must be numbers") from None
+    if w <= 0 or h <= 0 or fx <= 0 or fy <= 0 or not all(np.isfinite([fx, fy, cx, cy, *dist])):
+        raise CaptureError(f"{where}: invalid intrinsics w={w} h={h} fl_x={fx} fl_y={fy} cx={cx} cy={cy} "
+                           f"distortion={list(dist)}")
     return Intrinsics(w, h, fx, fy, cx, cy, dist)  # type: ignore[arg-type]
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _depth_scale(root: Path, tf: dict[str, Any], sidecar: dict[str, Any] | None, found: Findings) -> float:
+    """Metres per depth unit: the sidecar's ``depth_scale``, else ``depth_unit_scale_factor``."""
+    if sidecar is not None and "depth_scale" in sidecar:
+        value, where = sidecar["depth_scale"], f"{root / SIDECAR}: depth_scale"
+    elif "depth_unit_scale_factor" in tf:
+        value, where = tf["depth_unit_scale_factor"], f"{root / TRANSFORMS}: depth_unit_scale_factor"
+    else:
+        return 0.001
+    if not _is_number(value) or not np.isfinite(value) or value <= 0:
+        found.add(f"{where} is {value!r}, not a positive number of metres per depth unit",
+                  "set it to the depth camera's scale (0.001 when depth PNGs hold millimetres)")
+        return 0.001
+    return float(value)
+
+
+def _labels_info(root: Path, found: Findings) -> dict[str, Any] | None:
+    """``labels.json`` checked for the shape the stages read; None if absent or bad (reported)."""
+    path = root / LABELS_INFO
+    if not path.exists():
+        return None
+    info = json_or_problem(path, found)
+    fix = 'see docs/capture-format.md: {"object": .., "parts": {"10": "handle"}, "synonyms": {..}, "tasks": [..]}'
+    if not isinstance(info, dict):
+        if info is not None or path.read_bytes().strip() == b"null":
+            found.add(f"{path}: expected an object, got {type(info).__name__}", fix)
+        return None
+    bad: list[str] = []
+    parts = info.get("parts", {})
+    if not isinstance(parts, dict):
+        bad.append(f"'parts' must be an object {{id: name}}, got {type(parts).__name__}")
+    else:
+        bad += [f"'parts' key {k!r} is not an integer label id" for k in parts if not str(k).isdigit()]
+        bad += [f"'parts' {k!r} names no part ({v!r})" for k, v in parts.items() if not isinstance(v, str)]
+    synonyms = info.get("synonyms", {})
+    if not isinstance(synonyms, dict) or not all(
+            isinstance(v, list) and all(isinstance(x, str) for x in v) for v in synonyms.values()):
+        bad.append("'synonyms' must be an object {part: [names]}")
+    tasks = info.get("tasks", [])
+    if not isinstance(tasks, list) or not all(
+            isinstance(t, dict) and isinstance(t.get("task"), str) and isinstance(t.get("part"), str) for t in tasks):
+        bad.append("'tasks' must be a list of {task: .., part: ..}")
+    bad += [f"'{k}' must be text" for k in ("object", "description") if k in info and not isinstance(info[k], str)]
+    for b in bad:
+        found.add(f"{path}: {b}", fix)
+    return None if bad else info
+
+
+def _committed_records(root: Path, tf_frames: list[Any], sidecar: dict[str, Any], found: Findings) -> list[Any] | None:
+    """The sidecar records of the frames ``transforms.json`` lists (the commit record).
+
+    A frame's sidecar record is written before transforms.json, so a crash between the two leaves
+    exactly one record beyond the committed frames, named as the next frame: it is not part of the
+    capture (``--resume`` rewrites the sidecar without it). Any other difference is an error.
+    """
+    raw = sidecar.get("frames")
+    n = len(tf_frames)
+    if isinstance(raw, list) and len(raw) == n + 1 and isinstance(raw[-1], dict) and raw[-1].get("name") == frame_name(n):
+        return raw[:n]
+    if not isinstance(raw, list) or len(raw) != n:
+        m = len(raw) if isinstance(raw, list) else "no"
+        found.add(f"{root}: {TRANSFORMS} lists {n} frames but {SIDECAR} has {m}; the capture was edited by hand "
+                  "or is from two runs", _RESTORE)
+        return None
+    return raw
+
+
+def committed_frames(root: str | Path) -> tuple[list[dict[str, Any]], list[dict[str, Any]], dict[str, Any]]:
+    """(transforms.json frames, their sidecar records, the sidecar's other keys) as last committed.
+
+    For a capture being resumed: what a crash can leave (a sidecar record beyond the committed
+    frames; a sidecar before the first transforms.json) reads as the last commit. Raises
+    CaptureError for anything else that does not fit together.
+    """
+    root = Path(root)
+    found = Findings()
+    sidecar = _load_json(root / SIDECAR) if (root / SIDECAR).exists() else {}
+    tf = _load_json(root / TRANSFORMS) if (root / TRANSFORMS).exists() else {"frames": []}
+    if not isinstance(sidecar, dict) or not isinstance(tf, dict) or not isinstance(tf.get("frames"), list):
+        raise CaptureError(f"{root}: {SIDECAR} or {TRANSFORMS} is not a capture file (expected objects with "
+                           f"a 'frames' list); {_RESTORE}")
+    raw = _committed_records(root, tf["frames"], sidecar, found) if sidecar else []
+    return list(tf["frames"]), list(raw or []), {k: v for k, v in sidecar.items() if k != "frames"}
+
+
+def _inside(root: Path, value: Any, where: str, found: Findings) -> Path | None:
+    """``root / value`` when ``value`` is a relative path that stays in the capture, else None (reported)."""
+    fix = "file paths are relative to the capture folder: put the file inside it and write e.g. images/frame_00000.png"
+    if not isinstance(value, str) or not value:
+        found.add(f"{where} is {value!r}, not a file path", fix)
+        return None
+    rel = Path(value)
+    if rel.is_absolute():
+        found.add(f"{where} {value!r} is an absolute path", fix)
+        return None
+    path = root / rel
+    real_root, real = root.resolve(), path.resolve()
+    if real != real_root and real_root not in real.parents:
+        how = "" if ".." in rel.parts else f" through a symlink (to {real})"
+        found.add(f"{where} {value!r} leads outside the capture folder{how}", fix)
+        return None
+    return path
+
+
+def _label_ids(labels_info: dict[str, Any] | None) -> set[int] | None:
+    """Label ids a labels image may hold: background, gripper and the parts of labels.json."""
+    if labels_info is None:
+        return None
+    return {0, 1} | {int(k) for k in labels_info.get("parts", {})}
 
 
 def read_capture(root: str | Path, *, verify: str = "full", require_poses: bool = True) -> Capture:
     """Read and validate a capture folder (ours, or a plain nerfstudio RGB-D folder).
 
-    verify: ``"full"`` decodes every image (catches corrupt files), ``"header"`` checks files exist
-    and their PNG headers give the right size, ``"none"`` checks the JSON only.
+    verify: ``"full"`` decodes every image (catches corrupt files and labels images with ids that
+    labels.json does not list), ``"header"`` checks files exist and their PNG headers give the
+    right size, ``"none"`` checks the JSON only.
     require_poses: ``False`` accepts frames without ``transform_matrix`` (and sidecar entries
     without ``T_W_E``): their ``T_E_C`` is None, or ``inv(T_W_E) @ T_W_C`` when the sidecar has the
     arm pose. Only for tools that estimate poses (``gautoao capture poses``); every stage reads
     strictly.
     Raises CaptureError naming the frame and the problem.
     """
-    root = Path(root)
+    cap = _read_capture(Path(root), verify, require_poses, Findings())
+    if cap is None:  # unreachable: strict findings raise on the first problem
+        raise CaptureError(f"{root}: not a readable capture folder")
+    return cap
+
+
+def inspect_capture(root: str | Path, *, verify: str = "full") -> tuple[Capture | None, list[Problem]]:
+    """Every problem of a capture folder (not only the first), and the capture if its header reads."""
+    found = Findings(collect=True)
+    cap = _read_capture(Path(root), verify, True, found)
+    return cap, found.problems
+
+
+def _read_capture(root: Path, verify: str, require_poses: bool, found: Findings) -> Capture | None:
     if not root.is_dir():
-        raise CaptureError(f"{root}: not a capture folder (no such directory)")
-    tf = _load_json(root / TRANSFORMS)
+        found.add(f"{root}: not a capture folder (no such directory)", "give the folder that holds transforms.json")
+        return None
+    tf = json_or_problem(root / TRANSFORMS, found)
+    if tf is None:
+        return None
     if not isinstance(tf, dict) or not isinstance(tf.get("frames"), list):
-        raise CaptureError(f"{root / TRANSFORMS}: expected an object with a 'frames' list")
-    intr = _intrinsics(tf, root / TRANSFORMS)
-    sidecar = _load_json(root / SIDECAR) if (root / SIDECAR).exists() else None
-    depth_scale = float((sidecar or {}).get("depth_scale", tf.get("depth_unit_scale_factor", 0.001)))
-    T_W_C = _matrix(sidecar["T_W_C"], f"{root / SIDECAR}: T_W_C") if sidecar and "T_W_C" in sidecar else None
-    raw_frames = (sidecar or {}).get("frames")
-    if sidecar is not None and (not isinstance(raw_frames, list) or len(raw_frames) != len(tf["frames"])):
-        n = len(raw_frames) if isinstance(raw_frames, list) else "no"
-        raise CaptureError(f"{root}: {TRANSFORMS} lists {len(tf['frames'])} frames but {SIDECAR} has {n}; "
-                           "the capture was edited by hand or is from two runs")
-    labels_info = _load_json(root / LABELS_INFO) if (root / LABELS_INFO).exists() else None
+        found.add(f"{root / TRANSFORMS}: expected an object with a 'frames' list", _RESTORE)
+        return None
+    try:
+        intr: Intrinsics | None = _intrinsics(tf, root / TRANSFORMS)
+    except CaptureError as exc:
+        found.add(str(exc), _RESTORE)
+        intr = None
+    sidecar = json_or_problem(root / SIDECAR, found) if (root / SIDECAR).exists() else None
+    if sidecar is not None and not isinstance(sidecar, dict):
+        found.add(f"{root / SIDECAR}: expected an object, got {type(sidecar).__name__}", _RESTORE)
+        sidecar = None
+    depth_scale = _depth_scale(root, tf, sidecar, found)
+    T_W_C = (_checked_matrix(sidecar["T_W_C"], f"{root / SIDECAR}: T_W_C", found)
+             if sidecar and "T_W_C" in sidecar else None)
+    raw_frames = _committed_records(root, tf["frames"], sidecar, found) if sidecar is not None else None
+    labels_info = _labels_info(root, found)
+    label_ids = _label_ids(labels_info)
     frames: list[CaptureFrame] = []
+    names: dict[str, int] = {}
     for i, entry in enumerate(tf["frames"]):
-        where = f"{root.name}: frame {i}"
-        if not isinstance(entry, dict) or "file_path" not in entry:
-            raise CaptureError(f"{where}: entry needs 'file_path' and 'transform_matrix'")
-        if require_poses and "transform_matrix" not in entry:
-            raise CaptureError(f"{where}: entry needs 'transform_matrix' (the camera pose); a capture without "
-                               "poses can get them from its images: gautoao capture poses SRC --out DST")
-        where = f"{root.name}: frame {i} ({entry['file_path']})"
-        T_E_C = (_matrix(entry["transform_matrix"], f"{where}: transform_matrix") @ CV_TO_GL
-                 if "transform_matrix" in entry else None)
-        rgb_path = root / entry["file_path"]
-        depth_path = root / entry["depth_file_path"] if entry.get("depth_file_path") else None
-        mask_path = root / entry["mask_path"] if entry.get("mask_path") else None
-        stem = Path(entry["file_path"]).stem
-        label_path = root / "labels" / f"{stem}.png"
-        cf = CaptureFrame(index=i, name=stem, rgb_path=rgb_path, depth_path=depth_path, T_E_C=T_E_C,
-                          mask_path=mask_path, label_path=label_path if label_path.exists() else None)
-        if sidecar is not None:
-            raw = raw_frames[i]
-            if require_poses or raw.get("T_W_E") is not None:
-                cf.T_W_E = _matrix(raw.get("T_W_E"), f"{where}: sidecar T_W_E")
-            cf.joints = np.asarray(raw.get("joints", []), dtype=np.float64)
-            cf.t_cam, cf.t_arm = raw.get("t_cam"), raw.get("t_arm")
-            cf.extra = {k: v for k, v in raw.items() if k not in {"T_W_E", "joints", "t_cam", "t_arm", "name"}}
-            if T_W_C is not None and cf.T_W_E is not None:
-                expected = T_E_C_from_arm(cf.T_W_E, T_W_C)
-                if T_E_C is None:
-                    cf.T_E_C = expected
-                elif np.abs(expected - T_E_C).max() > CONSISTENCY_TOL:
-                    raise CaptureError(f"{where}: transform_matrix disagrees with inv(T_W_E) @ T_W_C from the "
-                                       "sidecar; one of the two files was changed")
-        _check_files(cf, intr, verify, where)
+        raw = raw_frames[i] if raw_frames is not None else None
+        cf = _frame(root, i, entry, raw, T_W_C, require_poses, names, found)
+        if cf is None:
+            continue
+        if intr is not None:
+            _check_files(cf, intr, verify, f"{root.name}: frame {i} ({entry['file_path']})", label_ids, found)
         frames.append(cf)
-    if not frames:
-        raise CaptureError(f"{root}: the capture has no frames")
+    if not tf["frames"]:
+        found.add(f"{root}: the capture has no frames", "capture again; an interrupted first frame leaves none")
+    if intr is None:
+        return None
     pose_source = tf.get(POSE_SOURCE_KEY)
+    n_raw = len(sidecar["frames"]) if sidecar is not None and isinstance(sidecar.get("frames"), list) else 0
     return Capture(root=root, intrinsics=intr, frames=frames, depth_scale=depth_scale, T_W_C=T_W_C,
                    sidecar=sidecar, labels_info=labels_info,
-                   pose_source=pose_source if isinstance(pose_source, dict) else None)
+                   pose_source=pose_source if isinstance(pose_source, dict) else None,
+                   uncommitted=max(0, n_raw - len(tf["frames"])) if raw_frames is not None else 0)
 
 
-def _check_files(cf: CaptureFrame, intr: Intrinsics, verify: str, where: str) -> None:
+def _frame(root: Path, i: int, entry: Any, raw: Any, T_W_C: np.ndarray | None, require_poses: bool,
+           names: dict[str, int], found: Findings) -> CaptureFrame | None:
+    """One frame from its transforms.json entry and sidecar record; None if it is unusable (reported).
+
+    names: frame name -> index of the frames before (duplicates are refused); this one is added.
+    """
+    where = f"{root.name}: frame {i}"
+    if not isinstance(entry, dict) or "file_path" not in entry:
+        found.add(f"{where}: entry needs 'file_path' and 'transform_matrix'", _RESTORE)
+        return None
+    if require_poses and "transform_matrix" not in entry:
+        found.add(f"{where}: entry needs 'transform_matrix' (the camera pose)",
+                  "a capture without poses can get them from its images: gautoao capture poses SRC --out DST")
+        return None
+    rgb_path = _inside(root, entry["file_path"], f"{where}: file_path", found)
+    if rgb_path is None:
+        return None
+    where = f"{root.name}: frame {i} ({entry['file_path']})"
+    paths = {key: _inside(root, entry[key], f"{where}: {key}", found) if entry.get(key) else None
+             for key in ("depth_file_path", "mask_path")}
+    if any(entry.get(key) and p is None for key, p in paths.items()):
+        return None
+    stem = rgb_path.stem
+    if stem in names:
+        found.add(f"{where}: frame name {stem!r} is also the name of frame {names[stem]}",
+                  "give every frame its own image file name (masks, labels and features are found by name)")
+        return None
+    names[stem] = i
+    label_rel = f"labels/{stem}.png"  # ground truth is found by the frame's name
+    label_path = _inside(root, label_rel, f"{where}: labels", found) if (root / label_rel).exists() else None
+    T_E_C = None
+    if "transform_matrix" in entry:
+        T = _checked_matrix(entry["transform_matrix"], f"{where}: transform_matrix", found)
+        if T is None:
+            return None
+        T_E_C = T @ CV_TO_GL
+    cf = CaptureFrame(index=i, name=stem, rgb_path=rgb_path, depth_path=paths["depth_file_path"], T_E_C=T_E_C,
+                      mask_path=paths["mask_path"], label_path=label_path)
+    if raw is None:
+        return cf
+    if not isinstance(raw, dict):
+        found.add(f"{where}: its record in {SIDECAR} is {type(raw).__name__}, not an object", _RESTORE)
+        return None
+    return cf if _sidecar_record(cf, raw, T_W_C, require_poses, where, found) else None
+
+
+def _sidecar_record(cf: CaptureFrame, raw: dict[str, Any], T_W_C: np.ndarray | None, require_poses: bool,
+                    where: str, found: Findings) -> bool:
+    """Fill ``cf`` from its sidecar record; False if the record is unusable (reported)."""
+    ok = True
+    if raw.get("name") is not None and raw["name"] != cf.name:
+        found.add(f"{where}: its record in {SIDECAR} is named {raw['name']!r}", _RESTORE)
+        ok = False
+    if require_poses or raw.get("T_W_E") is not None:
+        cf.T_W_E = _checked_matrix(raw.get("T_W_E"), f"{where}: sidecar T_W_E", found)
+        ok = ok and cf.T_W_E is not None
+    joints = raw.get("joints", [])
+    if not isinstance(joints, list) or not all(_is_number(q) for q in joints):
+        found.add(f"{where}: sidecar joints is {joints!r}, not a list of angles (radians)", _RESTORE)
+        ok = False
+    else:
+        cf.joints = np.asarray(joints, dtype=np.float64)
+    for key in ("t_cam", "t_arm"):
+        if raw.get(key) is not None and not _is_number(raw[key]):
+            found.add(f"{where}: sidecar {key} is {raw[key]!r}, not a time in seconds", _RESTORE)
+            ok = False
+    cf.t_cam, cf.t_arm = raw.get("t_cam"), raw.get("t_arm")
+    cf.extra = {k: v for k, v in raw.items() if k not in {"T_W_E", "joints", "t_cam", "t_arm", "name"}}
+    if ok and T_W_C is not None and cf.T_W_E is not None:
+        expected = T_E_C_from_arm(cf.T_W_E, T_W_C)
+        if cf.T_E_C is None:
+            cf.T_E_C = expected
+        elif np.abs(expected - cf.T_E_C).max() > CONSISTENCY_TOL:
+            found.add(f"{where}: transform_matrix disagrees with inv(T_W_E) @ T_W_C from the sidecar; one of the "
+                      "two files was changed", _RESTORE)
+            ok = False
+    return ok
+
+
+def _check_files(cf: CaptureFrame, intr: Intrinsics, verify: str, where: str, label_ids: set[int] | None,
+                 found: Findings) -> None:
     if verify == "none":
         return
     want = (intr.width, intr.height)
@@ -431,20 +689,30 @@ def _check_files(cf: CaptureFrame, intr: Intrinsics, verify: str, where: str) ->
         if path is None:
             continue
         if not path.is_file():
-            raise CaptureError(f"{where}: {label} file {path} is missing")
+            found.add(f"{where}: {label} file {path} is missing", _RESTORE)
+            continue
         if verify == "full":
             try:
                 img = read_png(path, color=color)
             except CaptureError:
-                raise CaptureError(f"{where}: {label} file {path.name} is unreadable or corrupt") from None
+                found.add(f"{where}: {label} file {path.name} is unreadable or corrupt", _RESTORE)
+                continue
             size = (img.shape[1], img.shape[0])
             if label == "depth" and img.dtype != np.uint16:
-                raise CaptureError(f"{where}: depth file {path.name} is {img.dtype}, expected 16-bit PNG (millimetres)")
+                found.add(f"{where}: depth file {path.name} is {img.dtype}, expected 16-bit PNG (millimetres)",
+                          "write depth as uint16 PNG in units of depth_scale")
+                continue
+            if label == "labels" and label_ids is not None and size == want:
+                unknown = sorted(set(np.unique(img).tolist()) - label_ids)
+                if unknown:
+                    found.add(f"{where}: labels file {path.name} has ids {unknown} that {LABELS_INFO} does not list "
+                              f"(it lists {sorted(label_ids)})",
+                              f"add them to 'parts' in {LABELS_INFO} or correct the labels image")
         else:
             size = png_size(path) or want
         if size != want:
-            raise CaptureError(f"{where}: {label} file {path.name} is {size[0]}x{size[1]}, the capture is "
-                               f"{want[0]}x{want[1]}")
+            found.add(f"{where}: {label} file {path.name} is {size[0]}x{size[1]}, the capture is {want[0]}x{want[1]}",
+                      _RESTORE)
 
 
 # ----------------------------------------------------------------------------- posed copy

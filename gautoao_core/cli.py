@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "run",
     "demo",
     "capture",
+    "check",
     "calibrate",
     "query",
     "eval",

@@ -73,5 +73,8 @@ def capture_stage(ctx: Any) -> Any:
             for line in summary.lines():
                 ctx.log(line)
             if out.exists():
-                atomic_write_json(out / SUMMARY_FILE, summary.to_json())
+                try:
+                    atomic_write_json(out / SUMMARY_FILE, summary.to_json())
+                except OSError as exc:  # a full disk must not hide the capture's own error
+                    ctx.log(f"capture: could not write {out / SUMMARY_FILE} ({exc.strerror or exc})")
     return summary

@@ -126,7 +126,7 @@ def write_synthetic_capture(root: str | Path, n_frames: int = 12, width: int = 6
     f = 1.2 * width
     intr = Intrinsics(width, height, f, f, width / 2, height / 2)
     T_W_C = _camera_pose()
-    info = {"object": "synthetic spheres", "parts": ["head", "stem", "leaf"]}
+    info = {"object": "synthetic spheres", "parts": {"10": "head", "11": "stem", "12": "leaf"}}
     reported = T_W_C if T_W_C_error is None else T_W_C @ np.asarray(T_W_C_error, np.float64)
     w = CaptureWriter(root, intr, reported, labels_info=info, sources={"camera": {"plugin": "synthetic"}})
     for i in range(n_frames):

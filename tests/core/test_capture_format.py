@@ -86,8 +86,8 @@ def _corrupt(root, what):
         tf["frames"][1]["transform_matrix"][1][3] = float("nan")
     elif what == "inconsistent":
         tf["frames"][1]["transform_matrix"][0][3] += 0.01
-    elif what == "count":
-        tf["frames"] = tf["frames"][:2]
+    elif what == "count":  # two frames fewer: not what a crash leaves (see test_crash_state_reads_as_last_commit)
+        tf["frames"] = tf["frames"][:1]
     elif what == "json":
         tf_path.write_text("{ not json")
         return
@@ -104,7 +104,7 @@ def _corrupt(root, what):
     ("nonrigid", "frame 1 (images/frame_00001.png): transform_matrix: not a rigid"),
     ("nan", "frame 1 (images/frame_00001.png): transform_matrix: contains NaN"),
     ("inconsistent", "frame 1 (images/frame_00001.png): transform_matrix disagrees"),
-    ("count", "lists 2 frames but gautoao_capture.json has 3"),
+    ("count", "lists 1 frames but gautoao_capture.json has 3"),
     ("json", "not valid JSON"),
     ("depth8bit", "expected 16-bit PNG"),
 ])
@@ -130,3 +130,100 @@ def test_plain_nerfstudio_folder(tmp_path):
     assert not cap.has_arm_poses and cap.T_W_C is None
     assert np.allclose(cap.frames[0].T_E_C, c2w_cv)
     assert cap.load_depth(0).shape == (12, 16)
+
+
+def test_crash_state_reads_as_the_last_commit(tmp_path):
+    """Killed between a frame's sidecar write and transforms.json (the commit record): the frame
+    does not exist yet, and the capture reads as its committed frames."""
+    root = tmp_path / "c"
+    _write(root)
+    tf = json.loads((root / "transforms.json").read_text())
+    tf["frames"] = tf["frames"][:2]
+    (root / "transforms.json").write_text(json.dumps(tf))
+    cap = read_capture(root)
+    assert len(cap) == 2 and cap.uncommitted == 1
+    w = CaptureWriter(root, INTR, _T_W_C(), resume=True)  # the resume rewrites the sidecar without it
+    assert w.n_frames == 2 and w.completed_targets() == {0, 1}
+    side = json.loads((root / "gautoao_capture.json").read_text())
+    assert [f["name"] for f in side["frames"]] == ["frame_00000", "frame_00001"]
+    assert not (root / "images" / "frame_00002.png").exists()  # the uncommitted frame's files are gone
+    assert read_capture(root).uncommitted == 0
+
+
+# ----------------------------------------------------------------------------- malformed input, through the CLI
+def _edit_json(path, edit):
+    data = json.loads(path.read_text())
+    data = edit(data) or data
+    path.write_text(json.dumps(data))
+
+
+def _set_frame(key, value, frame=1, file="transforms.json"):
+    def edit(root):
+        _edit_json(root / file, lambda d: d["frames"][frame].__setitem__(key, value))
+    return edit
+
+
+def _outside(root):
+    other = root.parent / "other"
+    other.mkdir()
+    (other / "x.png").write_bytes((root / "images" / "frame_00001.png").read_bytes())
+    return other / "x.png"
+
+
+def _symlink_out(root):
+    target = _outside(root)
+    (root / "images" / "frame_00001.png").unlink()
+    (root / "images" / "frame_00001.png").symlink_to(target)
+
+
+def _foreign_label_id(root):
+    import cv2
+    cv2.imwrite(str(root / "labels" / "frame_00001.png"), np.full((12, 16), 13, np.uint8))
+
+
+MALFORMED = {
+    "depth_scale text": (lambda r: _edit_json(r / "gautoao_capture.json", lambda d: d.__setitem__("depth_scale", "abc")),
+                         "gautoao_capture.json: depth_scale is 'abc', not a positive number of metres per depth unit"),
+    "depth_scale zero": (lambda r: _edit_json(r / "gautoao_capture.json", lambda d: d.__setitem__("depth_scale", 0)),
+                         "depth_scale is 0, not a positive number"),
+    "depth_scale negative": (lambda r: _edit_json(r / "gautoao_capture.json", lambda d: d.__setitem__("depth_scale", -1)),
+                             "depth_scale is -1, not a positive number"),
+    "k1 text": (lambda r: _edit_json(r / "transforms.json", lambda d: d.__setitem__("k1", "abc")),
+                "transforms.json: bad camera value"),
+    "file_path number": (_set_frame("file_path", 123), "frame 1: file_path is 123, not a file path"),
+    "sidecar frame not an object": (lambda r: _edit_json(r / "gautoao_capture.json",
+                                                         lambda d: d["frames"].__setitem__(1, "frame")),
+                                    "frame 1 (images/frame_00001.png): its record in gautoao_capture.json is str"),
+    "joints text": (_set_frame("joints", "abc", file="gautoao_capture.json"),
+                    "frame 1 (images/frame_00001.png): sidecar joints is 'abc', not a list of angles"),
+    "labels.json a list": (lambda r: (r / "labels.json").write_text("[1, 2]"), "labels.json: expected an object, got list"),
+    "labels parts a list": (lambda r: _edit_json(r / "labels.json", lambda d: d.__setitem__("parts", ["handle"])),
+                            "labels.json: 'parts' must be an object {id: name}, got list"),
+    "file_path escapes": (_set_frame("file_path", "../other/x.png"),
+                          "frame 1: file_path '../other/x.png' leads outside the capture folder"),
+    "file_path absolute": (lambda r: _set_frame("file_path", str(_outside(r)))(r), "frame 1: file_path '/"),
+    "depth_file_path escapes": (_set_frame("depth_file_path", "../other/x.png"),
+                                "frame 1 (images/frame_00001.png): depth_file_path '../other/x.png' leads outside"),
+    "image symlinked outside": (_symlink_out, "frame 1: file_path 'images/frame_00001.png' leads outside the capture "
+                                              "folder through a symlink"),
+    "duplicated frame name": (lambda r: (_set_frame("file_path", "images/frame_00000.png")(r),
+                                         _set_frame("name", "frame_00000", file="gautoao_capture.json")(r)),
+                              "frame 1 (images/frame_00000.png): frame name 'frame_00000' is also the name of frame 0"),
+    "label id not in labels.json": (_foreign_label_id, "frame 1 (images/frame_00001.png): labels file frame_00001.png "
+                                                       "has ids [13] that labels.json does not list"),
+}
+
+
+@pytest.mark.parametrize("case", list(MALFORMED))
+def test_malformed_capture_exits_2_naming_the_problem(tmp_path, capsys, case):
+    from gautoao_core.cli import main
+
+    spoil, words = MALFORMED[case]
+    root = tmp_path / "c"
+    _write(root, labels=True)
+    spoil(root)
+    cfg = tmp_path / "run.yaml"
+    cfg.write_text(f"name: t\nstages: [capture]\ncapture: {{input: {root}}}\n")
+    assert main(["run", str(cfg), "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err
+    assert words in err and len(err.strip().splitlines()) == 1, err
