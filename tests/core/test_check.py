@@ -87,3 +87,14 @@ def test_run_folder(tmp_path, capsys):
     (run / "run.json").write_text("{ torn")
     assert main(["check", str(run)]) == 2
     assert "run.json: not valid JSON" in capsys.readouterr().err
+
+
+def test_interrupted_capture_is_ok_and_the_leftover_record_is_named(tmp_path, capsys):
+    root = tmp_path / "c"
+    _write(root)
+    tf = json.loads((root / "transforms.json").read_text())
+    tf["frames"] = tf["frames"][:2]  # killed between the last frame's sidecar and transforms.json
+    (root / "transforms.json").write_text(json.dumps(tf))
+    assert main(["check", str(root)]) == 0
+    out = capsys.readouterr().out
+    assert "2 frames 16x12" in out and "holds 1 record beyond the last frame" in out and "--resume removes it" in out
