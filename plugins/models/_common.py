@@ -5,6 +5,7 @@ Nothing heavy is imported here; torch and onnxruntime are imported inside the fu
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import importlib.util
@@ -71,6 +72,31 @@ def module_reason(module: str, package: str, extra: str) -> str | None:
     if has_module(module):
         return None
     return f"the optional package '{package}' is not installed; run: pip install 'gautoao[{extra}]'"
+
+
+@functools.cache
+def torchvision_error() -> str | None:
+    """None when torchvision imports here, else why not (PyPI's CUDA wheel fails beside a CPU torch)."""
+    if not has_module("torchvision"):
+        return "torchvision is not installed"
+    try:
+        importlib.import_module("torchvision")
+    except Exception as exc:  # a mismatched build raises RuntimeError ("operator torchvision::nms does not exist")
+        return f"torchvision does not import here ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+    return None
+
+
+def torchvision_reason(module: str, package: str, extra: str, alternative: str) -> str | None:
+    """check() helper of the torchvision-based plugins: the package, then torchvision itself.
+
+    Either message names the transformers plugin that does the same job without torchvision.
+    """
+    instead = f"or use '{alternative}' (pip install 'gautoao[hf]'), which needs no torchvision"
+    reason = module_reason(module, package, extra)
+    if reason:
+        return f"{reason} (it needs a torchvision that matches torch); {instead}"
+    err = torchvision_error()
+    return None if err is None else f"'{package}' needs torchvision and {err}; {instead}"
 
 
 def import_module(module: str, package: str, extra: str, what: str) -> Any:

@@ -49,7 +49,34 @@ def _l2(x: np.ndarray) -> np.ndarray:
     return C.l2_normalise(x)
 
 
-class TorchClipExtractor(FeatureExtractor):
+class _ClipExtractor(FeatureExtractor):
+    """What the CLIP runtimes share: ``dim`` from the model metadata, else from one text embedding."""
+
+    family: ClassVar[Literal["clip", "dino"]] = "clip"
+    _dim: int | None = None
+    image_size: int
+    mean: Sequence[float] = CLIP_MEAN
+    std: Sequence[float] = CLIP_STD
+
+    @property
+    def dim(self) -> int:
+        if self._dim is None:
+            self._dim = int(self.embed_text([""]).shape[1])
+        return self._dim
+
+    def encode_images(self, batch: np.ndarray) -> np.ndarray:
+        """float32 (B, 3, S, S) normalised crops -> float32 (B, dim), not yet normalised."""
+        raise NotImplementedError
+
+    def embed_masks(self, image: ImageInput, masks: np.ndarray) -> np.ndarray:
+        rgb = C.image_rgb(image)
+        masks = C.check_masks(masks, *rgb.shape[:2])
+        if len(masks) == 0:
+            return np.zeros((0, self.dim), np.float32)
+        return _l2(self.encode_images(mask_batch(rgb, masks, self.image_size, self.mean, self.std)))
+
+
+class TorchClipExtractor(_ClipExtractor):
     """CLIP through a torch model with ``encode_image(float (B,3,S,S))`` and ``encode_text(int64 (B,L))``.
 
     ``tokenizer(list[str]) -> (B, L)`` ids (numpy or torch). Built by the ``open-clip`` factory;
@@ -73,25 +100,14 @@ class TorchClipExtractor(FeatureExtractor):
         self._identity = identity or f"TorchClipExtractor:{type(model).__name__}"
         self._dim: int | None = None
 
-    @property
-    def dim(self) -> int:
-        if self._dim is None:
-            self._dim = int(self.embed_text([""]).shape[1])
-        return self._dim
-
-    def embed_masks(self, image: ImageInput, masks: np.ndarray) -> np.ndarray:
-        rgb = C.image_rgb(image)
-        masks = C.check_masks(masks, *rgb.shape[:2])
-        if len(masks) == 0:
-            return np.zeros((0, self.dim), np.float32)
-        batch = mask_batch(rgb, masks, self.image_size, self.mean, self.std)
+    def encode_images(self, batch: np.ndarray) -> np.ndarray:
         torch = self._torch
         outs = []
         with torch.no_grad():
             for s in range(0, len(batch), self.batch_size):
                 x = torch.from_numpy(batch[s:s + self.batch_size]).to(self.device)
                 outs.append(self.model.encode_image(x).float().cpu().numpy())
-        return _l2(np.concatenate(outs))
+        return np.concatenate(outs)
 
     def embed_text(self, texts: Sequence[str]) -> np.ndarray:
         torch = self._torch
@@ -104,7 +120,7 @@ class TorchClipExtractor(FeatureExtractor):
         return self._identity
 
 
-class OnnxClipExtractor(FeatureExtractor):
+class OnnxClipExtractor(_ClipExtractor):
     """CLIP through two ONNX files (image and text encoder) and :class:`ClipTokenizer`."""
 
     family: ClassVar[Literal["clip", "dino"]] = "clip"
@@ -136,12 +152,6 @@ class OnnxClipExtractor(FeatureExtractor):
         dims = self.image_sess.get_outputs()[0].shape
         self._dim = dims[-1] if isinstance(dims[-1], int) else None
 
-    @property
-    def dim(self) -> int:
-        if self._dim is None:
-            self._dim = int(self.embed_text([""]).shape[1])
-        return self._dim
-
     def _run(self, sess, name: str, x: np.ndarray, fixed: int | None, chunk: int) -> np.ndarray:
         step = fixed or chunk
         outs = []
@@ -153,13 +163,8 @@ class OnnxClipExtractor(FeatureExtractor):
             outs.append(np.asarray(sess.run(None, {name: part})[0])[:n])
         return np.concatenate(outs)
 
-    def embed_masks(self, image: ImageInput, masks: np.ndarray) -> np.ndarray:
-        rgb = C.image_rgb(image)
-        masks = C.check_masks(masks, *rgb.shape[:2])
-        if len(masks) == 0:
-            return np.zeros((0, self.dim), np.float32)
-        batch = mask_batch(rgb, masks, self.image_size)
-        return _l2(self._run(self.image_sess, self._img_name, batch, self._img_batch, self.options.batch_size))
+    def encode_images(self, batch: np.ndarray) -> np.ndarray:
+        return self._run(self.image_sess, self._img_name, batch, self._img_batch, self.options.batch_size)
 
     def embed_text(self, texts: Sequence[str]) -> np.ndarray:
         tokens = self.tokenizer(list(texts))
@@ -207,7 +212,7 @@ def make_open_clip(opt: OpenClipOptions) -> TorchClipExtractor:
 
 def check_open_clip(opt: OpenClipOptions | None = None) -> str | None:
     opt = opt or OpenClipOptions()
-    reason = C.module_reason("open_clip", "open-clip-torch", "clip")
+    reason = C.torchvision_reason("open_clip", "open-clip-torch", "clip", "hf-clip")
     if reason is None and opt.checkpoint:
         reason = C.file_reason(C.resolve_model_path(opt.checkpoint, opt.checkpoint), "OpenCLIP checkpoint", HOW_OPEN_CLIP)
     return reason

@@ -179,7 +179,7 @@ def make_dino_torch(opt: DinoTorchOptions) -> TorchDinoExtractor:
 
 def check_dino_torch(opt: DinoTorchOptions | None = None) -> str | None:
     opt = opt or DinoTorchOptions()
-    reason = C.module_reason("timm", "timm", "dino")
+    reason = C.torchvision_reason("timm", "timm", "dino", "hf-dino")
     if reason is None and opt.checkpoint:
         reason = C.file_reason(C.resolve_model_path(opt.checkpoint, opt.checkpoint), "DINO checkpoint", HOW_TIMM)
     return reason

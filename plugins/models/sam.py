@@ -82,6 +82,18 @@ def sam_input(rgb: np.ndarray, size: int, mean=SAM_PIXEL_MEAN, std=SAM_PIXEL_STD
     return out
 
 
+def upscale_logits(low: Any, img_size: int, hw: tuple[int, int]) -> np.ndarray:
+    """Decoder logits torch (B, 3, h, w) -> float32 (B, 3, H, W): upsampled to S, cropped, resized to hw."""
+    import torch
+    import torch.nn.functional as F
+
+    nh, nw = resized_shape(*hw, img_size)
+    with torch.no_grad():
+        up = F.interpolate(low.float(), (img_size, img_size), mode="bilinear", align_corners=False)
+        up = F.interpolate(up[..., :nh, :nw], hw, mode="bilinear", align_corners=False)
+    return up.cpu().numpy()
+
+
 def _prompt_arrays(prompts: Prompts, height: int, width: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """(points float32 (P,2), labels float32 (P,), box float32 (4,) or None), checked, in pixels."""
     pts = np.zeros((0, 2), np.float32) if prompts.points is None else np.asarray(prompts.points, np.float32).reshape(-1, 2)
@@ -187,8 +199,6 @@ class TorchSamSegmenter(_SamSegmenter):
 
     def _decode(self, emb, coords, labels, box, hw):
         torch = self._torch
-        import torch.nn.functional as F
-
         b = coords.shape[0]
         boxes = None if box is None else torch.from_numpy(np.repeat(box[None], b, 0)).to(self.device)
         points = None
@@ -199,10 +209,7 @@ class TorchSamSegmenter(_SamSegmenter):
             low, iou = self.sam.mask_decoder(image_embeddings=emb, image_pe=self.sam.prompt_encoder.get_dense_pe(),
                                              sparse_prompt_embeddings=sparse, dense_prompt_embeddings=dense,
                                              multimask_output=True)
-            nh, nw = resized_shape(*hw, self.img_size)
-            up = F.interpolate(low, (self.img_size, self.img_size), mode="bilinear", align_corners=False)
-            up = F.interpolate(up[..., :nh, :nw], hw, mode="bilinear", align_corners=False)
-        return up.float().cpu().numpy(), iou.float().cpu().numpy()
+        return upscale_logits(low, self.img_size, hw), iou.float().cpu().numpy()
 
     def identity(self) -> str:
         return self._identity
@@ -296,7 +303,7 @@ def make_sam_torch(opt: SamTorchOptions) -> TorchSamSegmenter:
 
 def check_sam_torch(opt: SamTorchOptions | None = None) -> str | None:
     opt = opt or SamTorchOptions()
-    return (C.module_reason("segment_anything", "segment-anything", "sam")
+    return (C.torchvision_reason("segment_anything", "segment-anything", "sam", "hf-sam")
             or C.file_reason(sam_checkpoint_path(opt), f"SAM {opt.model_type} checkpoint", HOW_SAM))
 
 

@@ -123,3 +123,27 @@ def models_registry():
     reg = Registry()
     reg.register_plugin(models, distribution="gautoao")
     return reg
+
+
+@pytest.fixture(scope="session")
+def hf_clip_dir(tmp_path_factory, bpe_file) -> Path:
+    """A tiny CLIPModel checkpoint folder (save_pretrained + tokenizer + preprocessor_config.json)."""
+    from hf_tiny import save_clip
+
+    return save_clip(tmp_path_factory.mktemp("hf_clip"), bpe_file)
+
+
+@pytest.fixture(scope="session")
+def hf_dino_dir(tmp_path_factory) -> Path:
+    """A tiny Dinov2Model checkpoint folder."""
+    from hf_tiny import save_dino
+
+    return save_dino(tmp_path_factory.mktemp("hf_dino"))
+
+
+@pytest.fixture(scope="session")
+def hf_sam_dir(tmp_path_factory) -> Path:
+    """A tiny SamModel checkpoint folder (64x64 input)."""
+    from hf_tiny import save_sam
+
+    return save_sam(tmp_path_factory.mktemp("hf_sam"))
