@@ -1,7 +1,9 @@
-"""`gautoao export-onnx {clip,dino,sam}`: convert the torch models to the ONNX files the ONNX plugins read.
+"""`gautoao export-onnx {clip,dino,sam,hf-clip,hf-dino,hf-sam}`: convert the torch models to the ONNX files the ONNX plugins read.
 
-Run it on a machine that has the torch packages (extras clip / dino / sam, plus onnx) and the
-weights; copy the written files to the machine that runs ``clip-onnx`` / ``dino-onnx`` /
+``clip`` / ``dino`` / ``sam`` load OpenCLIP / timm / segment-anything models (extras clip, dino,
+sam); ``hf-clip`` / ``hf-dino`` / ``hf-sam`` load the same checkpoints the hf-* plugins read (a hub
+id in the local Hugging Face cache or a folder; extra hf). All need the onnx extra. Run it on a
+machine that has those packages and the weights; copy the written files to the machine that runs ``clip-onnx`` / ``dino-onnx`` /
 ``sam-onnx``. The default output folder is the default model folder ($GAUTOAO_MODELS or
 ~/.cache/gautoao/models), where those plugins look by default.
 """
@@ -39,6 +41,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--checkpoint", default=None, help="SAM checkpoint (default: $GAUTOAO_MODELS/<released file name>)")
     _common_args(s)
     s.set_defaults(func=_sam)
+
+    defaults = {"hf-clip": "openai/clip-vit-base-patch16", "hf-dino": "facebook/dinov2-small", "hf-sam": "facebook/sam-vit-base"}
+    for name, default in defaults.items():
+        h = msub.add_parser(name, help=f"the {name} plugin's checkpoint (transformers) -> the files {name[3:]}-onnx reads")
+        h.add_argument("--model", default=default, help=f"hub id or checkpoint folder (default {default})")
+        h.add_argument("--allow-download", action="store_true", help="fetch a hub id missing from the local cache")
+        if name == "hf-dino":
+            h.add_argument("--size", type=int, nargs=2, default=None, metavar=("H", "W"),
+                           help="input size in pixels, multiples of the patch size (default: 640x480 scaled to a long side of 448)")
+        h.add_argument("--out", type=Path, default=None, help="output folder (default: $GAUTOAO_MODELS or ~/.cache/gautoao/models)")
+        h.set_defaults(func=lambda args, name=name: _hf(name, args))
 
 
 def _common_args(p: argparse.ArgumentParser) -> None:
@@ -92,3 +105,10 @@ def _sam(args: argparse.Namespace) -> int:
 
     seg = sam.make_sam_torch(sam.SamTorchOptions(model_type=args.model_type, checkpoint=args.checkpoint, device=args.device))
     return _report(export.export_sam(seg.sam.cpu(), _out(args)))
+
+
+def _hf(plugin: str, args: argparse.Namespace) -> int:
+    from gautoao_plugins.models.hf_export import export_checkpoint
+
+    size = tuple(args.size) if getattr(args, "size", None) else None
+    return _report(export_checkpoint(plugin, args.model, _out(args), args.allow_download, size))

@@ -117,7 +117,6 @@ def sam_decoder_module(sam: Any):
     by ``has_mask_input``, the decoder's logits upsampled to S, cropped and resized to orig_im_size.
     """
     torch = _torch()
-    import torch.nn.functional as F
 
     class Decoder(torch.nn.Module):
         def __init__(self, sam):
@@ -139,16 +138,23 @@ def sam_decoder_module(sam: Any):
                 image_embeddings=image_embeddings, image_pe=pe.get_dense_pe(),
                 sparse_prompt_embeddings=emb, dense_prompt_embeddings=dense)
             masks, iou = masks[:, 1:], iou[:, 1:]  # drop the single-mask token: keep the three multimask outputs
-            size = orig_im_size.to(torch.float32)
-            scale = self.img_size / torch.max(size)
-            pre = torch.floor(size * scale + 0.5).to(torch.int64)
-            up = F.interpolate(masks, size=(self.img_size, self.img_size), mode="bilinear", align_corners=False)
-            up = up[..., : pre[0], : pre[1]]
-            hw = orig_im_size.to(torch.int64)
-            up = F.interpolate(up, size=(hw[0], hw[1]), mode="bilinear", align_corners=False)
-            return up, iou, masks
+            return upscale_traced(masks, orig_im_size, self.img_size), iou, masks
 
     return Decoder(sam)
+
+
+def upscale_traced(masks: Any, orig_im_size: Any, img_size: int) -> Any:
+    """(B, 3, h, w) low-res logits -> (B, 3, H, W) at orig_im_size, written so that it traces (ONNX)."""
+    torch = _torch()
+    import torch.nn.functional as F
+
+    size = orig_im_size.to(torch.float32)
+    scale = img_size / torch.max(size)
+    pre = torch.floor(size * scale + 0.5).to(torch.int64)
+    up = F.interpolate(masks, size=(img_size, img_size), mode="bilinear", align_corners=False)
+    up = up[..., : pre[0], : pre[1]]
+    hw = orig_im_size.to(torch.int64)
+    return F.interpolate(up, size=(hw[0], hw[1]), mode="bilinear", align_corners=False)
 
 
 def export_sam(sam: Any, out_dir: Path) -> dict[str, Path]:
@@ -163,12 +169,18 @@ def export_sam(sam: Any, out_dir: Path) -> dict[str, Path]:
         def forward(self, image):
             return self.enc(image)
 
-    out_dir = Path(out_dir)
-    s = int(sam.image_encoder.img_size)
     sam.eval()
-    encoder = _export(Encoder(sam), (torch.zeros(1, 3, s, s),), out_dir / "sam_encoder.onnx", ["image"], ["image_embeddings"])
+    return export_sam_parts(Encoder(sam), sam_decoder_module(sam), int(sam.image_encoder.img_size), out_dir)
+
+
+def export_sam_parts(encoder_module: Any, decoder_module: Any, s: int, out_dir: Path) -> dict[str, Path]:
+    """Write sam_encoder.onnx (image (1, 3, s, s) -> image_embeddings) and sam_decoder.onnx
+    (segment-anything's ONNX signature) from an encoder module and a decoder module of that signature."""
+    torch = _torch()
+    out_dir = Path(out_dir)
+    encoder = _export(encoder_module, (torch.zeros(1, 3, s, s),), out_dir / "sam_encoder.onnx", ["image"], ["image_embeddings"])
     with torch.no_grad():
-        emb = sam.image_encoder(torch.zeros(1, 3, s, s))
+        emb = encoder_module(torch.zeros(1, 3, s, s))
     c, eh, ew = emb.shape[1:]
     args = (torch.randn(1, c, eh, ew), torch.randint(0, s, (1, 5, 2)).to(torch.float32),
             torch.tensor([[1, 0, 2, 3, -1]], dtype=torch.float32), torch.zeros(1, 1, 4 * eh, 4 * ew),
@@ -177,9 +189,10 @@ def export_sam(sam: Any, out_dir: Path) -> dict[str, Path]:
     dynamic = {"point_coords": {0: "batch", 1: "num_points"}, "point_labels": {0: "batch", 1: "num_points"},
                "masks": {0: "batch", 2: "height", 3: "width"}, "iou_predictions": {0: "batch"},
                "low_res_masks": {0: "batch"}}
-    decoder = _export(sam_decoder_module(sam), args, out_dir / "sam_decoder.onnx", names,
+    decoder = _export(decoder_module, args, out_dir / "sam_decoder.onnx", names,
                       ["masks", "iou_predictions", "low_res_masks"], dynamic)
     return {"encoder": encoder, "decoder": decoder}
 
 
-__all__ = ["export_clip", "export_dino", "export_sam", "sam_decoder_module", "add_metadata"]
+__all__ = ["export_clip", "export_dino", "export_sam", "export_sam_parts", "sam_decoder_module", "upscale_traced",
+           "add_metadata"]

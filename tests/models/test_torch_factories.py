@@ -22,6 +22,45 @@ from tiny_models import TinyCLIP, TinySam, TinyViT
 from gautoao_core.errors import PluginError
 from gautoao_core.types import ImageInput, Prompts
 
+REAL_TORCHVISION_ERROR = _common.torchvision_error
+
+
+@pytest.fixture(autouse=True)
+def torchvision_stand_in(monkeypatch):
+    """The stand-in packages need no torchvision; the check for it is tested on its own below."""
+    monkeypatch.setattr(_common, "torchvision_error", lambda: None)
+
+
+@pytest.mark.parametrize("name, kind, package, alt", [("open-clip", "feature_extractor", "open_clip", "hf-clip"),
+                                                      ("dino-torch", "feature_extractor", "timm", "hf-dino"),
+                                                      ("sam-torch", "segmenter", "segment_anything", "hf-sam")])
+def test_without_torchvision_the_reason_names_the_hf_plugin(monkeypatch, models_registry, name, kind, package, alt):
+    _module(monkeypatch, package)
+    monkeypatch.setattr(_common, "torchvision_error", lambda: "torchvision does not import here (RuntimeError: x)")
+    ok, reason = models_registry.get(kind, name).availability()
+    assert not ok and "torchvision does not import here" in reason and f"'{alt}'" in reason
+
+
+def test_torchvision_error_reports_a_broken_import(monkeypatch):
+    import importlib
+
+    check = REAL_TORCHVISION_ERROR
+    check.cache_clear()
+    monkeypatch.setattr(_common, "has_module", lambda name: True)
+    real = importlib.import_module
+
+    def fail(name, *a):
+        if name == "torchvision":
+            raise RuntimeError("operator torchvision::nms does not exist")
+        return real(name, *a)
+
+    monkeypatch.setattr(importlib, "import_module", fail)
+    try:
+        assert check() == ("torchvision does not import here "
+                                               "(RuntimeError: operator torchvision::nms does not exist)")
+    finally:
+        check.cache_clear()
+
 
 def _module(monkeypatch, name, **attrs):
     mod = types.ModuleType(name)
