@@ -56,10 +56,13 @@ capture:
     frames_per_pose: 3
     frame_timeout_s: 2.0
     retries: 2
+# Models from the local Hugging Face cache (offline); fetch them once with `hf download <id>`
+# (docs/models.md). The ONNX plugins (sam-onnx, clip-onnx, dino-onnx) read files that
+# `gautoao export-onnx hf-sam|hf-clip|hf-dino` writes from the same checkpoints.
 preprocess:
-  segmenter: {plugin: sam-onnx}
-  clip: {plugin: clip-onnx}
-  dino: {plugin: dino-onnx}
+  segmenter: {plugin: hf-sam, model: facebook/sam-vit-base}
+  clip: {plugin: hf-clip, model: openai/clip-vit-base-patch16}
+  dino: {plugin: hf-dino, model: facebook/dinov2-small}
 reconstruct:
   splatter: {plugin: gsplat}
 query:

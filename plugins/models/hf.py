@@ -23,8 +23,9 @@ from . import _common as C
 
 EXTRA = "hf"
 DTYPES = {"fp32": "float32", "fp16": "float16", "bf16": "bfloat16"}
-#: Weight and config files fetched when downloading is allowed (no duplicate .bin / TF / Flax weights).
-DOWNLOAD_PATTERNS = ["*.json", "*.safetensors", "*.txt", "*.model"]
+#: Files fetched when downloading is allowed: configs, tokenizer files, torch weights (no TF / Flax /
+#: OpenCLIP copies).
+DOWNLOAD_PATTERNS = ["*.json", "*.safetensors", "*.txt", "*.model", "pytorch_model*.bin"]
 
 
 class HfOptions(PluginOptions):
