@@ -1,0 +1,63 @@
+"""Per-frame preprocessing time of CLIP, DINO and SAM (hf-* plugins) at the real models' sizes.
+
+Random weights with the architectures of CLIP ViT-B/16, DINOv2-S/14 and SAM ViT-B (see
+gautoao_plugins.models.hf_bench), one 640x480 frame, on the CPU (and on the GPU too when torch
+sees one). Two totals: ``prompted`` is what the preprocess stage runs per frame (one SAM
+embedding, the decoder on the projected object centre, CLIP on its three masks, DINO);
+``automatic`` replaces the prompt by the 32x32-point automatic mask generator and CLIP on
+``n_masks`` crops (all kept masks of three levels), LangSplat's per-frame work. Needs the hf extra.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from gautoao_core.errors import MissingDependencyError
+
+
+def frame(height: int = 480, width: int = 640, seed: int = 0) -> np.ndarray:
+    """A deterministic uint8 (H, W, 3) test image (smooth colour fields plus noise)."""
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[:height, :width] / max(height, width)
+    base = np.stack([np.sin(6 * xx + 1), np.cos(5 * yy), np.sin(4 * (xx + yy))], -1)
+    return np.clip(127 + 100 * base + rng.normal(0, 10, base.shape), 0, 255).astype(np.uint8)
+
+
+def run(json: bool = False, quick: bool = False, n_masks: int = 120, points_per_side: int = 32) -> list[dict]:
+    """Time one frame per device; ``quick``: tiny models, 4x4 grid, 6 masks (a smoke run)."""
+    try:
+        import torch
+        from gautoao_plugins.models import hf_bench
+    except ImportError as exc:
+        raise MissingDependencyError("transformers", "hf", "gautoao bench models") from exc
+    from gautoao_core.masks import AmgOptions
+
+    from .dedup import synthetic_masks
+
+    if quick:
+        n_masks, points_per_side = 6, 4
+    image = frame()
+    masks, _ = synthetic_masks(n_masks, *image.shape[:2])
+    devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+    rows: list[dict] = []
+    for device in devices:
+        clip, dino, sam = hf_bench.build(quick, device, AmgOptions(points_per_side=points_per_side))
+        t = hf_bench.bench_frame(image, masks, clip, dino, sam)
+        t["prompted_total"] = t["sam_embed"] + t["sam_prompted"] + t["clip_3_masks"] + t["dino"]
+        t["automatic_total"] = t["sam_embed"] + t["sam_amg"] + t["clip_masks"] + t["dino"]
+        rows.append({"benchmark": "models", "device": device, "size": "640x480", "quick": quick, "n_masks": n_masks,
+                     "points_per_side": points_per_side, "cpus": os.cpu_count(),
+                     "torch_threads": torch.get_num_threads(), "load_avg_1m": round(os.getloadavg()[0], 2),
+                     **{k: round(v, 3) for k, v in t.items()}})
+    if not json:
+        keys = ["sam_embed", "sam_prompted", "sam_amg", "clip_3_masks", "clip_masks", "dino", "prompted_total",
+                "automatic_total"]
+        print(f"{'stage (s/frame)':<18}" + "".join(f"{r['device']:>10}" for r in rows))
+        for k in keys:
+            print(f"{k:<18}" + "".join(f"{r[k]:>10.3f}" for r in rows))
+        print(f"masks for CLIP: {n_masks}; AMG grid {points_per_side}x{points_per_side}; AMG masks kept "
+              f"(random weights): {', '.join(str(int(r['amg_masks_kept'])) for r in rows)}; "
+              f"load average {rows[0]['load_avg_1m']} on {rows[0]['cpus']} CPUs")
+    return rows

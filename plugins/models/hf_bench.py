@@ -1,0 +1,101 @@
+"""Per-frame preprocessing cost of the hf-* plugins at the real architectures' sizes (``gautoao bench models``).
+
+The models are built from transformers configs with the sizes of the recommended checkpoints and
+random weights (the same layers, widths and input sizes, hence the same FLOPs): CLIP ViT-B/16
+(224 px input), DINOv2-S/14 (640x480 resized to a long side of 448) and SAM ViT-B (1024 px).
+One 640x480 frame is timed, stage by stage, the way the preprocess stage runs it:
+
+* ``sam_embed``: the image embedding, once per frame;
+* ``sam_prompted``: the mask decoder on the frame's one point prompt (the projected object
+  centre), three masks, one per level; this is what the preprocess stage runs;
+* ``sam_amg``: the alternative without a prompt, the automatic mask generator over a
+  ``points_per_side``^2 grid with per-level de-duplication (LangSplat's way);
+* ``clip_masks``: CLIP on ``n_masks`` mask crops (batched), standing for every kept mask of the three
+  levels (random weights keep an arbitrary number of AMG masks, so the count is fixed here);
+* ``dino``: dense DINO features.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from gautoao_core.masks import AmgOptions
+from gautoao_core.types import ImageInput, Prompts
+
+
+def real_configs(quick: bool = False) -> dict[str, Any]:
+    """transformers configs of CLIP ViT-B/16, DINOv2-S/14 and SAM ViT-B (tiny ones if ``quick``)."""
+    import transformers as tf
+
+    if quick:
+        vit = dict(hidden_size=32, intermediate_size=64, num_hidden_layers=2, num_attention_heads=2)
+        return {"clip": tf.CLIPConfig(vision_config=dict(vit, image_size=32, patch_size=8), text_config=dict(vit), projection_dim=16),
+                "dino": tf.Dinov2Config(**vit, patch_size=14),
+                "sam": tf.SamConfig(vision_config=dict(vit, image_size=128, patch_size=16, output_channels=32, window_size=4,
+                                                       global_attn_indexes=[1], num_pos_feats=16, mlp_dim=64),
+                                    prompt_encoder_config=dict(hidden_size=32, image_size=128, patch_size=16),
+                                    mask_decoder_config=dict(hidden_size=32, num_attention_heads=2, mlp_dim=64))}
+    return {
+        # openai/clip-vit-base-patch16 (text tower built too: it is part of the checkpoint, not timed)
+        "clip": tf.CLIPConfig(vision_config=dict(hidden_size=768, intermediate_size=3072, num_hidden_layers=12,
+                                                 num_attention_heads=12, image_size=224, patch_size=16),
+                              text_config=dict(hidden_size=512, intermediate_size=2048, num_hidden_layers=12,
+                                               num_attention_heads=8), projection_dim=512),
+        # facebook/dinov2-small
+        "dino": tf.Dinov2Config(hidden_size=384, num_hidden_layers=12, num_attention_heads=6, mlp_ratio=4,
+                                patch_size=14, image_size=518),
+        # facebook/sam-vit-base
+        "sam": tf.SamConfig(vision_config=dict(hidden_size=768, num_hidden_layers=12, num_attention_heads=12,
+                                               mlp_dim=3072, global_attn_indexes=[2, 5, 8, 11], window_size=14,
+                                               image_size=1024, patch_size=16, output_channels=256)),
+    }
+
+
+def build(quick: bool = False, device: str = "cpu", amg: AmgOptions | None = None):
+    """(hf-clip extractor, hf-dino extractor, hf-sam segmenter) on random weights of the real sizes."""
+    import torch
+    import transformers as tf
+
+    from .hf_clip import HfClipExtractor
+    from .hf_dino import HfDinoExtractor
+    from .hf_sam import HfSamSegmenter
+
+    cfg = real_configs(quick)
+    torch.manual_seed(0)
+    clip = tf.CLIPModel(cfg["clip"]).eval().to(device)
+    dino = tf.Dinov2Model(cfg["dino"]).eval().to(device)
+    sam = tf.SamModel(cfg["sam"]).eval().to(device)
+    return (HfClipExtractor(clip, None, cfg["clip"].vision_config.image_size, device=device),
+            HfDinoExtractor(dino, 56 if quick else 448, device), HfSamSegmenter(sam, amg, device))
+
+
+def bench_frame(image: np.ndarray, masks: np.ndarray, clip: Any, dino: Any, sam: Any, amg: bool = True) -> dict[str, float]:
+    """Seconds of each stage on one frame (see the module docstring); the models are warmed up first."""
+    from gautoao_core.masks import generate_masks
+
+    h, w = image.shape[:2]
+    img = ImageInput(rgb=image)
+    small = np.zeros((h, w, 3), np.uint8)
+    dino.dense(ImageInput(rgb=small))
+    clip.embed_masks(img, masks[:2])
+    out: dict[str, float] = {}
+
+    def timed(name: str, fn) -> Any:
+        t0 = time.perf_counter()
+        res = fn()
+        out[name] = time.perf_counter() - t0
+        return res
+
+    timed("sam_embed", lambda: sam.embedding(image))
+    prompt = Prompts(points=np.array([[w / 2, h / 2]], np.float32), point_labels=np.array([1]))
+    timed("sam_prompted", lambda: sam.segment(img, prompt))
+    if amg:
+        ms = timed("sam_amg", lambda: generate_masks(sam.mask_decoder(image), h, w, sam.amg))
+        out["amg_masks_kept"] = float(sum(len(lm) for lm in ms.levels.values()))
+    timed("clip_masks", lambda: clip.embed_masks(img, masks))
+    timed("clip_3_masks", lambda: clip.embed_masks(img, masks[:3]))
+    timed("dino", lambda: dino.dense(img))
+    return out

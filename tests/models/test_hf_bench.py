@@ -1,0 +1,34 @@
+"""`gautoao bench models --quick`: the per-frame breakdown runs end to end (tiny configs)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from gautoao_core.cli import main
+
+
+@pytest.mark.slow
+def test_bench_models_quick_reports_every_stage(capsys):
+    assert main(["bench", "models", "--quick", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    cpu = rows[0]
+    assert cpu["device"] == "cpu" and cpu["quick"] is True and cpu["size"] == "640x480"
+    stages = ["sam_embed", "sam_prompted", "sam_amg", "clip_3_masks", "clip_masks", "dino"]
+    assert all(cpu[k] > 0 for k in stages)
+    assert cpu["prompted_total"] == pytest.approx(cpu["sam_embed"] + cpu["sam_prompted"] + cpu["clip_3_masks"]
+                                                  + cpu["dino"], abs=2e-3)
+
+
+def test_real_configs_have_the_real_sizes():
+    from gautoao_plugins.models.hf_bench import real_configs
+
+    cfg = real_configs()
+    v = cfg["clip"].vision_config
+    assert (v.hidden_size, v.num_hidden_layers, v.patch_size, v.image_size, cfg["clip"].projection_dim) == (768, 12, 16, 224, 512)
+    d = cfg["dino"]
+    assert (d.hidden_size, d.num_hidden_layers, d.num_attention_heads, d.patch_size) == (384, 12, 6, 14)
+    s = cfg["sam"].vision_config
+    assert (s.hidden_size, s.num_hidden_layers, s.image_size, list(s.global_attn_indexes), s.output_channels) == (
+        768, 12, 1024, [2, 5, 8, 11], 256)
