@@ -45,8 +45,9 @@ def run(json: bool = False, quick: bool = False, n_masks: int = 120, points_per_
     for device in devices:
         clip, dino, sam = hf_bench.build(quick, device, AmgOptions(points_per_side=points_per_side))
         t = hf_bench.bench_frame(image, masks, clip, dino, sam)
-        t["prompted_total"] = t["sam_embed"] + t["sam_prompted"] + t["clip_3_masks"] + t["dino"]
-        t["automatic_total"] = t["sam_embed"] + t["sam_amg"] + t["clip_masks"] + t["dino"]
+        for suffix in ("", "_cpu"):
+            t["prompted_total" + suffix] = sum(t[k + suffix] for k in ("sam_embed", "sam_prompted", "clip_3_masks", "dino"))
+            t["automatic_total" + suffix] = sum(t[k + suffix] for k in ("sam_embed", "sam_amg", "clip_masks", "dino"))
         rows.append({"benchmark": "models", "device": device, "size": "640x480", "quick": quick, "n_masks": n_masks,
                      "points_per_side": points_per_side, "cpus": os.cpu_count(),
                      "torch_threads": torch.get_num_threads(), "load_avg_1m": round(os.getloadavg()[0], 2),
@@ -54,9 +55,9 @@ def run(json: bool = False, quick: bool = False, n_masks: int = 120, points_per_
     if not json:
         keys = ["sam_embed", "sam_prompted", "sam_amg", "clip_3_masks", "clip_masks", "dino", "prompted_total",
                 "automatic_total"]
-        print(f"{'stage (s/frame)':<18}" + "".join(f"{r['device']:>10}" for r in rows))
+        print(f"{'stage (s/frame)':<18}" + "".join(f"{r['device'] + ' wall':>11}{'CPU':>9}" for r in rows))
         for k in keys:
-            print(f"{k:<18}" + "".join(f"{r[k]:>10.3f}" for r in rows))
+            print(f"{k:<18}" + "".join(f"{r[k]:>11.3f}{r[k + '_cpu']:>9.3f}" for r in rows))
         print(f"masks for CLIP: {n_masks}; AMG grid {points_per_side}x{points_per_side}; AMG masks kept "
               f"(random weights): {', '.join(str(int(r['amg_masks_kept'])) for r in rows)}; "
               f"load average {rows[0]['load_avg_1m']} on {rows[0]['cpus']} CPUs")

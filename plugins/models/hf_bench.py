@@ -13,10 +13,14 @@ One 640x480 frame is timed, stage by stage, the way the preprocess stage runs it
 * ``clip_masks``: CLIP on ``n_masks`` mask crops (batched), standing for every kept mask of the three
   levels (random weights keep an arbitrary number of AMG masks, so the count is fixed here);
 * ``dino``: dense DINO features.
+
+Each stage reports wall seconds and the process's CPU seconds (``<stage>_cpu``); with torch's
+threads on otherwise idle cores the wall time is about the CPU time divided by the thread count.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 from typing import Any
 
@@ -84,18 +88,22 @@ def bench_frame(image: np.ndarray, masks: np.ndarray, clip: Any, dino: Any, sam:
     out: dict[str, float] = {}
 
     def timed(name: str, fn) -> Any:
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         res = fn()
         out[name] = time.perf_counter() - t0
+        # CPU seconds of this process: on a busy shared machine the wall time mostly measures the others
+        out[f"{name}_cpu"] = time.process_time() - c0
+        print(f"  {name}: {out[name]:.3f} s wall, {out[name + '_cpu']:.3f} s CPU", file=sys.stderr, flush=True)
         return res
 
+    # the preprocess stage's work first, the automatic-mask alternative (the longest) last
     timed("sam_embed", lambda: sam.embedding(image))
     prompt = Prompts(points=np.array([[w / 2, h / 2]], np.float32), point_labels=np.array([1]))
     timed("sam_prompted", lambda: sam.segment(img, prompt))
+    timed("clip_3_masks", lambda: clip.embed_masks(img, masks[:3]))
+    timed("dino", lambda: dino.dense(img))
+    timed("clip_masks", lambda: clip.embed_masks(img, masks))
     if amg:
         ms = timed("sam_amg", lambda: generate_masks(sam.mask_decoder(image), h, w, sam.amg))
         out["amg_masks_kept"] = float(sum(len(lm) for lm in ms.levels.values()))
-    timed("clip_masks", lambda: clip.embed_masks(img, masks))
-    timed("clip_3_masks", lambda: clip.embed_masks(img, masks[:3]))
-    timed("dino", lambda: dino.dense(img))
     return out

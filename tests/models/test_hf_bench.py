@@ -16,7 +16,7 @@ def test_bench_models_quick_reports_every_stage(capsys):
     cpu = rows[0]
     assert cpu["device"] == "cpu" and cpu["quick"] is True and cpu["size"] == "640x480"
     stages = ["sam_embed", "sam_prompted", "sam_amg", "clip_3_masks", "clip_masks", "dino"]
-    assert all(cpu[k] > 0 for k in stages)
+    assert all(cpu[k] > 0 and cpu[k + "_cpu"] > 0 for k in stages)
     assert cpu["prompted_total"] == pytest.approx(cpu["sam_embed"] + cpu["sam_prompted"] + cpu["clip_3_masks"]
                                                   + cpu["dino"], abs=2e-3)
 

@@ -108,6 +108,20 @@ def test_hf_dino_patch_features_match_transformers(model_type, tmp_path, models_
     np.testing.assert_allclose(feat.reshape(-1, 32), tokens[prefix:], atol=1e-5)
 
 
+@pytest.mark.parametrize("kind, name", [("feature_extractor", "hf-dino"), ("segmenter", "hf-sam")])
+def test_bf16_runs_and_returns_float32(kind, name, hf_dino_dir, hf_sam_dir, models_registry, rgb):
+    folder = hf_dino_dir if name == "hf-dino" else hf_sam_dir
+    comp = models_registry.create(kind, name, {"model": str(folder), "dtype": "bf16"})
+    assert next(comp.model.parameters()).dtype == torch.bfloat16
+    if name == "hf-dino":
+        ref = models_registry.create(kind, name, {"model": str(folder)})
+        a, b = comp.dense(ImageInput(rgb)), ref.dense(ImageInput(rgb))
+        assert a.dtype == np.float32 and np.mean(np.sum(_unit(a) * _unit(b), axis=-1)) > 0.95
+    else:
+        logits, iou = comp.mask_decoder(rgb)(np.array([[10.0, 10.0]], np.float32))
+        assert logits.dtype == iou.dtype == np.float32 and logits.shape == (1, 3, *rgb.shape[:2])
+
+
 def _amg() -> AmgOptions:
     # random weights: keep every non-empty output so that all three levels are exercised
     return AmgOptions(points_per_side=4, points_per_batch=5, pred_iou_thresh=0.0, stability_thresh=0.0, min_area=1,
