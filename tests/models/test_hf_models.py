@@ -203,3 +203,13 @@ def test_check_with_options_looks_at_the_checkpoint(hf_clip_dir, hf_dino_dir):
     assert "hf download" in hf_clip.check_hf_clip(hf_clip.HfClipOptions(model="nobody-gautoao/x"))
     assert hf_clip.check_hf_clip(hf_clip.HfClipOptions(model="nobody-gautoao/x", allow_download=True)) is None
     assert hf.fetch_command("a/b") == "hf download a/b"
+
+
+def test_hf_plugins_pass_the_contract_kit(hf_clip_dir, hf_dino_dir, hf_sam_dir, models_registry):
+    from gautoao_core import testing as kit
+
+    kit.check_feature_extractor(models_registry.create("feature_extractor", "hf-clip", {"model": str(hf_clip_dir)}))
+    # patch 4 in the tiny model: a long side of 64 keeps the patch grid within the kit's 64x48 image
+    kit.check_feature_extractor(models_registry.create("feature_extractor", "hf-dino",
+                                                       {"model": str(hf_dino_dir), "input_long_side": 64}))
+    kit.check_segmenter(models_registry.create("segmenter", "hf-sam", {"model": str(hf_sam_dir), "amg": _amg().model_dump()}))
