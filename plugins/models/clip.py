@@ -50,7 +50,8 @@ def _l2(x: np.ndarray) -> np.ndarray:
 
 
 class _ClipExtractor(FeatureExtractor):
-    """What the CLIP runtimes share: ``dim`` from the model metadata, else from one text embedding."""
+    """What the CLIP runtimes share: ``dim`` (metadata, else one text embedding) and ``embed_masks``
+    (the crop recipe, then the runtime's ``encode_images`` on all crops, L2-normalised)."""
 
     family: ClassVar[Literal["clip", "dino"]] = "clip"
     _dim: int | None = None
