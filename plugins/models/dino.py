@@ -189,7 +189,7 @@ def _load_state(model: Any, state: dict[str, Any], what: str) -> None:
 
 def check_dino_torch(opt: DinoTorchOptions | None = None) -> str | None:
     opt = opt or DinoTorchOptions()
-    reason = C.module_reason("timm", "timm", "dino")
+    reason = C.torchvision_reason("timm", "timm", "dino", "hf-dino")
     if reason is None and opt.checkpoint:
         reason = C.file_reason(C.resolve_model_path(opt.checkpoint, opt.checkpoint), "DINO checkpoint", HOW_TIMM)
     return reason
