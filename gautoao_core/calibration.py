@@ -202,12 +202,15 @@ def load_T_W_C(path: str | Path) -> np.ndarray:
         data = json.loads(p.read_text())
     except FileNotFoundError:
         raise ConfigError(f"capture.T_W_C_file: {p} does not exist; run `gautoao calibrate` first") from None
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ConfigError(f"capture.T_W_C_file: {p} is not a readable calibration file ({exc})") from None
     if not isinstance(data, dict) or "T_W_C" not in data:
         raise ConfigError(f"capture.T_W_C_file: {p} has no T_W_C entry")
-    T = np.asarray(data["T_W_C"], dtype=np.float64)
-    if T.shape != (4, 4) or rigidity_error(T) > 1e-4:
+    try:
+        T = np.asarray(data["T_W_C"], dtype=np.float64)
+    except (TypeError, ValueError):
+        T = np.zeros(0)  # not a matrix of numbers ("garbage", ragged rows, nested objects)
+    if T.shape != (4, 4) or not np.isfinite(T).all() or rigidity_error(T) > 1e-4:
         raise ConfigError(f"capture.T_W_C_file: {p}: T_W_C is not a rigid 4x4 transform")
     return T
 

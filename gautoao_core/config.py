@@ -8,12 +8,13 @@ valid integer (got 'big')``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from .acquisition import CaptureLoopOptions, TrajectoryOptions
 from .components import ArmRef, CameraRef, ComponentRef
@@ -38,6 +39,15 @@ class CaptureConfig(BaseModel):
     trajectory: TrajectoryOptions = Field(default_factory=TrajectoryOptions, description="Poses to visit.")
     loop: CaptureLoopOptions = Field(default_factory=CaptureLoopOptions, description="How each pose is visited.")
 
+    @field_validator("T_W_C")
+    @classmethod
+    def _four_by_four(cls, v: list[list[float]] | None) -> list[list[float]] | None:
+        if v is not None and (len(v) != 4 or any(len(row) != 4 for row in v)):
+            raise ValueError("expected a 4x4 matrix (4 rows of 4 numbers)")
+        if v is not None and not all(math.isfinite(x) for row in v for x in row):
+            raise ValueError("every entry must be a finite number")
+        return v
+
 
 class RunConfig(BaseModel):
     """A whole run: which stages, and the options of each."""
@@ -45,7 +55,7 @@ class RunConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     name: str = Field("run", description="Run name, used for the run folder when --out is not given.")
-    seed: int = Field(0, description="Seed for every random choice of the run (simulation, initialisation).")
+    seed: int = Field(0, ge=0, lt=2**63, description="Seed for every random choice of the run (simulation, initialisation).")
     stages: list[Stage] = Field(default_factory=lambda: list(STAGES), description="Stages to run, in pipeline order.")
     capture: CaptureConfig = Field(default_factory=CaptureConfig, description="Capture stage.")
     preprocess: PreprocessConfig = Field(default_factory=PreprocessConfig, description="Preprocess stage.")
@@ -53,6 +63,14 @@ class RunConfig(BaseModel):
     query: QueryConfig = Field(default_factory=QueryConfig, description="Query stage.")
     #: Folder the config file was read from (relative paths in it resolve against this).
     base_dir: Path = Field(Path("."), exclude=True, description="(set by the loader)")
+
+    @field_validator("name")
+    @classmethod
+    def _plain_name(cls, v: str) -> str:
+        # runs/<name>-NNN must stay inside runs/
+        if not v or v.startswith(".") or any(c in v for c in "/\\\0"):
+            raise ValueError("must be a plain folder name (no '/', '\\', leading '.')")
+        return v
 
 
 def _loc(loc: Sequence[Any]) -> str:
@@ -67,6 +85,13 @@ def _format(err: ValidationError, prefix: str = "") -> list[str]:
         got = "" if e["type"] in ("missing", "extra_forbidden") else f" (got {e.get('input')!r})"
         lines.append(f"{path}: {msg}{got}")
     return lines
+
+
+def _invalid(head: str, problems: list[str]) -> ConfigError:
+    """One line for one problem, else one line per problem under the head."""
+    if len(problems) == 1:
+        return ConfigError(f"{head}: {problems[0]}")
+    return ConfigError(f"{head}:\n  " + "\n  ".join(problems))
 
 
 def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
@@ -99,9 +124,11 @@ def load_config(path: str | Path | None = None, overrides: Sequence[str] = (), *
     if data is None and path is not None:
         p = Path(path)
         try:
-            text = p.read_text()
+            text = p.read_text(encoding="utf-8")
         except OSError as exc:
             raise ConfigError(f"cannot read config {p}: {exc.strerror or exc}") from None
+        except UnicodeDecodeError:
+            raise ConfigError(f"{p}: not a text file (not UTF-8); give a YAML config") from None
         try:
             data = yaml.safe_load(text)
         except yaml.YAMLError as exc:
@@ -114,7 +141,7 @@ def load_config(path: str | Path | None = None, overrides: Sequence[str] = (), *
     try:
         cfg = RunConfig.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(f"invalid config {path or ''}:\n  " + "\n  ".join(_format(exc))) from None
+        raise _invalid(f"invalid config {path}" if path else "invalid config", _format(exc)) from None
     cfg.base_dir = base
     return cfg
 
@@ -156,9 +183,25 @@ def resolve(cfg: RunConfig, registry: Any, *, stages: Sequence[str] | None = Non
             comp._options = spec.options.model_validate(comp.raw_options())
         except ValidationError as exc:
             problems.extend(_format(exc, path))
+    if "capture" in wanted:
+        problems.extend(_capture_inputs(cfg))
     if problems:
-        raise ConfigError("invalid config:\n  " + "\n  ".join(problems))
+        raise _invalid("invalid config", problems)
     return cfg
+
+
+def _capture_inputs(cfg: RunConfig) -> list[str]:
+    """Problems with the files the capture stage reads first (so ``config validate`` finds them)."""
+    cc = cfg.capture
+    if cc.input is not None or cc.T_W_C is not None or cc.T_W_C_file is None:
+        return []
+    from .calibration import load_T_W_C
+
+    try:
+        load_T_W_C(resolve_path(cfg, cc.T_W_C_file))  # type: ignore[arg-type]
+    except ConfigError as exc:
+        return [str(exc)]
+    return []
 
 
 def resolve_path(cfg: RunConfig, p: Path | None) -> Path | None:

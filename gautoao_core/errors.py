@@ -36,6 +36,10 @@ class CaptureError(GautoaoError):
     """A capture folder is unreadable or inconsistent. The message names the frame and problem."""
 
 
+class FolderError(GautoaoError):
+    """An output folder cannot be used: it is a file, an unrelated non-empty folder, or in use."""
+
+
 class ShapeError(GautoaoError, ValueError):
     """An array does not have the documented layout. The message names the expected one."""
 

@@ -12,6 +12,10 @@ Run folder layout (docs/architecture.md)::
       run.json           stages run, timings, versions
 
 Every stage reads and writes only files in the run folder, so any stage can be re-run alone.
+Before anything is written the folder is checked (a file, or a non-empty folder holding anything
+but the entries above, is refused), locked for the whole run (``folders.folder_lock``: a second
+run on it is refused with the first one's pid) and each stage's own refusals are checked (the
+capture stage: an existing capture without ``--resume``, a resume with other devices).
 """
 
 from __future__ import annotations
@@ -28,7 +32,8 @@ import yaml
 
 from .capture import atomic_write_bytes, atomic_write_json
 from .config import STAGES, RunConfig, resolve, resolve_path, to_dict
-from .errors import GautoaoError
+from .errors import FolderError, GautoaoError
+from .folders import RUN_ENTRIES, check_output_dir, folder_lock, make_dir
 
 #: stage name -> "module:function"; each function takes a RunContext.
 STAGE_FUNCTIONS = {
@@ -81,12 +86,34 @@ def _stage_fn(name: str) -> Callable[[RunContext], Any]:
 
 def run_pipeline(cfg: RunConfig, registry: Any, run_dir: str | Path, *, log: Callable[[str], None] = print,
                  resume: bool = False) -> RunContext:
-    """Resolve the config, write it into the run folder, and run its stages in order."""
+    """Resolve the config, check and lock the run folder, write the config into it, and run its
+    stages in order (the lock is held until the last stage ends)."""
     resolve(cfg, registry)
     order = [s for s in STAGES if s in cfg.stages]
     ctx = RunContext(cfg, registry, Path(run_dir), log=log, resume=resume)
-    ctx.run_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_bytes(ctx.run_dir / "config.yaml", yaml.safe_dump(to_dict(cfg), sort_keys=False).encode())
+    check_output_dir(ctx.run_dir, RUN_ENTRIES, "run")
+    make_dir(ctx.run_dir)
+    with folder_lock(ctx.run_dir):
+        _preflight(ctx, order)  # every refusal a stage can know of before the config is written
+        try:
+            atomic_write_bytes(ctx.run_dir / "config.yaml", yaml.safe_dump(to_dict(cfg), sort_keys=False).encode())
+            _run_stages(ctx, order)
+        except OSError as exc:  # a file of the run is not what it should be, or the disk refuses
+            where = exc.filename2 or exc.filename or ctx.run_dir  # a rename names its target second
+            raise FolderError(f"{where}: {exc.strerror or exc}; fix or remove it (or free disk space) and re-run "
+                              "(--debug shows where)") from exc
+    return ctx
+
+
+def _preflight(ctx: RunContext, order: list[str]) -> None:
+    if "capture" in order and ctx.cfg.capture.input is None:
+        from .stages import check_capture_output
+
+        check_capture_output(ctx)
+
+
+def _run_stages(ctx: RunContext, order: list[str]) -> None:
+    log = ctx.log
     for name in order:
         fn = _stage_fn(name)
         t0 = time.perf_counter()
@@ -95,13 +122,16 @@ def run_pipeline(cfg: RunConfig, registry: Any, run_dir: str | Path, *, log: Cal
         ctx.timings[name] = round(time.perf_counter() - t0, 3)
         log(f"[{name}] done in {ctx.timings[name]:.1f} s")
         _write_run_json(ctx, order)
-    return ctx
 
 
 def _write_run_json(ctx: RunContext, order: list[str]) -> None:
     from . import __version__
 
     path = ctx.run_dir / "run.json"
-    prev = json.loads(path.read_text()) if path.exists() else {}
-    timings = {**prev.get("timings_s", {}), **ctx.timings}
+    try:
+        prev = json.loads(path.read_text()) if path.exists() else {}
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        prev = {}  # a damaged record of earlier timings is replaced, not a reason to fail the run
+    old = prev.get("timings_s") if isinstance(prev, dict) else None
+    timings = {**(old if isinstance(old, dict) else {}), **ctx.timings}
     atomic_write_json(path, {"gautoao": __version__, "stages": order, "timings_s": timings})

@@ -19,9 +19,8 @@ def registry() -> Any:
 
 
 def default_run_dir(name: str) -> Path:
-    """A new folder ``runs/<name>-NNN`` under the current directory."""
-    base = Path("runs")
-    k = 1
-    while (base / f"{name}-{k:03d}").exists():
-        k += 1
-    return base / f"{name}-{k:03d}"
+    """Create a new folder ``runs/<name>-NNN`` under the current directory (exclusively: two
+    commands started together get two folders)."""
+    from gautoao_core.folders import new_numbered_dir
+
+    return new_numbered_dir(Path("runs"), name)

@@ -18,11 +18,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from gautoao_core.config import load_config
+    from gautoao_core.config import load_config, resolve
     from gautoao_core.pipeline import run_pipeline
 
     cfg = load_config(args.config, args.override)
+    reg = registry()
+    resolve(cfg, reg)  # a config that cannot run leaves no empty default run folder behind
     out = args.out or default_run_dir(cfg.name)
-    ctx = run_pipeline(cfg, registry(), out, resume=args.resume)
+    ctx = run_pipeline(cfg, reg, out, resume=args.resume)
     print(f"run folder: {ctx.run_dir}")
     return 0

@@ -24,6 +24,9 @@ preprocessing also keeps): exact, and ~100x smaller than dense 512-d maps.
 from __future__ import annotations
 
 import json
+import zipfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,6 +37,21 @@ from ..errors import CaptureError
 from ..types import LEVELS
 
 FRAMES_JSON = "frames.json"
+
+#: What np.load raises on a missing, truncated or foreign .npz (a cache that does not read is rebuilt).
+NPZ_ERRORS = (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile)
+
+
+@contextmanager
+def open_npz(path: Path) -> Iterator[Any]:
+    """``np.load`` of an .npz that closes the file even when the content is not an .npz (np.load
+    leaves it open then) and never unpickles; anything but an .npz raises ValueError."""
+    with open(path, "rb") as fh:
+        z = np.load(fh, allow_pickle=False)
+        if not isinstance(z, np.lib.npyio.NpzFile):
+            raise ValueError(f"{path} is not an .npz archive")
+        with z:
+            yield z
 
 
 @dataclass
@@ -72,20 +90,20 @@ def save_frame_features(path: Path, seg: dict[str, np.ndarray], emb: dict[str, n
 def cached_key(path: Path) -> str | None:
     """The cache key stored in a features file, or None if absent/unreadable."""
     try:
-        with np.load(path) as z:
+        with open_npz(path) as z:
             return str(z["key"])
-    except (OSError, KeyError, ValueError):
+    except NPZ_ERRORS:
         return None
 
 
 def load_frame_features(preprocess_dir: str | Path, name: str) -> FrameFeatures:
     path = Path(preprocess_dir) / "features" / f"{name}.npz"
     try:
-        with np.load(path) as z:
+        with open_npz(path) as z:
             seg = {lv: z[f"seg_{lv}"] for lv in LEVELS}
             emb = {lv: z[f"emb_{lv}"].astype(np.float32) for lv in LEVELS}
             dino = z["dino"].astype(np.float32)
-    except (OSError, KeyError, ValueError) as exc:
+    except NPZ_ERRORS as exc:
         raise CaptureError(f"{path}: missing or corrupt preprocess output ({exc}); re-run the preprocess stage") from None
     return FrameFeatures(seg, emb, dino)
 
@@ -96,7 +114,7 @@ def load_frames_index(preprocess_dir: str | Path) -> dict[str, Any]:
         return json.loads(path.read_text())
     except FileNotFoundError:
         raise CaptureError(f"{path} is missing: run the preprocess stage first") from None
-    except json.JSONDecodeError as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise CaptureError(f"{path}: corrupt ({exc}); re-run the preprocess stage") from None
 
 

@@ -24,7 +24,7 @@ from ..progress import progress
 from ..types import LEVELS, ImageInput
 from .config import PreprocessConfig
 from .features import level_maps, upsample_dense
-from .io import FRAMES_JSON, cached_key, save_frame_features
+from .io import FRAMES_JSON, NPZ_ERRORS, cached_key, open_npz, save_frame_features
 from .isolation import depth_window, isolate, prompts_for
 
 
@@ -103,11 +103,11 @@ class Preprocessor:
         path = out / "dino_pca.npz"
         if path.exists():
             try:
-                with np.load(path) as z:
+                with open_npz(path) as z:
                     if str(z["key"]) == key:
                         return z["components"].astype(np.float32)
-            except (OSError, KeyError, ValueError):
-                pass
+            except NPZ_ERRORS:
+                pass  # unreadable: recomputed below
         rng = np.random.default_rng(0)
         samples = []
         for i in picks:
@@ -137,7 +137,9 @@ class Preprocessor:
         if entry_path.exists():
             try:
                 entry = json.loads(entry_path.read_text())
-            except json.JSONDecodeError:
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+                entry = {}  # unreadable: recomputed below
+            if not isinstance(entry, dict):
                 entry = {}
             if entry.get("key") == key and (not entry.get("used") or cached_key(feat_path) == key):
                 return entry, True

@@ -94,7 +94,8 @@ def test_camera_drops_are_reported_and_resume_fills_them(tmp_path):
     assert [d["target"] for d in summary["dropped"]] == [2]
     assert "timed out" in summary["dropped"][0]["reason"]
     assert len(read_capture(out)) == N_POSES - 1
-    assert main(["capture", str(_config(tmp_path)), "--out", str(out), "--resume"]) == 0
+    # The same camera options (a resume refuses others); the 2 reads of pose 2 are not dropped.
+    assert main(["capture", str(cfg), "--out", str(out), "--resume"]) == 0
     cap = read_capture(out)
     assert len(cap) == N_POSES and sorted(_poses(cap)) == list(range(N_POSES))
 
