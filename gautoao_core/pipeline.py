@@ -23,7 +23,7 @@ from __future__ import annotations
 import importlib
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -105,14 +105,14 @@ def run_pipeline(cfg: RunConfig, registry: Any, run_dir: str | Path, *, log: Cal
     return ctx
 
 
-def _preflight(ctx: RunContext, order: list[str]) -> None:
+def _preflight(ctx: RunContext, order: Sequence[str]) -> None:
     if "capture" in order and ctx.cfg.capture.input is None:
         from .stages import check_capture_output
 
         check_capture_output(ctx)
 
 
-def _run_stages(ctx: RunContext, order: list[str]) -> None:
+def _run_stages(ctx: RunContext, order: Sequence[str]) -> None:
     log = ctx.log
     for name in order:
         fn = _stage_fn(name)
@@ -124,7 +124,7 @@ def _run_stages(ctx: RunContext, order: list[str]) -> None:
         _write_run_json(ctx, order)
 
 
-def _write_run_json(ctx: RunContext, order: list[str]) -> None:
+def _write_run_json(ctx: RunContext, order: Sequence[str]) -> None:
     from . import __version__
 
     path = ctx.run_dir / "run.json"
