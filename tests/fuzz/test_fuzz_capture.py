@@ -3,7 +3,7 @@ bit depth, a symlink out of the folder, a folder in place of a file) given to a 
 reads every frame) exits 0 or 2, and the capture, the config and everything else outside the run
 folder stay as they were.
 
-Edits of the capture's JSON files are fuzzed by ``pending_capture_json.py`` (see its docstring).
+Edits of the capture's JSON files are fuzzed by ``test_fuzz_capture_json.py``.
 """
 
 from __future__ import annotations

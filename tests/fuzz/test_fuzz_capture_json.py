@@ -1,10 +1,5 @@
 """Fuzz: edits of a capture's JSON files (transforms.json, gautoao_capture.json, labels.json: values
 of another type, deleted keys, duplicated frames, escaping file paths) exit 0 or 2.
-
-NOT COLLECTED (the file name does not start with ``test_``) while capture.py's reader still raises
-tracebacks on such input (issue 22, part B: ``file_path: 123``, ``k1: "abc"``, ``joints: "abc"``, a
-sidecar or ``labels.json`` that is not an object). Once that work is merged, rename this file to
-``test_fuzz_capture_json.py`` so that it runs with the suite.
 """
 
 from __future__ import annotations
