@@ -26,6 +26,7 @@ COMMAND_MODULES = (
     "calibrate",
     "query",
     "eval",
+    "batch",
     "bench",
     "export_onnx",
 )

@@ -9,7 +9,7 @@ Run folder layout (docs/architecture.md)::
       scene/             Gaussians (PLY), features sidecar, metadata (reconstruct stage)
       results/<task>/    result.json, part.ply, heat maps (query stage)
       report.html        the page a person looks at
-      run.json           stages run, timings, versions
+      run.json           stages run, timings, versions, config digest (:class:`RunRecord`)
 
 Every stage reads and writes only files in the run folder, so any stage can be re-run alone.
 """
@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from pydantic import BaseModel, Field, ValidationError
 
 from .capture import atomic_write_bytes, atomic_write_json
 from .config import STAGES, RunConfig, resolve, resolve_path, to_dict
@@ -98,10 +99,54 @@ def run_pipeline(cfg: RunConfig, registry: Any, run_dir: str | Path, *, log: Cal
     return ctx
 
 
+#: Version of the run.json layout; readers refuse a newer one.
+RUN_SCHEMA_VERSION = 1
+
+
+class RunRecord(BaseModel):
+    """run.json: what has been run in a run folder, with which code and config."""
+
+    schema_version: int = Field(RUN_SCHEMA_VERSION, description="Layout version of this file.")
+    gautoao: str = Field(description="gautoao version that wrote the file.")
+    stages: list[str] = Field(default_factory=list, description="Stages of the last invocation, in order.")
+    timings_s: dict[str, float] = Field(default_factory=dict, description=(
+        "Every stage finished in this folder with this config -> seconds."))
+    config_sha256: str | None = Field(None, description="config_digest() of the config the stages ran with.")
+
+    def complete(self, stages: list[str]) -> bool:
+        """Whether every one of ``stages`` has finished here."""
+        return all(s in self.timings_s for s in stages)
+
+
+def config_digest(cfg: RunConfig) -> str:
+    """SHA-256 of the config as given, without ``stages`` (running stages one at a time is one config)."""
+    import hashlib
+
+    data = cfg.model_dump(mode="json", exclude={"stages"})
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+
+
+def read_run_record(run_dir: str | Path) -> RunRecord | None:
+    """The folder's run.json (None when absent). Raises GautoaoError when it is unreadable or newer."""
+    path = Path(run_dir) / "run.json"
+    if not path.exists():
+        return None
+    try:
+        rec = RunRecord.model_validate_json(path.read_text())
+    except (OSError, ValidationError) as exc:
+        raise GautoaoError(f"{path}: not a valid run.json ({str(exc).splitlines()[0]}); delete the run folder "
+                           "to start it afresh") from None
+    if rec.schema_version > RUN_SCHEMA_VERSION:
+        raise GautoaoError(f"{path}: run.json schema {rec.schema_version} is newer than this gautoao "
+                           f"({RUN_SCHEMA_VERSION}); upgrade gautoao")
+    return rec
+
+
 def _write_run_json(ctx: RunContext, order: list[str]) -> None:
     from . import __version__
 
-    path = ctx.run_dir / "run.json"
-    prev = json.loads(path.read_text()) if path.exists() else {}
-    timings = {**prev.get("timings_s", {}), **ctx.timings}
-    atomic_write_json(path, {"gautoao": __version__, "stages": order, "timings_s": timings})
+    digest = config_digest(ctx.cfg)
+    prev = read_run_record(ctx.run_dir)
+    timings = {**(prev.timings_s if prev is not None and prev.config_sha256 == digest else {}), **ctx.timings}
+    rec = RunRecord(gautoao=__version__, stages=order, timings_s=timings, config_sha256=digest)
+    atomic_write_json(ctx.run_dir / "run.json", rec.model_dump(mode="json"))

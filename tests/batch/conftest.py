@@ -1,0 +1,34 @@
+"""Tiny simulated captures for the batch tests (made once per session, in this process)."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+
+#: A cut-down pipeline: seconds per capture on 2 cores.
+SMALL = ["reconstruct.iterations=10", "reconstruct.fit.init_max_points=800", "reconstruct.fit.shading=none",
+         "query.heatmap_views=0"]
+OBJECTS = ("mug", "hammer", "knife")
+
+
+@pytest.fixture(scope="session")
+def captures(tmp_path_factory):
+    """Three labelled sim captures (64x48, 8 frames) and one with a corrupt transforms.json."""
+    from gautoao_core.batch.config import base_data
+    from gautoao_core.config import apply_overrides, load_config
+    from gautoao_core.pipeline import run_pipeline
+    from gautoao_core.registry import load_registry
+
+    root = tmp_path_factory.mktemp("captures")
+    reg = load_registry()
+    for obj in OBJECTS:
+        data = apply_overrides(base_data(None), ["stages=[capture]", f"capture.camera.object={obj}",
+                                                 "capture.camera.width=64", "capture.camera.height=48",
+                                                 "capture.trajectory.steps=4"])
+        run_pipeline(load_config(data=data), reg, root / f"{obj}-run", log=lambda m: None)
+        shutil.move(root / f"{obj}-run" / "capture", root / obj)
+    bad = root / "broken"
+    shutil.copytree(root / "mug", bad)
+    (bad / "transforms.json").write_text("{ not json")
+    return {**{o: root / o for o in OBJECTS}, "broken": bad}
