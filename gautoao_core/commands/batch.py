@@ -24,7 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", type=Path, help="base config (default: the manifest's, else the demo preset)")
     p.add_argument("--resume", action="store_true", help="skip captures whose run folder is complete; run the rest")
     p.add_argument("--ray", metavar="ADDRESS", help="join this Ray cluster ('auto', HOST:PORT, ray://HOST:PORT); "
-                   "'none' runs in this process (default: start a local cluster)")
+                   "'none' runs in this process; 'local' (default) starts a cluster on this machine")
     p.add_argument("--num-cpus", dest="num_cpus", type=float, help="CPUs per task (default 1)")
     p.add_argument("--num-gpus", dest="num_gpus", type=float, help="GPUs per task (default 0)")
     p.add_argument("--memory-mb", dest="memory_mb", type=int, help="memory per task in MB (default: no request)")

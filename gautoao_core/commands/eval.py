@@ -32,6 +32,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--strengths", nargs="+", choices=["ideal", "default", "doubled"],
                    help="(queries) corruption strengths of the simulated models (default: all three)")
     p.add_argument("--quick", action="store_true", help="(queries) a smaller capture and fit, for a first look")
+    p.add_argument("--ray", metavar="ADDRESS", help="(queries) run the objects and strengths as Ray tasks: 'local' "
+                   "starts a local cluster, else the cluster at ADDRESS (default: in this process; docs/batch.md)")
     add_overrides(p)
     p.set_defaults(func=_run)
 

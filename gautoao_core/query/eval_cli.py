@@ -6,11 +6,11 @@ import argparse
 import copy
 import json
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
+from ..batch.config import base_data
 from ..capture import atomic_write_bytes, atomic_write_json
 from ..config import apply_overrides
 from ..errors import GautoaoError
@@ -19,14 +19,6 @@ from .evaluate import STRENGTHS, TaskEval, build_and_evaluate, summarise_tasks, 
 #: Overrides of --quick: a smaller capture and fit (for a first look; figures differ from the full run).
 QUICK = ["capture.camera.width=160", "capture.camera.height=120", "capture.trajectory.steps=12",
          "reconstruct.iterations=300"]
-
-
-def _base_config(config: Path | None, overrides: list[str]) -> dict[str, Any]:
-    from importlib import resources
-
-    text = config.read_text() if config else resources.files("gautoao_core").joinpath("presets/demo.yaml").read_text()
-    data = yaml.safe_load(text) or {}
-    return apply_overrides(data, overrides)
 
 
 def _with_strength(data: dict[str, Any], value: float) -> dict[str, Any]:
@@ -46,14 +38,50 @@ def _rows(evals: list[TaskEval], obj: str, strength: str) -> list[dict[str, Any]
              "iou3d": e.iou3d, "views": e.views} for e in evals]
 
 
-def run(args: argparse.Namespace) -> int:
-    from ..commands._common import default_run_dir, registry
+@dataclass(frozen=True)
+class _Job:
+    """One unit of the evaluation, run by the batch runner (in this process or as a Ray task)."""
+
+    data: dict[str, Any]
+    run_dir: str
+    every: int = 0
+
+
+def _capture(job: _Job) -> None:
     from ..config import load_config
     from ..pipeline import run_pipeline
+    from ..registry import load_registry
 
-    reg = registry()
+    run_pipeline(load_config(data=job.data), load_registry(), Path(job.run_dir), log=lambda m: None)
+
+
+def _evaluate(job: _Job) -> dict[str, list[TaskEval]]:
+    from ..registry import load_registry
+
+    return build_and_evaluate(job.data, load_registry(), Path(job.run_dir), holdout_every=job.every, log=lambda m: None)
+
+
+def _run_all(backend: Any, fn: Any, jobs: dict[str, _Job], say: Any) -> dict[str, Any]:
+    """Every job's value by key; the first failure stops the evaluation with its message."""
+    done: dict[str, Any] = {}
+    t0 = time.perf_counter()
+    for key, out in backend.map(fn, list(jobs.items())):
+        if not out.ok:
+            raise GautoaoError(f"eval: {key}: {out.error}")
+        done[key] = out.value
+        if out.value is not None:
+            s = {m: summarise_tasks(lst) for m, lst in out.value.items()}
+            say(f"[eval] {key}: " + ", ".join(f"{m} mIoU {v['miou']:.1f} acc {v['accuracy']:.1f}" for m, v in s.items())
+                + f" ({time.perf_counter() - t0:.0f} s since start)")
+    return done
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..batch import BatchConfig, make_backend
+    from ..commands._common import default_run_dir
+
     overrides = (QUICK if args.quick else []) + list(args.override)
-    base = _base_config(args.config, overrides)
+    base = apply_overrides(base_data(args.config), overrides)
     out = (args.out or default_run_dir("eval")).resolve()
     out.mkdir(parents=True, exist_ok=True)
     quiet = (lambda m: None) if args.json else (lambda m: print(m, flush=True))
@@ -61,36 +89,39 @@ def run(args: argparse.Namespace) -> int:
     detail: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     captures = [Path(p) for p in args.captures]
-    if captures:
-        jobs = [(p.resolve().name, p.resolve(), {"as-configured": None}) for p in captures]
-    else:
-        from gautoao_plugins.sim.objects import OBJECT_NAMES  # the simulated library
+    todo: list[tuple[str, Path, dict[str, float | None]]]
+    backend = make_backend(getattr(args, "ray", None) or "none", BatchConfig(), log=quiet)
+    try:
+        if captures:
+            todo = [(p.resolve().name, p.resolve(), {"as-configured": None}) for p in captures]
+        else:
+            from gautoao_plugins.sim.objects import OBJECT_NAMES  # the simulated library
 
-        objects = args.objects or list(OBJECT_NAMES)
-        unknown = sorted(set(objects) - set(OBJECT_NAMES))
-        if unknown:
-            raise GautoaoError(f"eval: unknown object(s) {unknown}; the simulated library has {list(OBJECT_NAMES)}")
-        strengths = {s: STRENGTHS[s] for s in (args.strengths or list(STRENGTHS))}
-        jobs = []
-        for obj in objects:
-            cap_dir = out / obj / "capture"
-            if not (cap_dir / "transforms.json").exists():
-                data = apply_overrides(copy.deepcopy(base), [f"capture.camera.object={obj}", "stages=[capture]"])
-                quiet(f"[eval] capturing {obj} ...")
-                run_pipeline(load_config(data=data), reg, out / obj, log=lambda m: None)
-            jobs.append((obj, cap_dir, strengths))
-    for name, cap_dir, strengths in jobs:
-        for sname, value in strengths.items():
-            data = copy.deepcopy(base) if value is None else _with_strength(base, value)
-            data.setdefault("capture", {})["input"] = str(cap_dir)
-            t = time.perf_counter()
-            evals = build_and_evaluate(data, reg, out / name / sname, holdout_every=args.every, log=lambda m: None)
-            for mode, lst in evals.items():
+            objects = args.objects or list(OBJECT_NAMES)
+            unknown = sorted(set(objects) - set(OBJECT_NAMES))
+            if unknown:
+                raise GautoaoError(f"eval: unknown object(s) {unknown}; the simulated library has {list(OBJECT_NAMES)}")
+            strengths = {s: STRENGTHS[s] for s in (args.strengths or list(STRENGTHS))}
+            todo = [(obj, out / obj / "capture", strengths) for obj in objects]
+            shots = {obj: _Job(apply_overrides(copy.deepcopy(base), [f"capture.camera.object={obj}", "stages=[capture]"]),
+                               str(out / obj)) for obj, cap, _ in todo if not (cap / "transforms.json").exists()}
+            if shots:
+                quiet(f"[eval] capturing {', '.join(shots)} ({backend.name}) ...")
+                _run_all(backend, _capture, shots, quiet)
+        jobs: dict[str, _Job] = {}
+        for name, cap_dir, strengths in todo:
+            for sname, value in strengths.items():
+                data = copy.deepcopy(base) if value is None else _with_strength(base, value)
+                data.setdefault("capture", {})["input"] = str(cap_dir)
+                jobs[f"{name} / {sname}"] = _Job(data, str(out / name / sname), args.every)
+        results = _run_all(backend, _evaluate, jobs, quiet)
+    finally:
+        backend.close()
+    for name, _, strengths in todo:  # in job order, whatever order the tasks finished in
+        for sname in strengths:
+            for mode, lst in results[f"{name} / {sname}"].items():
                 per[mode].setdefault(sname, []).extend(lst)
                 detail.extend(_rows(lst, name, sname))
-            s = {m: summarise_tasks(lst) for m, lst in evals.items()}
-            quiet(f"[eval] {name} / {sname}: " + ", ".join(
-                f"{m} mIoU {v['miou']:.1f} acc {v['accuracy']:.1f}" for m, v in s.items()) + f" ({time.perf_counter() - t:.0f} s)")
     summary = {mode: {s: summarise_tasks(lst) for s, lst in d.items()} for mode, d in per.items()}
     table = table_markdown(summary)
     atomic_write_json(out / "eval.json", {"summary": summary, "detail": detail, "seconds": time.perf_counter() - t0,

@@ -144,3 +144,16 @@ def test_resume_after_the_driver_is_killed_finishes_the_rest(cluster, captures, 
     s = _summary(out)
     assert [c["name"] for c in s["captures"]] == list(OBJECTS) and s["counts"] == {"ok": 3, "failed": 0, "pending": 0}
     assert {n: (out / n / "batch.json").stat().st_mtime_ns for n in done} == stamps  # not run again
+
+
+def test_eval_on_ray_gives_the_sequential_figures(cluster, tmp_path, capsys):
+    tiny = [*OVERRIDES, "-o", "capture.camera.width=64", "-o", "capture.camera.height=48",
+            "-o", "capture.trajectory.steps=4"]
+    common = ["eval", "--objects", "mug", "--strengths", "ideal", "default", "--json", *tiny]
+    assert main([*common, "--out", str(tmp_path / "ray"), "--ray", cluster]) == 0
+    on_ray = json.loads(capsys.readouterr().out)
+    assert main([*common, "--out", str(tmp_path / "seq")]) == 0
+    assert json.loads(capsys.readouterr().out) == on_ray
+    a, b = (json.loads((tmp_path / d / "eval.json").read_text()) for d in ("ray", "seq"))
+    assert a["summary"] == b["summary"] and a["detail"] == b["detail"] and len(a["detail"]) >= 4
+    assert set(on_ray["gautoao"]) == {"ideal", "default"}
