@@ -106,12 +106,12 @@ RUN_SCHEMA_VERSION = 1
 class RunRecord(BaseModel):
     """run.json: what has been run in a run folder, with which code and config."""
 
-    schema_version: int = Field(RUN_SCHEMA_VERSION, description="Layout version of this file.")
+    schema_version: int = Field(default=RUN_SCHEMA_VERSION, description="Layout version of this file.")
     gautoao: str = Field(description="gautoao version that wrote the file.")
     stages: list[str] = Field(default_factory=list, description="Stages of the last invocation, in order.")
     timings_s: dict[str, float] = Field(default_factory=dict, description=(
         "Every stage finished in this folder with this config -> seconds."))
-    config_sha256: str | None = Field(None, description="config_digest() of the config the stages ran with.")
+    config_sha256: str | None = Field(default=None, description="config_digest() of the config the stages ran with.")
 
     def complete(self, stages: list[str]) -> bool:
         """Whether every one of ``stages`` has finished here."""

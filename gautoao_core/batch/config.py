@@ -18,9 +18,9 @@ class LocalCluster(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    num_cpus: int | None = Field(None, ge=1, description="CPUs the local cluster offers; null = every core.")
-    num_gpus: int | None = Field(None, ge=0, description="GPUs the local cluster offers; null = those Ray detects.")
-    object_store_mb: int = Field(200, ge=80, description=(
+    num_cpus: int | None = Field(default=None, ge=1, description="CPUs the local cluster offers; null = every core.")
+    num_gpus: int | None = Field(default=None, ge=0, description="GPUs the local cluster offers; null = those Ray detects.")
+    object_store_mb: int = Field(default=200, ge=80, description=(
         "Ray object store size (MB); tasks pass only small records, so a small store is enough."))
 
 
@@ -29,16 +29,16 @@ class BatchConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    num_cpus: float = Field(1.0, gt=0, description="CPUs each capture's task requests from Ray.")
-    num_gpus: float = Field(0.0, ge=0, description="GPUs each capture's task requests (fractions share a GPU).")
-    memory_mb: int | None = Field(None, ge=1, description="Memory each task requests (MB); null = no request.")
-    max_retries: int = Field(2, ge=0, description=(
+    num_cpus: float = Field(default=1.0, gt=0, description="CPUs each capture's task requests from Ray.")
+    num_gpus: float = Field(default=0.0, ge=0, description="GPUs each capture's task requests (fractions share a GPU).")
+    memory_mb: int | None = Field(default=None, ge=1, description="Memory each task requests (MB); null = no request.")
+    max_retries: int = Field(default=2, ge=0, description=(
         "Ray re-runs a task this many times when its worker dies (killed, out of memory, node lost)."))
-    retries: int = Field(1, ge=0, description=(
+    retries: int = Field(default=1, ge=0, description=(
         "Re-runs inside the task after a transient error (OSError: I/O, network, timeouts); bad input "
         "(a GautoaoError) is never retried."))
-    retry_backoff_s: float = Field(1.0, ge=0, description="Wait before the first transient retry; doubles each time.")
-    holdout_every: int = Field(6, ge=0, description=(
+    retry_backoff_s: float = Field(default=1.0, ge=0, description="Wait before the first transient retry; doubles each time.")
+    holdout_every: int = Field(default=6, ge=0, description=(
         "A capture with ground-truth labels withholds every k-th frame from the fit and is evaluated on "
         "them (docs/evaluation.md); 0 = no evaluation."))
     local: LocalCluster = Field(default_factory=LocalCluster, description="The local cluster (no --ray address).")
@@ -50,9 +50,9 @@ class CaptureEntry(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     path: Path = Field(description="Capture folder (relative to the manifest).")
-    name: str | None = Field(None, description="Run folder name under --out; null = the capture folder's name.")
+    name: str | None = Field(default=None, description="Run folder name under --out; null = the capture folder's name.")
     overrides: list[str] = Field(default_factory=list, description="key=value overrides for this capture only.")
-    tasks: list[TaskSpec] | None = Field(None, description="Tasks for this capture; null = the config's (or its labels').")
+    tasks: list[TaskSpec] | None = Field(default=None, description="Tasks for this capture; null = the config's (or its labels').")
 
     @field_validator("tasks", mode="before")
     @classmethod
@@ -76,7 +76,7 @@ class Manifest(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    config: Path | None = Field(None, description="Base config (relative to the manifest); null = the demo preset.")
+    config: Path | None = Field(default=None, description="Base config (relative to the manifest); null = the demo preset.")
     overrides: list[str] = Field(default_factory=list, description="key=value overrides for every capture.")
     batch: BatchConfig = Field(default_factory=BatchConfig, description="Resources and retries.")
     captures: list[CaptureEntry] = Field(default_factory=list, description="The captures, one task each.")

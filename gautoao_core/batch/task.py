@@ -51,7 +51,7 @@ class CaptureRecord(BaseModel):
     error: str | None = None
     answers: list[Answer] = Field(default_factory=list)
     timings_s: dict[str, float] = Field(default_factory=dict, description="Stage -> seconds (run.json).")
-    evaluation: dict[str, dict[str, float | None]] | None = Field(None, description=(
+    evaluation: dict[str, dict[str, float | None]] | None = Field(default=None, description=(
         "Query mode -> miou, accuracy, iou3d (percent), n; None without labels."))
     seconds: float | None = None
     config_sha256: str | None = None

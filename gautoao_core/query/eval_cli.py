@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
             unknown = sorted(set(objects) - set(OBJECT_NAMES))
             if unknown:
                 raise GautoaoError(f"eval: unknown object(s) {unknown}; the simulated library has {list(OBJECT_NAMES)}")
-            strengths = {s: STRENGTHS[s] for s in (args.strengths or list(STRENGTHS))}
+            strengths: dict[str, float | None] = {s: STRENGTHS[s] for s in (args.strengths or list(STRENGTHS))}
             todo = [(obj, out / obj / "capture", strengths) for obj in objects]
             shots = {obj: _Job(apply_overrides(copy.deepcopy(base), [f"capture.camera.object={obj}", "stages=[capture]"]),
                                str(out / obj)) for obj, cap, _ in todo if not (cap / "transforms.json").exists()}
@@ -109,16 +109,16 @@ def run(args: argparse.Namespace) -> int:
                 quiet(f"[eval] capturing {', '.join(shots)} ({backend.name}) ...")
                 _run_all(backend, _capture, shots, quiet)
         jobs: dict[str, _Job] = {}
-        for name, cap_dir, strengths in todo:
-            for sname, value in strengths.items():
+        for name, cap_dir, each in todo:
+            for sname, value in each.items():
                 data = copy.deepcopy(base) if value is None else _with_strength(base, value)
                 data.setdefault("capture", {})["input"] = str(cap_dir)
                 jobs[f"{name} / {sname}"] = _Job(data, str(out / name / sname), args.every)
         results = _run_all(backend, _evaluate, jobs, quiet)
     finally:
         backend.close()
-    for name, _, strengths in todo:  # in job order, whatever order the tasks finished in
-        for sname in strengths:
+    for name, _, each in todo:  # in job order, whatever order the tasks finished in
+        for sname in each:
             for mode, lst in results[f"{name} / {sname}"].items():
                 per[mode].setdefault(sname, []).extend(lst)
                 detail.extend(_rows(lst, name, sname))
