@@ -4,6 +4,7 @@ backend, and keep DIR/summary.json and DIR/summary.md current as tasks finish.""
 from __future__ import annotations
 
 import copy
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -16,6 +17,10 @@ from .config import Manifest, base_data
 from .runner import Backend
 from .summary import BatchSummary, summarise, write_summary
 from .task import BATCH_STAGES, RECORD_FILE, CaptureJob, CaptureRecord, run_capture
+
+#: Least seconds between two summary rewrites while tasks finish (the last one is always written):
+#: a summary of 10,000 captures is megabytes, rewritten on every finish it would cost gigabytes.
+SUMMARY_EVERY_S = 2.0
 
 
 def plan_jobs(manifest: Manifest, out: Path, overrides: Sequence[str] = ()) -> list[CaptureJob]:
@@ -96,6 +101,7 @@ def run_batch(jobs: list[CaptureJob], out: Path, backend: Backend, *, resume: bo
     by_name = {j.name: j for j in jobs}
     summary = summarise(list(records.values()), backend.name)
     write_summary(out, summary)
+    written = time.monotonic()
     for name, outcome in progress(backend.map(run_capture, todo), total=len(todo), desc="batch", unit="capture"):
         if outcome.ok:
             records[name] = outcome.value
@@ -104,5 +110,8 @@ def run_batch(jobs: list[CaptureJob], out: Path, backend: Backend, *, resume: bo
             records[name] = _failed(by_name[name], outcome.error or "failed", outcome.detail)
             log(f"[batch] {name}: failed: {outcome.error}")
         summary = summarise(list(records.values()), backend.name)
-        write_summary(out, summary)
+        if time.monotonic() - written >= SUMMARY_EVERY_S:
+            write_summary(out, summary)
+            written = time.monotonic()
+    write_summary(out, summary)
     return summary

@@ -131,13 +131,13 @@ def test_resume_after_the_driver_is_killed_finishes_the_rest(cluster, captures, 
     finally:
         driver.kill()
     _, err = driver.communicate(timeout=30)
-    s = _summary(out)
-    done = [c["name"] for c in s["captures"] if c["status"] == "ok"]
-    rest = [c["name"] for c in s["captures"] if c["status"] == "pending"]
-    assert done and rest, f"the driver was to be killed mid-batch: {s['counts']} {err.decode()[-500:]}"
+    assert _summary(out)["counts"]["ok"] >= 1, err.decode()[-500:]  # the summary was current when it died
     # Ray ends the dead driver's tasks; wait for their workers before the folders are reused
-    pids = [json.loads((out / n / "task.json").read_text())["pid"] for n in rest if (out / n / "task.json").exists()]
+    pids = [json.loads((out / n / "task.json").read_text())["pid"] for n in OBJECTS
+            if (out / n / "task.json").exists() and not (out / n / "batch.json").exists()]
     _wait(lambda: not any(_alive(p) for p in pids), 60, "the dead driver's workers to stop")
+    done = [n for n in OBJECTS if (out / n / "batch.json").exists()]  # finished: the run folders say so
+    assert done and len(done) < 3, f"the driver was to be killed mid-batch: {done}"
     stamps = {n: (out / n / "batch.json").stat().st_mtime_ns for n in done}
     assert main(["batch", *args, "--out", str(out), "--resume", "--ray", cluster, *OVERRIDES]) == 0
     assert f"resume: {len(done)} of 3 captures are complete" in capsys.readouterr().out

@@ -117,3 +117,17 @@ def test_without_ray_local_runs_in_process_with_a_note_and_an_address_fails(monk
     assert "pip install 'gautoao[ray]'" in notes[0]
     with pytest.raises(GautoaoError, match=r"gautoao\[ray\]"):
         make_backend("10.0.0.5:6379", BatchConfig())
+
+
+def test_docs_list_every_batch_option():
+    from pathlib import Path
+
+    from gautoao_core.batch import LocalCluster
+
+    text = (Path(__file__).resolve().parents[2] / "docs" / "batch.md").read_text()
+    for name in BatchConfig.model_fields:
+        if name not in ("local", "retry_backoff_s"):
+            assert f"| `{name}` |" in text, name
+    for name in LocalCluster.model_fields:
+        assert f"| `local.{name}` |" in text, name
+    assert "retry_backoff_s" in text
