@@ -28,6 +28,7 @@ COMMAND_MODULES = (
     "query",
     "view",
     "eval",
+    "batch",
     "bench",
     "export",
     "export_onnx",
