@@ -46,9 +46,21 @@ LABELS_INFO = "labels.json"
 #: Key of transforms.json that records where the poses of a ``gautoao capture poses`` output came from.
 POSE_SOURCE_KEY = "gautoao_pose_source"
 FORMAT_VERSION = 1
-#: Allowed deviation from a rigid transform (rotation orthonormality, det, last row) when writing;
-#: a reader accepts geometry.ORTHONORMAL_TOL and orthonormalises (Capture.pose_correction).
+#: Allowed deviation from a rigid transform (rotation orthonormality, det, last row) of an estimated
+#: pose written by write_posed_capture; measured poses get geometry.ORTHONORMAL_TOL (see
+#: _rigid_or_refused and Capture.pose_correction).
 RIGID_TOL = 1e-4
+
+
+def _rigid_or_refused(T: Any, what: str) -> np.ndarray:
+    """A measured pose as the writer stores it: within ORTHONORMAL_TOL of rigid (float-precision
+    data, e.g. a tracker's float32 poses) it is replaced by the nearest rigid transform, so the files
+    hold rigid poses; beyond it the pose is refused."""
+    M = np.asarray(T, dtype=np.float64)
+    err = rigidity_error(M)
+    if err > ORTHONORMAL_TOL:
+        raise CaptureError(f"{what} is not a rigid transform (error {err:.2e} > {ORTHONORMAL_TOL:g}): {M.tolist()}")
+    return M if err <= 1e-12 else nearest_rigid(M)[0]
 #: Allowed disagreement between transforms.json and inv(T_W_E) @ T_W_C from the sidecar (m / unitless).
 CONSISTENCY_TOL = 1e-5
 
@@ -267,9 +279,7 @@ class CaptureWriter:
                  start_joints: Any = None, resume: bool = False) -> None:
         self.root = Path(root)
         self.intrinsics = intrinsics
-        self.T_W_C = np.asarray(T_W_C, dtype=np.float64)
-        if rigidity_error(self.T_W_C) > RIGID_TOL:
-            raise CaptureError(f"T_W_C is not a rigid transform: {self.T_W_C.tolist()}")
+        self.T_W_C = _rigid_or_refused(T_W_C, "T_W_C")
         self.depth_scale = depth_scale
         self._frames_tf: list[dict[str, Any]] = []
         self._frames_raw: list[dict[str, Any]] = []
@@ -338,9 +348,7 @@ class CaptureWriter:
         h, w = frame.rgb.shape[:2]
         if (w, h) != (self.intrinsics.width, self.intrinsics.height):
             raise CaptureError(f"frame is {w}x{h}, the capture is {self.intrinsics.width}x{self.intrinsics.height}")
-        T_W_E = np.asarray(arm.T_W_E, dtype=np.float64)
-        if rigidity_error(T_W_E) > RIGID_TOL:
-            raise CaptureError(f"arm pose T_W_E is not a rigid transform: {T_W_E.tolist()}")
+        T_W_E = _rigid_or_refused(arm.T_W_E, "arm pose T_W_E")
         idx = self.n_frames
         name = frame_name(idx)
         atomic_write_png(self.root / "images" / f"{name}.png", frame.rgb)

@@ -122,3 +122,26 @@ def test_the_run_records_the_largest_correction(capture_dir, tmp_path):
     assert rec["largest_correction"] == read_capture(root).pose_correction > 1e-5
     assert rec["tolerance"] == ORTHONORMAL_TOL
     assert any("re-orthonormalised" in ln and f"{rec['largest_correction']:.2e}" in ln for ln in logs)
+
+
+def test_the_writer_stores_a_float_precision_arm_pose_as_rigid_and_refuses_a_skewed_one(tmp_path):
+    """A converter or camera loop hands the writer a tracker's float32 pose: it is written as the
+    nearest rigid transform (the files hold rigid poses); beyond the tolerance it is refused."""
+    from gautoao_core.capture import CaptureWriter
+    from gautoao_core.types import ArmState, Frame, Intrinsics
+
+    intr = Intrinsics(16, 12, 20.0, 20.0, 8.0, 6.0)
+    writer = CaptureWriter(tmp_path / "cap", intr, _skew(np.eye(4), 1.44e-4, seed=1))
+    assert rigidity_error(writer.T_W_C) < 1e-12
+    frame = Frame(rgb=np.zeros((12, 16, 3), np.uint8), depth=np.full((12, 16), 0.5, np.float32), K=intr.K,
+                  timestamp=0.0)
+    T = np.eye(4)
+    T[:3, 3] = (0.1, 0.2, 0.3)
+    writer.write_frame(frame, ArmState(T_W_E=_skew(T, 1.44e-4), joints=np.zeros(6), timestamp=0.0))
+    cap = read_capture(tmp_path / "cap")
+    assert rigidity_error(cap.frames[0].T_W_E) < 1e-12
+    np.testing.assert_allclose(cap.frames[0].T_W_E, T, atol=2e-4)
+    with pytest.raises(CaptureError, match="not a rigid transform"):
+        writer.write_frame(frame, ArmState(T_W_E=_skew(T, 5e-3), joints=np.zeros(6), timestamp=1.0))
+    with pytest.raises(CaptureError, match="T_W_C is not a rigid transform"):
+        CaptureWriter(tmp_path / "cap2", intr, _skew(np.eye(4), 5e-3))
