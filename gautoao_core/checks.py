@@ -122,8 +122,13 @@ def _run_config(root: Path, registry: Any, found: Findings) -> Any:
 def _each_line(exc: GautoaoError, path: Path, found: Findings, fix: str) -> None:
     """A config error lists one invalid value per indented line after its first: one problem each."""
     lines = str(exc).splitlines()
-    for line in lines[1:] or lines:
-        found.add(line.strip() if len(lines) == 1 else f"{path}: {line.strip()}", fix)
+    if len(lines) > 1:
+        items = [f"{path}: {line.strip()}" for line in lines[1:]]
+    else:  # one invalid value comes on the head's line ("invalid config: KEY: why"), anything else as it is
+        head, sep, rest = lines[0].partition("invalid config: ")
+        items = [f"{path}: {rest}" if sep and not head else lines[0]]
+    for item in items:
+        found.add(item, fix)
 
 
 def _finished_stages(root: Path, found: Findings) -> list[str]:

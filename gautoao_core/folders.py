@@ -23,8 +23,10 @@ from .errors import FolderError
 
 LOCK_FILE = ".gautoao.lock"
 
-#: What ``gautoao run`` writes at the top of a run folder (pipeline.py's layout).
-RUN_ENTRIES = frozenset({"config.yaml", "run.json", "capture", "preprocess", "scene", "results", "report.html"})
+#: What the project writes at the top of a run folder: ``gautoao run`` (pipeline.py's layout),
+#: ``gautoao export`` (export/) and a batch task (batch/task.py: its records and log).
+RUN_ENTRIES = frozenset({"config.yaml", "run.json", "capture", "preprocess", "scene", "results", "report.html",
+                         "export", "task.json", "batch.json", "batch.log", "error.txt"})
 #: What the capture writer and the capture stage write into a capture folder.
 CAPTURE_ENTRIES = frozenset({"images", "depth", "masks", "labels", "transforms.json", "gautoao_capture.json",
                              "labels.json", "capture_summary.json"})

@@ -43,10 +43,21 @@ _ENTRY_KEYS = {"index", "name", "key", "used", "reason", "n_masks", "masks"}
 
 
 def _cached_entry(path: Path) -> dict[str, Any]:
-    """A frame's cached decisions (frames/<name>.json); StaleCache when they are not an object."""
+    """A frame's cached decisions (frames/<name>.json); StaleCache unless every field the stage and
+    its report read has the type the stage writes (a cache is never trusted)."""
     entry = json.loads(path.read_text())
-    if not isinstance(entry, dict) or not _ENTRY_KEYS <= set(entry) or not isinstance(entry["masks"], list):
+    if not isinstance(entry, dict) or not _ENTRY_KEYS <= set(entry):
         raise StaleCache("not a frame entry")
+    n, masks = entry["n_masks"], entry["masks"]
+    ok = (isinstance(entry["index"], int) and not isinstance(entry["index"], bool)
+          and all(isinstance(entry[k], str) for k in ("name", "key", "reason"))
+          and isinstance(entry["used"], bool)
+          and isinstance(n, dict) and all(isinstance(n.get(lv), int) for lv in LEVELS)
+          and isinstance(masks, list)
+          and all(isinstance(m, dict) and isinstance(m.get("kept"), bool) and isinstance(m.get("reason"), str)
+                  for m in masks))
+    if not ok:
+        raise StaleCache("a frame entry with missing or mistyped fields")
     return entry
 
 

@@ -14,15 +14,18 @@ from gautoao_core.registry import load_registry
 REPO = Path(__file__).resolve().parents[2]
 
 
-def test_ur3_d435i_preset_validates(capsys):
-    assert main(["config", "validate", str(REPO / "configs" / "ur3_d435i.yaml")]) == 0
+def test_ur3_d435i_preset_validates_once_calibrated(capsys, calibrated_preset):
+    # Before `gautoao calibrate` there is no calibration.json: validate refuses what run would refuse.
+    assert main(["config", "validate", str(REPO / "configs" / "ur3_d435i.yaml")]) == 2
+    assert "run `gautoao calibrate` first" in capsys.readouterr().err
+    assert main(["config", "validate", str(calibrated_preset("ur3_d435i.yaml"))]) == 0
     assert "valid" in capsys.readouterr().out
 
 
-def test_preset_names_the_real_plugins():
+def test_preset_names_the_real_plugins(calibrated_preset):
     from gautoao_core.config import load_config, resolve
 
-    cfg = resolve(load_config(REPO / "configs" / "ur3_d435i.yaml"), load_registry())
+    cfg = resolve(load_config(calibrated_preset("ur3_d435i.yaml")), load_registry())
     assert (cfg.capture.camera.plugin, cfg.capture.arm.plugin) == ("realsense", "ur_rtde")
     assert cfg.capture.arm.options.max_speed <= 0.5 and cfg.capture.arm.options.dry_run is False
     assert cfg.capture.T_W_C_file == Path("calibration.json")

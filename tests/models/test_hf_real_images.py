@@ -77,12 +77,13 @@ def test_missing_checkpoint_is_exit_2_with_the_fetch_command(apc_capture, tmp_pa
 
 
 @pytest.mark.parametrize("preset", ["real_hf.yaml", "ur3_d435i.yaml"])
-def test_presets_name_the_hf_plugins_and_recommended_checkpoints(preset, capsys):
+def test_presets_name_the_hf_plugins_and_recommended_checkpoints(preset, capsys, calibrated_preset):
     from gautoao_core.config import load_config, resolve
     from gautoao_core.registry import load_registry
 
-    assert main(["config", "validate", str(REPO / "configs" / preset)]) == 0
-    cfg = resolve(load_config(REPO / "configs" / preset), load_registry()).preprocess
+    path = calibrated_preset(preset) if preset == "ur3_d435i.yaml" else REPO / "configs" / preset
+    assert main(["config", "validate", str(path)]) == 0
+    cfg = resolve(load_config(path), load_registry()).preprocess
     assert (cfg.segmenter.plugin, cfg.clip.plugin, cfg.dino.plugin) == ("hf-sam", "hf-clip", "hf-dino")
     assert (cfg.segmenter.options.model, cfg.clip.options.model, cfg.dino.options.model) == (
         "facebook/sam-vit-base", "openai/clip-vit-base-patch16", "facebook/dinov2-small")
