@@ -14,7 +14,15 @@ import yaml
 from ..capture import atomic_write_bytes, atomic_write_json
 from ..config import apply_overrides
 from ..errors import GautoaoError
-from .evaluate import STRENGTHS, TaskEval, build_and_evaluate, summarise_tasks, table_markdown
+from .evaluate import (
+    STRENGTHS,
+    TaskEval,
+    build_and_evaluate,
+    json_summary,
+    summarise_modes,
+    summarise_tasks,
+    table_markdown,
+)
 
 #: Overrides of --quick: a smaller capture and fit (for a first look; figures differ from the full run).
 QUICK = ["capture.camera.width=160", "capture.camera.height=120", "capture.trajectory.steps=12",
@@ -43,7 +51,8 @@ def _with_strength(data: dict[str, Any], value: float) -> dict[str, Any]:
 
 def _rows(evals: list[TaskEval], obj: str, strength: str) -> list[dict[str, Any]]:
     return [{"object": obj, "strength": strength, "mode": e.mode, "task": e.task, "part": e.part,
-             "iou3d": e.iou3d, "views": e.views} for e in evals]
+             "iou3d": e.iou3d, "class": e.part_class, "pose_mm": e.pose_mm, "pose_deg": e.pose_deg,
+             "views": e.views} for e in evals]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -91,15 +100,14 @@ def run(args: argparse.Namespace) -> int:
             s = {m: summarise_tasks(lst) for m, lst in evals.items()}
             quiet(f"[eval] {name} / {sname}: " + ", ".join(
                 f"{m} mIoU {v['miou']:.1f} acc {v['accuracy']:.1f}" for m, v in s.items()) + f" ({time.perf_counter() - t:.0f} s)")
-    summary = {mode: {s: summarise_tasks(lst) for s, lst in d.items()} for mode, d in per.items()}
+    summary = summarise_modes(per)
     table = table_markdown(summary)
     atomic_write_json(out / "eval.json", {"summary": summary, "detail": detail, "seconds": time.perf_counter() - t0,
                                           "overrides": overrides, "holdout_every": args.every})
     atomic_write_bytes(out / "eval.md", ("# GauTOAO evaluation\n\nmIoU / localisation accuracy / 3D IoU in percent "
                                          "(protocol: docs/evaluation.md).\n\n" + table).encode())
     if args.json:
-        print(json.dumps({m: {s: {"miou": v["miou"], "accuracy": v["accuracy"], "iou3d": v["iou3d"], "n": v["n"]}
-                              for s, v in d.items()} for m, d in summary.items()}, indent=2))
+        print(json.dumps(json_summary(summary), indent=2))
     else:
         print(table, end="")
         print(f"saved: {out / 'eval.json'}, {out / 'eval.md'}")

@@ -21,6 +21,12 @@ Protocol (docs/evaluation.md):
 * 3D IoU over Gaussians: each Gaussian gets the GT label its centre projects onto, by majority over
   the training views where it is visible (depth within ``visible_tol_m`` of the rendered depth);
   IoU between the predicted part set and the Gaussians labelled with the part.
+* Part pose error (:mod:`.pose_error`): the query's ``T_E_O`` (as ``gautoao query`` returns it)
+  against the Gaussians labelled with the part: centroid distance (mm) and the angle of the truth's
+  most distinct principal axis (deg). The truth is those Gaussians rather than the mesh because it
+  exists for every labelled capture, real ones included, and covers the surface the views saw.
+* Classes: a capture's ``labels.json`` may name its ``class`` (the simulated library: touching,
+  thin, tiny, separated); every summary is also given per class (:func:`summarise_classes`).
 """
 
 from __future__ import annotations
@@ -38,10 +44,14 @@ from ..geometry import raster_K
 from .answer import SceneContext, run_query
 from .config import QueryConfig
 from .engine import render_channels
+from .pose import PoseError, part_pose
+from .pose_error import pose_error
 from .relevancy import CANONICAL_NEGATIVES, evaluate_view, relevancy, scaled_kernel, scaled_majority_radius, summarise
 
 #: Corruption strengths of the simulated models: name -> multiplier.
 STRENGTHS = {"ideal": 0.0, "default": 1.0, "doubled": 2.0}
+#: Class of a capture whose labels.json names none.
+UNCLASSED = "unclassed"
 
 
 def held_out(n_frames: int, every: int) -> list[int]:
@@ -131,6 +141,11 @@ class TaskEval:
     mode: str
     views: list[dict[str, Any]] = field(default_factory=list)
     iou3d: float = float("nan")
+    #: part pose error (:mod:`.pose_error`): centroid (mm), most distinct axis (deg); NaN when undefined
+    pose_mm: float = float("nan")
+    pose_deg: float = float("nan")
+    #: the capture's class (labels.json ``class``), for the per-class summaries
+    part_class: str = UNCLASSED
 
 
 def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phrase: str, task: str, part: str,
@@ -183,18 +198,61 @@ def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phras
         pred &= known
         union = (pred | gt3).sum()
         out.iou3d = float((pred & gt3).sum() / union) if union else float("nan")
+        out.pose_mm, out.pose_deg = task_pose_error(sc, res.part_set, res.part_relevancy, gt3)
     return out
 
 
+def task_pose_error(sc: SceneContext, part_set: np.ndarray, part_relevancy: np.ndarray, truth: np.ndarray
+                    ) -> tuple[float, float]:
+    """(mm, deg) of the part frame the query returns (:func:`.pose.part_pose`, as answering computes it)
+    against the Gaussians in ``truth`` (N,) bool; NaN when either side has too few points."""
+    if truth.sum() < 3:
+        return float("nan"), float("nan")
+    try:
+        pose = part_pose(sc.scene.means[part_set].astype(np.float64), part_relevancy[part_set])
+    except PoseError:
+        return float("nan"), float("nan")
+    err = pose_error(pose.T_E_O, sc.scene.means[truth].astype(np.float64))
+    return err.centroid_mm, err.axis_deg
+
+
 def summarise_tasks(evals: list[TaskEval]) -> dict[str, float]:
-    """mIoU / accuracy in percent over every view of every task, and mean 3D IoU (percent)."""
+    """mIoU / accuracy in percent over every view of every task, mean 3D IoU (percent), and the mean
+    and worst part pose errors over the tasks where they are defined (pose_mm, pose_deg, *_max)."""
     from .relevancy import ViewScore
 
     scores = [ViewScore(v["iou"], v["hit"], 0, 0, [], 0.0, np.zeros(0), np.zeros(0)) for e in evals for v in e.views]
     s = summarise(scores)
     iou3 = [e.iou3d for e in evals if np.isfinite(e.iou3d)]
     s["iou3d"] = float(np.mean(iou3)) * 100 if iou3 else float("nan")
+    for key in ("pose_mm", "pose_deg"):
+        vals = [getattr(e, key) for e in evals if np.isfinite(getattr(e, key))]
+        s[key] = float(np.mean(vals)) if vals else float("nan")
+        s[key + "_max"] = float(np.max(vals)) if vals else float("nan")
     return s
+
+
+def summarise_classes(evals: list[TaskEval]) -> dict[str, dict[str, float]]:
+    """class -> :func:`summarise_tasks` over that class's tasks (classes in first-seen order)."""
+    names = list(dict.fromkeys(e.part_class for e in evals))
+    return {c: summarise_tasks([e for e in evals if e.part_class == c]) for c in names}
+
+
+def summarise_modes(per: dict[str, dict[str, list[TaskEval]]]) -> dict[str, dict[str, dict[str, Any]]]:
+    """per[mode][strength] = tasks -> summary[mode][strength] = totals + ``classes`` (per class)."""
+    return {mode: {s: {**summarise_tasks(lst), "classes": summarise_classes(lst)} for s, lst in d.items()}
+            for mode, d in per.items()}
+
+
+#: The figures ``gautoao eval --json`` prints per (mode, strength) and per class.
+JSON_KEYS = ("miou", "accuracy", "iou3d", "n", "pose_mm", "pose_deg", "pose_mm_max", "pose_deg_max")
+
+
+def json_summary(summary: dict[str, dict[str, dict[str, Any]]]) -> dict[str, Any]:
+    """The ``--json`` object: summary[mode][strength] reduced to :data:`JSON_KEYS`, with ``classes``."""
+    pick = lambda v: {k: v[k] for k in JSON_KEYS if k in v}  # noqa: E731
+    return {m: {s: {**pick(v), "classes": {c: pick(cv) for c, cv in v.get("classes", {}).items()}}
+                for s, v in d.items()} for m, d in summary.items()}
 
 
 # ----------------------------------------------------------------------------- drivers
@@ -211,6 +269,7 @@ def evaluate_run(run_dir: Path, cfg: Any, registry: Any, views: list[int], modes
         raise GautoaoError(f"{cap_dir}: no labels.json with tasks; eval needs ground-truth labels (see docs/capture-format.md)")
     sc = scene_context(run_dir / "scene", cap_dir, registry, cfg.preprocess.clip, cfg.reconstruct.splatter, cfg.query)
     phrase = cfg.query.object or info.get("description") or info.get("object")
+    part_class = str(info.get("class") or UNCLASSED)
     train = [i for i in range(len(cap)) if i not in set(views)]
     pick = [train[k] for k in np.unique(np.linspace(0, len(train) - 1, min(label_views, len(train))).round().astype(int))]
     g_labels = gaussian_labels(sc, cap, pick)
@@ -218,6 +277,7 @@ def evaluate_run(run_dir: Path, cfg: Any, registry: Any, views: list[int], modes
     for t in info["tasks"]:
         for m in modes:
             out[m].append(evaluate_task(sc, cap, views, phrase, t["task"], t["part"], cfg.query, m, g_labels))
+            out[m][-1].part_class = part_class
     return out
 
 
@@ -241,16 +301,33 @@ def build_and_evaluate(cfg_data: dict[str, Any], registry: Any, run_dir: Path, *
     return evaluate_run(run_dir, cfg, registry, views)
 
 
-def table_markdown(summary: dict[str, dict[str, dict[str, float]]]) -> str:
-    """summary[mode][strength] = {miou, accuracy, iou3d, n} -> a Markdown table."""
-    strengths = sorted({s for m in summary.values() for s in m}, key=lambda s: list(STRENGTHS).index(s) if s in STRENGTHS else 9)
+def _strength_order(summary: dict[str, dict[str, Any]]) -> list[str]:
+    return sorted({s for m in summary.values() for s in m}, key=lambda s: list(STRENGTHS).index(s) if s in STRENGTHS else 9)
+
+
+def _cells(v: dict[str, Any], keys: tuple[str, ...]) -> list[str]:
+    return [f"{v.get(k, float('nan')):.1f}" for k in keys]
+
+
+def table_markdown(summary: dict[str, dict[str, dict[str, Any]]]) -> str:
+    """summary[mode][strength] = {miou, accuracy, iou3d, n, pose_*, classes} -> Markdown: the totals,
+    then (when the summaries carry ``classes``) one row per (mode, class) with the part pose errors."""
+    strengths = _strength_order(summary)
     lines = ["| mode | " + " | ".join(f"{s} mIoU | {s} acc. | {s} 3D IoU" for s in strengths) + " |",
              "|---|" + "---|" * (3 * len(strengths))]
     for mode, per in summary.items():
-        cells = []
-        for s in strengths:
-            v = per.get(s, {})
-            cells += [f"{v.get('miou', float('nan')):.1f}", f"{v.get('accuracy', float('nan')):.1f}",
-                      f"{v.get('iou3d', float('nan')):.1f}"]
+        cells = [c for s in strengths for c in _cells(per.get(s, {}), ("miou", "accuracy", "iou3d"))]
         lines.append(f"| {mode} | " + " | ".join(cells) + " |")
+    classes = list(dict.fromkeys(c for per in summary.values() for v in per.values() for c in v.get("classes", {})))
+    if classes:
+        keys = ("miou", "accuracy", "iou3d", "pose_mm", "pose_deg")
+        lines += ["", "Per class (pose: mean part pose error over the tasks, centroid mm / axis deg):", "",
+                  "| mode | class | " + " | ".join(f"{s} mIoU | {s} acc. | {s} 3D IoU | {s} pose mm | {s} pose deg"
+                                                  for s in strengths) + " |",
+                  "|---|---|" + "---|" * (len(keys) * len(strengths))]
+        for mode, per in summary.items():
+            for c in classes + ["all"]:
+                cells = [x for s in strengths
+                         for x in _cells(per.get(s, {}) if c == "all" else per.get(s, {}).get("classes", {}).get(c, {}), keys)]
+                lines.append(f"| {mode} | {c} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

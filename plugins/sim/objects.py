@@ -30,6 +30,10 @@ BACKGROUND_LABEL = 0
 GRIPPER_LABEL = 1
 #: Part k of the held object renders as label PART_LABEL_BASE + k.
 PART_LABEL_BASE = 10
+#: Evaluation classes (labels.json ``class``; docs/evaluation.md): the gripper holds a part that a task
+#: asks for; a one-colour object with a band a few millimetres wide; a part thinner than two pixels
+#: at the capture resolution; parts apart from the grasp, each with its own look.
+CLASSES = ("touching", "thin", "tiny", "separated")
 
 
 @dataclass
@@ -44,7 +48,13 @@ class SimObject:
     mesh: Mesh
     materials: list[Material]
     grasp_width: float
+    #: evaluation class, one of :data:`CLASSES`
+    klass: str = "separated"
     extra: dict[str, object] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.klass not in CLASSES:
+            raise ValueError(f"{self.name}: class '{self.klass}' is not one of {CLASSES}")
 
     def label_of(self, part: str) -> int:
         return PART_LABEL_BASE + self.parts.index(part)
@@ -57,6 +67,7 @@ class SimObject:
             "parts": {str(PART_LABEL_BASE + k): p for k, p in enumerate(self.parts)},
             "synonyms": {p: list(self.synonyms.get(p, [])) for p in self.parts},
             "tasks": [dict(t) for t in self.tasks],
+            "class": self.klass,
             "labels": {str(BACKGROUND_LABEL): "background", str(GRIPPER_LABEL): "gripper"},
             "source": "simulation (gautoao_plugins.sim)",
         }
@@ -121,7 +132,7 @@ def _build_sunflowers() -> SimObject:
                   "stems": ["stem", "stalks", "stalk"], "leaves": ["leaf", "foliage"]},
         tasks=[{"task": "enjoy it", "part": "blossoms"}, {"task": "put it into the vase", "part": "stems"},
                {"task": "smell the flowers", "part": "blossoms"}],
-        mesh=M.merge(parts), materials=mats.items, grasp_width=0.03)
+        mesh=M.merge(parts), materials=mats.items, grasp_width=0.03, klass="separated")
 
 
 def _build_mug() -> SimObject:
@@ -141,7 +152,7 @@ def _build_mug() -> SimObject:
         name="mug", description="a ceramic coffee mug", parts=["body", "handle"],
         synonyms={"body": ["cup", "opening", "container", "rim"], "handle": ["grip", "ear"]},
         tasks=[{"task": "pour coffee into it", "part": "body"}, {"task": "hand it to a person", "part": "handle"}],
-        mesh=M.merge([outer, inner, handle]), materials=mats.items, grasp_width=0.082)
+        mesh=M.merge([outer, inner, handle]), materials=mats.items, grasp_width=0.082, klass="separated")
 
 
 def _build_hammer() -> SimObject:
@@ -161,7 +172,7 @@ def _build_hammer() -> SimObject:
         name="hammer", description="a claw hammer", parts=["head", "handle"],
         synonyms={"head": ["hammer head", "striking face", "claw"], "handle": ["grip", "shaft", "haft"]},
         tasks=[{"task": "drive a nail", "part": "head"}, {"task": "hand it over", "part": "handle"}],
-        mesh=M.merge([grip, shaft, head, face, claw]), materials=mats.items, grasp_width=0.032)
+        mesh=M.merge([grip, shaft, head, face, claw]), materials=mats.items, grasp_width=0.032, klass="separated")
 
 
 def _build_knife() -> SimObject:
@@ -195,7 +206,7 @@ def _build_knife() -> SimObject:
         name="knife", description="a kitchen knife", parts=["blade", "handle"],
         synonyms={"blade": ["edge", "cutting edge", "knife blade"], "handle": ["grip", "hilt"]},
         tasks=[{"task": "cut the bread", "part": "blade"}, {"task": "hand it over safely", "part": "handle"}],
-        mesh=M.merge([handle, blade, bolster]), materials=mats.items, grasp_width=0.014)
+        mesh=M.merge([handle, blade, bolster]), materials=mats.items, grasp_width=0.014, klass="separated")
 
 
 def _build_screwdriver() -> SimObject:
@@ -214,7 +225,7 @@ def _build_screwdriver() -> SimObject:
         name="screwdriver", description="a flat-head screwdriver", parts=["handle", "shaft", "tip"],
         synonyms={"handle": ["grip"], "shaft": ["rod", "shank"], "tip": ["blade", "head", "bit", "point"]},
         tasks=[{"task": "tighten a screw", "part": "tip"}, {"task": "hand it over", "part": "handle"}],
-        mesh=M.merge([handle, shaft, tip]), materials=mats.items, grasp_width=0.028)
+        mesh=M.merge([handle, shaft, tip]), materials=mats.items, grasp_width=0.028, klass="separated")
 
 
 def _build_spray_bottle() -> SimObject:
@@ -236,7 +247,7 @@ def _build_spray_bottle() -> SimObject:
                   "nozzle": ["spout", "sprayer", "tip"]},
         tasks=[{"task": "refill it", "part": "body"}, {"task": "spray the plants", "part": "trigger"},
                {"task": "aim it at the window", "part": "nozzle"}],
-        mesh=M.merge([body, collar, shroud, nozzle, trigger]), materials=mats.items, grasp_width=0.08)
+        mesh=M.merge([body, collar, shroud, nozzle, trigger]), materials=mats.items, grasp_width=0.08, klass="separated")
 
 
 BUILDERS: dict[str, Callable[[], SimObject]] = {

@@ -17,8 +17,12 @@ def test_eval_json_and_query_on_built_scene(tmp_path, capsys):
     for mode in res.values():
         v = mode["ideal"]
         assert 0 <= v["miou"] <= 100 and 0 <= v["accuracy"] <= 100 and v["n"] > 0
+        assert v["pose_mm"] >= 0 and v["pose_mm_max"] >= v["pose_mm"]  # the part pose error
+        (cls,) = v["classes"].values()  # one object: its class holds every task
+        assert cls["n"] == v["n"] and cls["miou"] == v["miou"]
     saved = json.loads((out / "eval.json").read_text())
     tasks = {d["task"] for d in saved["detail"]}
+    assert all("pose_mm" in d and "pose_deg" in d and d["class"] for d in saved["detail"])
     assert len(tasks) >= 2  # the mug's labelled tasks
     assert "| gautoao |" in (out / "eval.md").read_text()
     run = out / "mug" / "ideal"
