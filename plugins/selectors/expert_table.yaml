@@ -6,7 +6,7 @@
 # the first entry in file order wins. `parts` lists each part's synonyms, so the answer can be
 # mapped onto whatever names a capture's labels.json uses.
 #
-# It covers the six objects of the simulated library; extend it with your own table
+# It covers the objects of the simulated library; extend it with your own table
 # (`{plugin: expert, table: my_table.yaml}`), whose entries take precedence.
 version: 1
 objects:
@@ -83,3 +83,71 @@ objects:
       - task: [refill it, fill it with water, hand it over, put it on the shelf, shake it,
                "refill *", "fill *", "hand * over*", "put it on *", "shake *"]
         part: body
+
+  - object: [padlock, brass padlock, lock, "*padlock"]
+    parts:
+      body: [lock body, case]
+      shackle: [loop, hoop, bow]
+    tasks:
+      - task: [hang it on the gate, lock the gate, hook it through the latch, "hang *", "lock the *", "hook *"]
+        part: shackle
+      - task: [hand it over, hand it to someone, give it to someone, pass it, unlock it, unlock it with the key,
+               "hand * over*", "hand it to *", "give it to *", "pass it*", "unlock *"]
+        part: body
+
+  - object: [flashlight, torch, "*flashlight", "*torch"]
+    parts:
+      head: [lens, bezel, lamp]
+      body: [barrel, grip, tube, handle]
+    tasks:
+      - task: [shine it at the wall, light the way, point it at the door, "shine *", "light *", "point it *"]
+        part: head
+      - task: [hold it, hand it over, hand it to someone, give it to someone, pass it, replace the batteries,
+               "hold *", "hand * over*", "hand it to *", "give it to *", "pass it*", "* batteries"]
+        part: body
+
+  - object: [pen, ballpoint pen, ballpoint, "*pen"]
+    parts:
+      clip: [pocket clip]
+      cap: [lid, top]
+      barrel: [body, shaft]
+    tasks:
+      - task: [clip it to a pocket, clip it on, "clip *"]
+        part: clip
+      - task: [take the cap off, uncap it, put the cap on, "* cap *", "* cap", "uncap *"]
+        part: cap
+      - task: [write a note, hand it over, hold it, "write *", "hand * over*", "hold *"]
+        part: barrel
+
+  - object: [jar, pill jar, pill bottle, "*jar"]
+    parts:
+      seal: [tamper band, safety ring, band]
+      lid: [cap, top, cover]
+      body: [container, bottle]
+    tasks:
+      - task: [break the seal, tear off the seal, check the seal, "* seal", "* tamper band"]
+        part: seal
+      - task: [open it, close it, unscrew the lid, "open *", "close *", "unscrew *"]
+        part: lid
+      - task: [fill it, put it on the shelf, hand it over, "fill *", "put it on *", "hand * over*"]
+        part: body
+
+  - object: [radio, pocket radio, transistor radio, "*radio"]
+    parts:
+      antenna: [aerial, rod antenna]
+      body: [case, housing]
+    tasks:
+      - task: [improve the reception, extend the antenna, "* reception", "extend *", "* antenna"]
+        part: antenna
+      - task: [put it on the shelf, hand it over, turn it on, "put it on *", "hand * over*", "turn it *"]
+        part: body
+
+  - object: [multimeter test probe, test probe, probe, multimeter probe, "*probe"]
+    parts:
+      tip: [needle, probe tip, point]
+      handle: [grip, insulated handle]
+    tasks:
+      - task: [measure the voltage, touch the contact, test the circuit, "measure *", "touch *", "test *"]
+        part: tip
+      - task: [put it in the drawer, hand it over, hold it, "put it in *", "hand * over*", "hold *"]
+        part: handle

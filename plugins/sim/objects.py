@@ -250,6 +250,101 @@ def _build_spray_bottle() -> SimObject:
         mesh=M.merge([body, collar, shroud, nozzle, trigger]), materials=mats.items, grasp_width=0.08, klass="separated")
 
 
+# ----------------------------------------------------------------------------- hard cases
+# Each builder below sets ``klass``. touching: the grasp (the origin of O) lies on a part that a task
+# asks for, so that part meets the fingers; thin: every part shares one material and the asked-for
+# band is 3 mm wide (about 2.3 px at 320x240, where the camera sees the object from about 0.4 m and a
+# pixel spans 1.3 mm); tiny: the asked-for part is 0.7 or 1.5 mm across, under 1.2 px there.
+def _build_padlock() -> SimObject:
+    mats = _Mats()
+    brass = mats.add(Material((0.78, 0.62, 0.25), (0.62, 0.47, 0.16), "noise", 90.0, specular=0.6, shininess=40))
+    steel = mats.add(Material((0.70, 0.71, 0.73), (0.56, 0.57, 0.60), "noise", 200.0, specular=0.8, shininess=60))
+    Bd, Sk = PART_LABEL_BASE + 0, PART_LABEL_BASE + 1
+    body = M.box((0.018, 0.040, 0.036), Bd, brass, subdiv=3)  # the fingers close on the body's broad faces
+    legs = [M.cylinder(0.0032, 0.012, 12, Sk, steel, M.pose(t=(0, y, 0.018)), rings=3) for y in (-0.0125, 0.0125)]
+    bow = M.torus_arc(0.0125, 0.0032, 0.0, np.pi, Sk, steel, M.pose(M.rot_z(np.pi / 2), (0, 0, 0.030)),
+                      segments=16, sides=10)
+    return SimObject(
+        name="padlock", description="a brass padlock", parts=["body", "shackle"],
+        synonyms={"body": ["lock body", "case"], "shackle": ["loop", "hoop", "bow"]},
+        tasks=[{"task": "hand it over", "part": "body"}, {"task": "unlock it with the key", "part": "body"},
+               {"task": "hang it on the gate", "part": "shackle"}],
+        mesh=M.merge([body, *legs, bow]), materials=mats.items, grasp_width=0.018, klass="touching")
+
+
+def _build_flashlight() -> SimObject:
+    mats = _Mats()
+    red = mats.add(Material((0.62, 0.10, 0.08), (0.48, 0.07, 0.06), "stripes", 400.0, (0, 0, 1), specular=0.4))
+    alu = mats.add(Material((0.74, 0.75, 0.77), (0.60, 0.61, 0.64), "noise", 150.0, specular=0.7, shininess=50))
+    Bd, Hd = PART_LABEL_BASE + 0, PART_LABEL_BASE + 1
+    body = M.cylinder(0.012, 0.063, 24, Bd, red, M.pose(t=(0, 0, -0.028)), rings=6)  # the grip, held mid-way
+    head = M.cylinder(0.013, 0.032, 24, Hd, alu, M.pose(t=(0, 0, 0.035)), rings=4, radius_end=0.019)
+    return SimObject(
+        name="flashlight", description="a flashlight", parts=["body", "head"],
+        synonyms={"body": ["barrel", "grip", "tube"], "head": ["lens", "bezel", "lamp"]},
+        tasks=[{"task": "hold it", "part": "body"}, {"task": "hand it over", "part": "body"},
+               {"task": "shine it at the wall", "part": "head"}],
+        mesh=M.merge([body, head]), materials=mats.items, grasp_width=0.024, klass="touching")
+
+
+def _build_pen() -> SimObject:
+    mats = _Mats()
+    blue = mats.add(Material((0.16, 0.30, 0.62), (0.18, 0.33, 0.66), "noise", 120.0, specular=0.3))  # one plastic
+    Br, Cp, Cl = PART_LABEL_BASE + 0, PART_LABEL_BASE + 1, PART_LABEL_BASE + 2
+    barrel = M.cylinder(0.005, 0.12, 16, Br, blue, M.pose(t=(0, 0, -0.03)), rings=6)
+    cap = M.cylinder(0.0055, 0.05, 16, Cp, blue, M.pose(t=(0, 0, 0.09)), rings=3)
+    clip = M.box((0.003, 0.0015, 0.04), Cl, blue, M.pose(t=(0, 0.0072, 0.116)), subdiv=2)  # 3 mm wide
+    return SimObject(
+        name="pen", description="a ballpoint pen", parts=["barrel", "cap", "clip"],
+        synonyms={"barrel": ["body", "shaft"], "cap": ["lid", "top"], "clip": ["pocket clip"]},
+        tasks=[{"task": "clip it to a pocket", "part": "clip"}, {"task": "take the cap off", "part": "cap"}],
+        mesh=M.merge([barrel, cap, clip]), materials=mats.items, grasp_width=0.01, klass="thin")
+
+
+def _build_jar() -> SimObject:
+    mats = _Mats()
+    white = mats.add(Material((0.88, 0.87, 0.84), (0.84, 0.83, 0.80), "noise", 90.0, specular=0.2))  # one plastic
+    Bd, Sl, Ld = PART_LABEL_BASE + 0, PART_LABEL_BASE + 1, PART_LABEL_BASE + 2
+    body = M.cylinder(0.022, 0.075, 32, Bd, white, M.pose(t=(0, 0, -0.025)), rings=4)
+    seal = M.cylinder(0.0226, 0.003, 32, Sl, white, M.pose(t=(0, 0, 0.05)), rings=2)  # the tamper band: 3 mm
+    lid = M.cylinder(0.023, 0.015, 32, Ld, white, M.pose(t=(0, 0, 0.053)), rings=3)
+    return SimObject(
+        name="jar", description="a pill jar", parts=["body", "seal", "lid"],
+        synonyms={"body": ["container", "bottle"], "seal": ["tamper band", "safety ring", "band"],
+                  "lid": ["cap", "top", "cover"]},
+        tasks=[{"task": "break the seal", "part": "seal"}, {"task": "open it", "part": "lid"}],
+        mesh=M.merge([body, seal, lid]), materials=mats.items, grasp_width=0.044, klass="thin")
+
+
+def _build_radio() -> SimObject:
+    mats = _Mats()
+    green = mats.add(Material((0.20, 0.34, 0.26), (0.26, 0.40, 0.30), "speckle", 150.0, specular=0.2))
+    chrome = mats.add(Material((0.80, 0.81, 0.83), (0.66, 0.67, 0.70), "noise", 300.0, specular=0.9, shininess=80))
+    Bd, An = PART_LABEL_BASE + 0, PART_LABEL_BASE + 1
+    body = M.box((0.03, 0.08, 0.055), Bd, green, M.pose(t=(0, 0, 0.0025)), subdiv=3)
+    antenna = M.tube(np.array([0.0, 0.03, 0.03]), np.array([0.0, 0.045, 0.12]), 0.00035, 8, An, chrome)  # 0.7 mm
+    return SimObject(
+        name="radio", description="a pocket radio", parts=["body", "antenna"],
+        synonyms={"body": ["case", "housing"], "antenna": ["aerial", "rod antenna"]},
+        tasks=[{"task": "improve the reception", "part": "antenna"}, {"task": "put it on the shelf", "part": "body"}],
+        mesh=M.merge([body, antenna]), materials=mats.items, grasp_width=0.03, klass="tiny")
+
+
+def _build_probe() -> SimObject:
+    mats = _Mats()
+    red = mats.add(Material((0.75, 0.10, 0.10), (0.60, 0.08, 0.08), "stripes", 250.0, (0, 0, 1), specular=0.3))
+    steel = mats.add(Material((0.70, 0.71, 0.73), (0.58, 0.59, 0.62), "noise", 300.0, specular=0.8, shininess=70))
+    Hn, Tp = PART_LABEL_BASE + 0, PART_LABEL_BASE + 1
+    handle = M.cylinder(0.005, 0.10, 16, Hn, red, M.pose(t=(0, 0, -0.03)), rings=5)
+    guard = M.cylinder(0.008, 0.004, 20, Hn, red, M.pose(t=(0, 0, 0.07)))
+    tip = M.cylinder(0.00075, 0.03, 8, Tp, steel, M.pose(t=(0, 0, 0.074)), rings=3)  # a 1.5 mm needle
+    return SimObject(
+        name="probe", description="a multimeter test probe", parts=["handle", "tip"],
+        synonyms={"handle": ["grip", "insulated handle"], "tip": ["needle", "probe tip", "point"]},
+        tasks=[{"task": "measure the voltage", "part": "tip"}, {"task": "put it in the drawer", "part": "handle"}],
+        mesh=M.merge([handle, guard, tip]), materials=mats.items, grasp_width=0.01, klass="tiny")
+
+
 BUILDERS: dict[str, Callable[[], SimObject]] = {
     "sunflowers": _build_sunflowers,
     "mug": _build_mug,
@@ -257,6 +352,12 @@ BUILDERS: dict[str, Callable[[], SimObject]] = {
     "knife": _build_knife,
     "screwdriver": _build_screwdriver,
     "spray_bottle": _build_spray_bottle,
+    "padlock": _build_padlock,
+    "flashlight": _build_flashlight,
+    "pen": _build_pen,
+    "jar": _build_jar,
+    "radio": _build_radio,
+    "probe": _build_probe,
 }
 OBJECT_NAMES = tuple(BUILDERS)
 

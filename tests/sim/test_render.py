@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from gautoao_plugins.sim.objects import OBJECT_NAMES
 from sim_helpers import make_devices
 
 from gautoao_core.geometry import T_E_C_from_arm, backproject, invert, transform_points
@@ -114,7 +115,7 @@ def test_labels_match_geometry(sim_registry):
         assert inside.mean() > 0.3
 
 
-@pytest.mark.parametrize("name", ["sunflowers", "mug", "hammer", "knife", "screwdriver", "spray_bottle"])
+@pytest.mark.parametrize("name", OBJECT_NAMES)
 def test_every_object_renders_with_every_part_visible_in_some_frame(sim_registry, name):
     cam, arm = make_devices(sim_registry, camera={"object": name, "world": name, "width": 320, "height": 240})
     seen: dict[int, int] = {}
