@@ -134,6 +134,12 @@ class Arm(Device):
     def stop(self) -> None:
         """Stop any motion now. Safe to call when idle."""
 
+    def tool_model(self) -> dict[str, Any] | None:
+        """The gripper's geometry in E as it holds the object (``gautoao_core.query.gripper`` format:
+        oriented boxes), or None when unknown (the default). Stored with the capture; the two-stage
+        query uses it to tell the gripper from what the fingers hold."""
+        return None
+
     def check_target(self, q: np.ndarray) -> None:
         """Raise JointLimitError naming the joint when ``q`` is outside the limits."""
         lower, upper = self.joint_limits()

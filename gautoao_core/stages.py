@@ -61,6 +61,9 @@ def capture_stage(ctx: Any) -> Any:
         with camera, arm:
             T_W_C, origin = resolve_T_W_C(cc, ctx.cfg, camera)
             sources["T_W_C_from"] = origin
+            tool = arm.tool_model()  # the gripper's geometry in E, for the query (query/gripper.py)
+            if tool is not None:
+                sources["tool"] = tool
             try:
                 summary = run_capture(camera, arm, out, T_W_C, trajectory=cc.trajectory, loop=cc.loop,
                                       resume=ctx.resume, sources=sources, labels_info=camera.labels_info(),

@@ -20,6 +20,7 @@ from ..capture import atomic_write_bytes, atomic_write_json, encode_png
 from ..geometry import raster_K
 from .config import QueryConfig
 from .engine import QueryResult, QueryScene, query_gautoao, query_langsplat, render_channels, text_embeddings
+from .gripper import ToolModel
 from .pose import part_pose
 from .relevancy import CANONICAL_NEGATIVES
 
@@ -47,6 +48,8 @@ class SceneContext:
     description: str | None = None
     tasks: list[dict[str, Any]] = field(default_factory=list)
     versions: dict[str, str] = field(default_factory=dict)
+    #: the gripper's geometry in E (the capture's tool model), or None
+    tool: ToolModel | None = None
 
 
 def run_query(sc: SceneContext, object_phrase: str, part: str, cfg: QueryConfig, mode: str | None = None) -> QueryResult:
@@ -54,7 +57,7 @@ def run_query(sc: SceneContext, object_phrase: str, part: str, cfg: QueryConfig,
     mode = mode or cfg.mode
     (q_obj, q_part), neg = text_embeddings(sc.clip, [object_phrase, part], CANONICAL_NEGATIVES)
     if mode == "gautoao":
-        return query_gautoao(sc.scene, sc.splatter, q_obj, q_part, neg, cfg.two_stage)
+        return query_gautoao(sc.scene, sc.splatter, q_obj, q_part, neg, cfg.two_stage, tool=sc.tool)
     return query_langsplat(sc.scene, q_part, neg, cfg.two_stage)
 
 

@@ -27,6 +27,12 @@ GauTOAO mode, for an object phrase and a part phrase:
      fill keeps everything connected to the seed;
    * ``seed``: LERF-TOGO's criterion, cosine similarity to the seed's DINO feature of at least
      ``fill_similarity``;
+
+   With the gripper's geometry (the capture's tool model, :mod:`.gripper`; ``gripper_model``), the
+   gripper is told apart by where it is, not by how it looks: every Gaussian whose centre lies in
+   the modelled gripper (grown by ``gripper_margin_m``) is gripper, and the fill takes every other
+   Gaussian connected to the seed. What the fingers hold stays object, however much its DINO or
+   CLIP features blur into the gripper's where they touch; ``fill_reference`` is then not used;
 5. part relevancy at the finest level (``part_level``, default ``subpart``) with the part phrase,
    against the canonical negatives and the object phrase (``object_as_negative``: inside the object
    the part must beat the object as a whole), min-max normalised inside the object and
@@ -48,6 +54,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from ..errors import GautoaoError
 from ..types import LEVELS
+from .gripper import ToolModel
 from .relevancy import relevancy
 
 
@@ -106,6 +113,14 @@ class TwoStageOptions(BaseModel):
         "The part keeps the connected pieces of its candidates holding at least this fraction of the largest piece "
         "(a bouquet has several blossoms; specks of stray relevancy are dropped)."))
     min_opacity: float = Field(0.05, ge=0, le=1, description="Gaussians below this opacity are ignored by queries.")
+    gripper_model: bool = Field(True, description=(
+        "Use the gripper's known geometry in E (the capture's tool model, reported by the arm plugin) to tell the "
+        "gripper from the object: Gaussians inside it are gripper, every other Gaussian connected to the seed is "
+        "object (fill_reference is then not used). Captures without a tool model, or false, use fill_reference."))
+    gripper_margin_m: float = Field(0.003, ge=0, description=(
+        "A Gaussian inside the tool model grown by this (m) is gripper: the model is in the true E, the "
+        "reconstruction in the reported one, so the margin covers the arm's calibration error (hand-eye and "
+        "kinematics, about 2 mm) and the depth noise at the gripper (about 1 mm)."))
 
 
 @dataclass
@@ -381,8 +396,8 @@ def text_embeddings(clip: Any, phrases: list[str], negatives: tuple[str, ...]) -
 
 
 def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part: np.ndarray, negatives: np.ndarray,
-                  opts: TwoStageOptions) -> QueryResult:
-    """The two-stage query (see the module docstring)."""
+                  opts: TwoStageOptions, tool: ToolModel | None = None) -> QueryResult:
+    """The two-stage query (see the module docstring). tool: the gripper's geometry in E, or None."""
     for lv in (opts.object_level, opts.part_level):
         if lv not in scene.clip:
             raise GautoaoError(f"query: the scene has no CLIP features at level '{lv}' (has {sorted(scene.clip)})")
@@ -411,7 +426,14 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
     d = np.linalg.norm(scene.means[solid] - p_E, axis=1)
     near = solid[d <= max(opts.fill_radius_m, float(d.min()) + 1e-6)]
     seed = int(near[np.argmax(obj_rel[near])])
-    if opts.fill_reference == "contrast":
+    gripper: dict[str, Any] = {"used": False}
+    if tool is not None and opts.gripper_model:
+        free = allowed & ~tool.inside(scene.means, opts.gripper_margin_m)
+        gripper = {"used": True, "n_gripper": int((~free[solid]).sum()), "source": tool.source}
+        contrast = {"used": False, "reason": "gripper model"}
+        seed = snap_seed(seed, scene.means, solid[free[solid]])
+        obj = flood_fill(seed, graph, scene.dino, -np.inf, free)  # geometry alone decides
+    elif opts.fill_reference == "contrast":
         join = np.zeros(len(scene), bool)
         contrast = {}
         for name in opts.contrast_features:
@@ -428,7 +450,8 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
     cand = obj[norm > opts.part_threshold]
     part = largest_component(cand, graph, opts.part_min_piece) if len(cand) else cand
     info = {"seed_E": scene.means[seed].tolist(), "dino_mask_coverage": fg["coverage"], "dino_sign": fg["sign"],
-            "n_candidates": int(len(cand)), "n_solid": int(len(solid)), "fill": opts.fill_reference, "contrast": contrast}
+            "n_candidates": int(len(cand)), "n_solid": int(len(solid)), "fill": opts.fill_reference, "contrast": contrast,
+            "gripper": gripper}
     return QueryResult("gautoao", obj, part, part_rel, obj_rel, opts.part_level, seed, info, part_neg)
 
 

@@ -66,6 +66,7 @@ def scene_context(scene_dir: Path, capture_dir: Path | None, registry: Any, clip
                   cfg: QueryConfig) -> SceneContext:
     from .. import __version__
     from ..reconstruct.scene import splatter_for_scene
+    from .gripper import tool_from_sidecar
 
     scene, meta = load_query_scene(scene_dir)
     cached_graph(scene, scene_dir, cfg.two_stage.knn, cfg.two_stage.fill_radius_m)
@@ -97,6 +98,7 @@ def scene_context(scene_dir: Path, capture_dir: Path | None, registry: Any, clip
                         T_E_C=T_E_C, K=K, width=width, height=height, T_W_E=T_W_E, grasp=grasp,
                         vocabulary=vocab, synonyms=syn, description=info.get("description") or info.get("object"),
                         tasks=list(info.get("tasks") or []),
+                        tool=tool_from_sidecar(cap.sidecar) if cap is not None else None,
                         versions={"gautoao": __version__, "scene": str(meta.get("versions", {}).get("gautoao", ""))})
 
 

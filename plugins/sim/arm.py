@@ -133,5 +133,13 @@ class SimArm(Arm):
         self.world.advance(motion_time(dq, speed, acceleration))
         self._q = q.copy()
 
+    def tool_model(self) -> dict[str, object] | None:
+        """The gripper of the world's scene, open to the held object's grasp width (None before a sim
+        camera of this world exists: the arm alone does not know what it holds)."""
+        from .scene import gripper_tool_model
+
+        scene = self.world.scene
+        return None if scene is None else gripper_tool_model(scene.obj.grasp_width)
+
     def stop(self) -> None:
         pass  # motions complete instantly on the host; nothing is ever in flight

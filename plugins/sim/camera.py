@@ -130,6 +130,7 @@ class SimCamera(Camera):
         obj = build_object(o.object)
         T_grasp = M.pose(M.rpy(*np.radians(o.grasp_rpy_deg)), np.asarray(o.grasp_offset_mm) / 1000.0)
         self.scene = Scene.build(obj, T_grasp, clutter=o.clutter)
+        self.world.scene = self.scene  # the arm reports this scene's gripper as its tool model
         fx = o.fx if o.fx is not None else D435I_FX_640 * o.width / 640.0
         fy = o.fy if o.fy is not None else fx
         self._intr = Intrinsics(o.width, o.height, float(fx), float(fy),

@@ -35,19 +35,43 @@ LIGHT_DIR_W = np.array([-0.35, -0.65, 0.70]) / np.linalg.norm([-0.35, -0.65, 0.7
 TCP_OFFSET = 0.145
 
 
+#: The coupling: a cylinder (radius, length) from the flange along +z of E.
+COUPLING = (0.037, 0.04)
+
+
+def gripper_boxes(width: float) -> list[tuple[tuple[float, float, float], tuple[float, float, float], bool]]:
+    """The palm, fingers and pads of the gripper open to ``width`` (m): (size, centre in E, is_pad)."""
+    boxes = [((0.09 + width * 0.4, 0.065, 0.07), (0.0, 0.0, -0.07), False)]
+    for sign in (-1.0, 1.0):
+        x = sign * (width / 2 + 0.006)
+        boxes.append(((0.012, 0.024, 0.04), (x + sign * 0.003, 0.0, -0.03), False))
+        boxes.append(((0.005, 0.022, 0.032), (sign * (width / 2 + 0.0025), 0.0, -0.012), True))
+    return boxes
+
+
 def gripper_mesh(width: float, materials_offset: int) -> tuple[Mesh, list[Material]]:
     """Two-finger gripper in frame E, open to ``width`` (m): coupling, palm, two fingers with pads."""
     mats = [Material((0.20, 0.21, 0.23), (0.30, 0.31, 0.33), "noise", 80.0, specular=0.4),  # anodised body
             Material((0.05, 0.05, 0.05), (0.10, 0.10, 0.10), "speckle", 300.0)]             # rubber pads
     body, pad = materials_offset, materials_offset + 1
     g = GRIPPER_LABEL
-    parts = [M.cylinder(0.037, 0.04, 24, g, body, M.pose(t=(0, 0, -TCP_OFFSET))),
-             M.box((0.09 + width * 0.4, 0.065, 0.07), g, body, M.pose(t=(0, 0, -0.07)), subdiv=2)]
-    for sign in (-1.0, 1.0):
-        x = sign * (width / 2 + 0.006)
-        parts.append(M.box((0.012, 0.024, 0.04), g, body, M.pose(t=(x + sign * 0.003, 0, -0.03))))
-        parts.append(M.box((0.005, 0.022, 0.032), g, pad, M.pose(t=(sign * (width / 2 + 0.0025), 0, -0.012))))
+    parts = [M.cylinder(*COUPLING, 24, g, body, M.pose(t=(0, 0, -TCP_OFFSET)))]
+    parts += [M.box(size, g, pad if is_pad else body, M.pose(t=centre), subdiv=1 if is_pad or i else 2)
+              for i, (size, centre, is_pad) in enumerate(gripper_boxes(width))]
     return M.merge(parts), mats
+
+
+def gripper_tool_model(width: float) -> dict[str, object]:
+    """The gripper's geometry in E (gautoao_core.query.gripper format): its boxes, the coupling's
+    bounding box, and the grasp gap between the pads. What the sim arm reports as its tool model."""
+    r, length = COUPLING
+    boxes = [((2 * r, 2 * r, length), (0.0, 0.0, -TCP_OFFSET + length / 2))]
+    boxes += [(size, centre) for size, centre, _ in gripper_boxes(width)]
+    pad_size, pad_centre, _ = gripper_boxes(width)[-1]  # the space between the two pads is the grasp
+    gap = [((width, pad_size[1], pad_size[2]), (0.0, 0.0, pad_centre[2]))]
+    as_list = lambda bs: [{"T_E_B": M.pose(t=c).tolist(), "size": list(sz)} for sz, c in bs]  # noqa: E731
+    return {"frame": "E", "source": f"sim gripper open to {width * 1000:.1f} mm", "boxes": as_list(boxes),
+            "grasp": as_list(gap)}
 
 
 def background_mesh(materials_offset: int, clutter: bool = True) -> tuple[Mesh, list[Material]]:
@@ -120,6 +144,8 @@ class World:
     name: str
     arm: SimArm | None = None
     clock: float = 0.0
+    #: the scene of the world's camera (its gripper is the one the arm holds the object with)
+    scene: Scene | None = None
 
     def true_T_W_E(self) -> np.ndarray:
         """Where the end-effector really is: the attached arm's true pose, else the home pose."""
