@@ -28,7 +28,7 @@ GauTOAO mode, for an object phrase and a part phrase:
    * ``seed``: LERF-TOGO's criterion, cosine similarity to the seed's DINO feature of at least
      ``fill_similarity``;
 
-   With the gripper's geometry (the capture's tool model, :mod:`.gripper`; ``gripper_model``), the
+   With the gripper's geometry (the capture's tool model, :mod:`.gripper`; ``gripper_model``, off by default), the
    gripper is told apart by where it is, not by how it looks: every Gaussian whose centre lies in
    the modelled gripper (grown by ``gripper_margin_m``) is gripper, and the fill takes every other
    Gaussian connected to the seed. What the fingers hold stays object, however much its DINO or
@@ -113,10 +113,12 @@ class TwoStageOptions(BaseModel):
         "The part keeps the connected pieces of its candidates holding at least this fraction of the largest piece "
         "(a bouquet has several blossoms; specks of stray relevancy are dropped)."))
     min_opacity: float = Field(0.05, ge=0, le=1, description="Gaussians below this opacity are ignored by queries.")
-    gripper_model: bool = Field(True, description=(
+    gripper_model: bool = Field(False, description=(
         "Use the gripper's known geometry in E (the capture's tool model, reported by the arm plugin) to tell the "
         "gripper from the object: Gaussians inside it are gripper, every other Gaussian connected to the seed is "
-        "object (fill_reference is then not used). Captures without a tool model, or false, use fill_reference."))
+        "object (fill_reference is then not used). Off by default: on the two touching objects of the simulated "
+        "library it scored 40.3 / 93.3 mIoU against the contrast fill's 41.5 / 93.6 on the same scenes "
+        "(docs/results.md). Captures without a tool model use fill_reference either way."))
     gripper_margin_m: float = Field(0.003, ge=0, description=(
         "A Gaussian inside the tool model grown by this (m) is gripper: the model is in the true E, the "
         "reconstruction in the reported one, so the margin covers the arm's calibration error (hand-eye and "

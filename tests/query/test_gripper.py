@@ -52,11 +52,11 @@ def test_the_gripper_model_keeps_what_the_fingers_hold():
     tool = ToolModel.from_dict({"boxes": [{"T_E_B": T.tolist(), "size": [0.06, 0.02, 0.05]}], "source": "test"})
     member = lambda res: np.isin(np.arange(len(label)), res.object_set)  # noqa: E731
     by_looks = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions())
-    by_shape = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions(), tool=tool)
+    by_shape = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions(gripper_model=True), tool=tool)
     held = contact & (scene.means[:, 2] > 0.033)  # outside the model grown by its 3 mm margin
     assert member(by_looks)[held].mean() < 0.05
     assert member(by_shape)[held].mean() > 0.95 and member(by_shape)[label == 0].mean() > 0.95
     assert member(by_shape)[label == 2].mean() < 0.01
     assert by_shape.info["gripper"]["used"] and not by_looks.info["gripper"]["used"]
-    off = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions(gripper_model=False), tool=tool)
+    off = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions(), tool=tool)  # the default
     assert np.array_equal(off.object_set, by_looks.object_set)
