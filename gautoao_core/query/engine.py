@@ -27,6 +27,12 @@ GauTOAO mode, for an object phrase and a part phrase:
      fill keeps everything connected to the seed;
    * ``seed``: LERF-TOGO's criterion, cosine similarity to the seed's DINO feature of at least
      ``fill_similarity``;
+
+   With the gripper's geometry (the capture's tool model, :mod:`.gripper`; ``gripper_model``, off by default), the
+   gripper is told apart by where it is, not by how it looks: every Gaussian whose centre lies in
+   the modelled gripper (grown by ``gripper_margin_m``) is gripper, and the fill takes every other
+   Gaussian connected to the seed. What the fingers hold stays object, however much its DINO or
+   CLIP features blur into the gripper's where they touch; ``fill_reference`` is then not used;
 5. part relevancy at the finest level (``part_level``, default ``subpart``) with the part phrase,
    against the canonical negatives and the object phrase (``object_as_negative``: inside the object
    the part must beat the object as a whole), min-max normalised inside the object and
@@ -48,6 +54,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from ..errors import GautoaoError
 from ..types import LEVELS
+from .gripper import ToolModel
 from .relevancy import relevancy
 
 
@@ -111,6 +118,13 @@ class TwoStageOptions(BaseModel):
         "scene's, their radii grown by sqrt(count / this) so they cover the same area); 0 = all. The view only "
         "picks the seed pixel, and past this size its render dominated a query's time (about 0.5 s of it at "
         "100k Gaussians on 2 cores)."))
+    gripper_model: bool = Field(False, description=(
+        "Tell gripper from object by the gripper's known geometry in E (the capture's tool model, from the arm "
+        "plugin) instead of fill_reference; captures without a tool model use fill_reference. Off: no gain measured."))
+    gripper_margin_m: float = Field(0.003, ge=0, description=(
+        "A Gaussian inside the tool model grown by this (m) is gripper: the model is in the true E, the "
+        "reconstruction in the reported one, so the margin covers the arm's calibration error (hand-eye and "
+        "kinematics, about 2 mm) and the depth noise at the gripper (about 1 mm)."))
 
 
 @dataclass
@@ -432,8 +446,8 @@ def _solid(scene: QueryScene, graph: Any, opts: TwoStageOptions) -> tuple[np.nda
 
 
 def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part: np.ndarray, negatives: np.ndarray,
-                  opts: TwoStageOptions) -> QueryResult:
-    """The two-stage query (see the module docstring)."""
+                  opts: TwoStageOptions, tool: ToolModel | None = None) -> QueryResult:
+    """The two-stage query (see the module docstring). tool: the gripper's geometry in E, or None."""
     for lv in (opts.object_level, opts.part_level):
         if lv not in scene.clip:
             raise GautoaoError(f"query: the scene has no CLIP features at level '{lv}' (has {sorted(scene.clip)})")
@@ -455,7 +469,14 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
     d = np.linalg.norm(scene.means[solid] - p_E, axis=1)
     near = solid[d <= max(opts.fill_radius_m, float(d.min()) + 1e-6)]
     seed = int(near[np.argmax(obj_rel[near])])
-    if opts.fill_reference == "contrast":
+    gripper: dict[str, Any] = {"used": False}
+    if tool is not None and opts.gripper_model:
+        free = allowed & ~tool.inside(scene.means, opts.gripper_margin_m)
+        gripper = {"used": True, "n_gripper": int((~free[solid]).sum()), "source": tool.source}
+        contrast = {"used": False, "reason": "gripper model"}
+        seed = snap_seed(seed, scene.means, solid[free[solid]])
+        obj = flood_fill(seed, graph, scene.dino, -np.inf, free)  # geometry alone decides
+    elif opts.fill_reference == "contrast":
         join = np.zeros(len(scene), bool)
         contrast = {}
         for name in opts.contrast_features:
@@ -473,7 +494,8 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
     cand = obj[norm > opts.part_threshold]
     part = largest_component(cand, graph, opts.part_min_piece) if len(cand) else cand
     info = {"seed_E": scene.means[seed].tolist(), "dino_mask_coverage": fg["coverage"], "dino_sign": fg["sign"],
-            "n_candidates": int(len(cand)), "n_solid": int(len(solid)), "fill": opts.fill_reference, "contrast": contrast}
+            "n_candidates": int(len(cand)), "n_solid": int(len(solid)), "fill": opts.fill_reference, "contrast": contrast,
+            "gripper": gripper}
     return QueryResult("gautoao", obj, part, part_rel, obj_rel, opts.part_level, seed, info, part_neg)
 
 
