@@ -2,7 +2,8 @@
 # A UR3-like sim arm turns a bouquet of sunflowers in front of a D435i-like sim camera
 # (24 wrist angles at two tilts of wrist 2 = 48 frames at 320x240), then every stage listed
 # in `stages` runs. Pick another object with `gautoao demo --object mug` (or
-# -o capture.camera.object=mug): sunflowers, mug, hammer, knife, screwdriver, spray_bottle.
+# -o capture.camera.object=mug): sunflowers, mug, hammer, knife, screwdriver, spray_bottle, and the
+# hard cases padlock, flashlight, pen, jar, radio, probe (plugins/sim/README.md).
 # This file is shipped inside the package (gautoao_core/presets/demo.yaml); configs/demo.yaml
 # is the same file for users to copy and edit.
 name: demo

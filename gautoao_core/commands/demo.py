@@ -27,7 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description=__doc__.split("\n\n")[1] if __doc__ else None)
     p.add_argument("--out", type=Path, help="run folder (default: a new runs/demo-NNN under the current folder)")
     p.add_argument("--object", metavar="NAME", help="simulated object to hold: sunflowers (default), mug, hammer, "
-                   "knife, screwdriver, spray_bottle (same as -o capture.camera.object=NAME)")
+                   "knife, screwdriver, spray_bottle, or a hard case (padlock, flashlight, pen, jar, radio, probe; "
+                   "plugins/sim/README.md); same as -o capture.camera.object=NAME")
     p.add_argument("--config", type=Path, help="use this config instead of the shipped demo preset")
     add_overrides(p)
     p.set_defaults(func=_run)
