@@ -24,8 +24,7 @@ preprocessing also keeps): exact, and ~100x smaller than dense 512-d maps.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -37,17 +36,6 @@ from ..errors import CaptureError
 from ..types import LEVELS
 
 FRAMES_JSON = "frames.json"
-
-@contextmanager
-def open_npz(path: Path) -> Iterator[Any]:
-    """``np.load`` of an .npz that closes the file even when the content is not an .npz (np.load
-    leaves it open then) and never unpickles; anything but an .npz raises ValueError."""
-    with open(path, "rb") as fh:
-        z = np.load(fh, allow_pickle=False)
-        if not isinstance(z, np.lib.npyio.NpzFile):
-            raise ValueError(f"{path} is not an .npz archive")
-        with z:
-            yield z
 
 
 @dataclass
@@ -94,13 +82,11 @@ def cached_key(path: Path, log: Callable[[str], None] | None = None) -> str | No
 def load_frame_features(preprocess_dir: str | Path, name: str) -> FrameFeatures:
     path = Path(preprocess_dir) / "features" / f"{name}.npz"
     try:
-        with open_npz(path) as z:
-            seg = {lv: z[f"seg_{lv}"] for lv in LEVELS}
-            emb = {lv: z[f"emb_{lv}"].astype(np.float32) for lv in LEVELS}
-            dino = z["dino"].astype(np.float32)
+        z = npz_arrays(path, "dino", *(f"{p}_{lv}" for lv in LEVELS for p in ("seg", "emb")))
     except UNREADABLE as exc:
         raise CaptureError(f"{path}: missing or corrupt preprocess output ({exc}); re-run the preprocess stage") from None
-    return FrameFeatures(seg, emb, dino)
+    return FrameFeatures({lv: z[f"seg_{lv}"] for lv in LEVELS},
+                         {lv: z[f"emb_{lv}"].astype(np.float32) for lv in LEVELS}, z["dino"].astype(np.float32))
 
 
 def load_frames_index(preprocess_dir: str | Path) -> dict[str, Any]:

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import shutil
+import sys
+from pathlib import Path
 
 import pytest
 
-#: A cut-down pipeline: seconds per capture on 2 cores.
-SMALL = ["reconstruct.iterations=10", "reconstruct.fit.init_max_points=800", "reconstruct.fit.shading=none",
-         "query.heatmap_views=0"]
-OBJECTS = ("mug", "hammer", "knife")
+sys.path.insert(0, str(Path(__file__).parent))
+
+from batch_inputs import OBJECTS  # noqa: E402
 
 
 @pytest.fixture(scope="session")

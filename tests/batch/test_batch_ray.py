@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import ray
-from conftest import OBJECTS, SMALL
+from batch_inputs import OBJECTS, SMALL
 
 from gautoao_core.cli import main
 

@@ -7,28 +7,12 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Any
 
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from fuzz_inputs import cli_exit  # noqa: E402
-
-#: 3 frames of 32x24 from the simulated bouquet: preprocess takes well under a second.
-CAPTURE = {
-    "camera": {"plugin": "sim", "world": "demo", "object": "sunflowers", "width": 32, "height": 24},
-    "arm": {"plugin": "sim", "world": "demo"},
-    "trajectory": {"wrist_start_deg": -40.0, "wrist_stop_deg": 40.0, "steps": 3, "tilt_joint": None},
-    "loop": {"settle_s": 0.0, "poll_s": 0.0, "frames_per_pose": 1},
-}
-PREPROCESS = {"segmenter": {"plugin": "sim-sam"}, "clip": {"plugin": "sim-clip"}, "dino": {"plugin": "sim-dino"}}
-
-
-def preprocess_config(capture_dir: Path) -> dict[str, Any]:
-    """A config that preprocesses ``capture_dir`` (the fastest stage that reads every frame)."""
-    return {"name": "fuzz", "stages": ["preprocess"], "capture": {"input": str(capture_dir)},
-            "preprocess": PREPROCESS}
+from fuzz_inputs import CAPTURE, cli_exit, preprocess_config  # noqa: E402
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -23,6 +23,21 @@ from hypothesis import strategies as st
 
 from gautoao_core.capture import encode_png
 
+#: 3 frames of 32x24 from the simulated bouquet: preprocess takes well under a second.
+CAPTURE = {
+    "camera": {"plugin": "sim", "world": "demo", "object": "sunflowers", "width": 32, "height": 24},
+    "arm": {"plugin": "sim", "world": "demo"},
+    "trajectory": {"wrist_start_deg": -40.0, "wrist_stop_deg": 40.0, "steps": 3, "tilt_joint": None},
+    "loop": {"settle_s": 0.0, "poll_s": 0.0, "frames_per_pose": 1},
+}
+PREPROCESS = {"segmenter": {"plugin": "sim-sam"}, "clip": {"plugin": "sim-clip"}, "dino": {"plugin": "sim-dino"}}
+
+
+def preprocess_config(capture_dir: Path) -> dict[str, Any]:
+    """A config that preprocesses ``capture_dir`` (the fastest stage that reads every frame)."""
+    return {"name": "fuzz", "stages": ["preprocess"], "capture": {"input": str(capture_dir)},
+            "preprocess": PREPROCESS}
+
 #: Shared by every fuzz test: reproducible in CI, no example database written into the tree.
 FUZZ_SETTINGS = dict(deadline=None, derandomize=True, database=None, print_blob=False,
                      phases=[Phase.explicit, Phase.generate, Phase.shrink],  # explain: minutes, little gain

@@ -12,8 +12,15 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from conftest import preprocess_config
-from fuzz_inputs import apply_file_damage, check_property, file_damage, fuzz_settings, make_outside, write_config
+from fuzz_inputs import (
+    apply_file_damage,
+    check_property,
+    file_damage,
+    fuzz_settings,
+    make_outside,
+    preprocess_config,
+    write_config,
+)
 from hypothesis import given
 from hypothesis import strategies as st
 

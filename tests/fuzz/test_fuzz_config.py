@@ -10,7 +10,6 @@ from typing import Any
 
 import pytest
 import yaml
-from conftest import preprocess_config
 from fuzz_inputs import (
     SCALARS,
     apply_json_edit,
@@ -21,6 +20,7 @@ from fuzz_inputs import (
     json_paths,
     like,
     make_outside,
+    preprocess_config,
     write_config,
 )
 from hypothesis import given

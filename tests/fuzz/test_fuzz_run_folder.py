@@ -8,7 +8,6 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from conftest import preprocess_config
 from fuzz_inputs import (
     apply_file_damage,
     check_property,
@@ -16,6 +15,7 @@ from fuzz_inputs import (
     fuzz_settings,
     json_edit,
     make_outside,
+    preprocess_config,
     write_config,
     write_json_edits,
 )

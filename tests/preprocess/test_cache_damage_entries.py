@@ -6,9 +6,10 @@ import json
 
 import pytest
 
+from gautoao_core.cachefile import npz_arrays
 from gautoao_core.config import load_config
 from gautoao_core.pipeline import run_pipeline
-from gautoao_core.preprocess.io import load_frame_features, open_npz
+from gautoao_core.preprocess.io import load_frame_features
 
 CFG = {
     "stages": ["capture", "preprocess"],
@@ -45,5 +46,4 @@ def test_a_damaged_cache_file_is_recomputed(mock_registry, tmp_path, name, conte
     if damaged.suffix == ".json":  # rewritten and readable again
         assert json.loads(damaged.read_text())["name"] == "frame_00000"
     else:
-        with open_npz(damaged) as z:
-            assert "key" in z.files
+        assert "key" in npz_arrays(damaged, "key")
