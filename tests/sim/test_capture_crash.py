@@ -12,7 +12,7 @@ from typing import Any
 import pytest
 import yaml
 
-import gautoao_core.capture as capture_mod
+import gautoao_core.capture.files as capture_mod  # the writer's every file goes through its atomic_write_bytes
 from gautoao_core.capture import read_capture
 from gautoao_core.cli import main
 
