@@ -28,6 +28,7 @@ from .pipeline import RunContext, run_pipeline
 from .query.answer import SceneContext, run_query, slug, write_result
 from .query.engine import QueryResult, QueryScene
 from .query.pose import PartPose, part_pose
+from .query.result import ResultRecord
 from .types import check_shape
 
 #: The stages :meth:`Scene.load` resolves the config for (capture needs no devices to answer).
@@ -65,7 +66,7 @@ class Answer:
     query: QueryResult = field(repr=False)
 
     def to_dict(self) -> dict[str, Any]:
-        """The answer as JSON-ready data (the answer's part of result.json)."""
+        """The answer as JSON-ready data (the fields of :class:`~.query.result.ResultRecord` it fills)."""
         return {
             "object": self.object, "task": self.task, "part": self.part, "part_source": self.part_source,
             "part_raw": self.part_raw, "mode": self.mode, "level": self.level,
@@ -243,10 +244,10 @@ class Scene:
                       pose=pose, query=res)
 
     def answer_tasks(self, tasks: Sequence[tuple[str, str | None]] | None = None, *, object: str | None = None,
-                     T_W_E: Any = None, out: str | Path, log: Callable[[str], None] = print) -> list[dict[str, Any]]:
+                     T_W_E: Any = None, out: str | Path, log: Callable[[str], None] = print) -> list[ResultRecord]:
         """Answer several tasks and write ``out/results/<task>/`` for each (the query stage and
         `gautoao query`). tasks: (task, forced part or None) pairs; None = the config's
-        ``query.tasks``, else the capture's labelled tasks. Returns the result.json contents."""
+        ``query.tasks``, else the capture's labelled tasks. Returns the result.json records."""
         todo = list(tasks) if tasks is not None else self.configured_tasks()
         if not todo:
             raise GautoaoError("query: no tasks; list them under query.tasks (or pass --task), or use a capture "
@@ -273,9 +274,9 @@ class Scene:
         self._write(answer, Path(out_dir))
         return Path(out_dir)
 
-    def _write(self, answer: Answer, out_dir: Path) -> dict[str, Any]:
+    def _write(self, answer: Answer, out_dir: Path) -> ResultRecord:
         sc = self.context
-        result = {**answer.to_dict(), "grasp": sc.grasp, "versions": sc.versions}
+        result = ResultRecord(**answer.to_dict(), source=sc.source, versions=sc.versions)
         return write_result(sc, answer.query, result, out_dir, self.config.query.heatmap_views)
 
 

@@ -160,27 +160,30 @@ def _check_scene(scene_dir: Path, cap: Capture | None, found: Findings) -> None:
         found.add(str(exc), fix)
         return
     meta = scene.meta
-    if not isinstance(meta, dict):
-        found.add(f"{scene_dir / META_NAME}: expected an object, got {type(meta).__name__}", fix)
-        return
-    n = meta.get("n_gaussians")
+    n = meta.n_gaussians
     if n is not None and n != len(scene.model):
         found.add(f"{scene_dir / META_NAME}: n_gaussians is {n} but the PLY has {len(scene.model)} Gaussians; "
                   "the files are from different runs", fix)
     if cap is not None:
         names = {f.name for f in cap.frames}
-        unknown = [name for name in meta.get("frames_used") or [] if name not in names]
+        unknown = [name for name in meta.frames_used if name not in names]
         if unknown:
             found.add(f"{scene_dir / META_NAME}: frames_used lists {unknown[:3]} that the capture {cap.root} does not "
                       "have; the scene was built from another capture", fix)
 
 
 def _check_results(results_dir: Path, found: Findings) -> None:
+    from .query.result import RESULT_FILE, ResultRecord
+
     fix = "re-run the query: gautoao query RUN"
-    files = sorted(results_dir.glob("*/result.json"))
+    files = sorted(results_dir.glob(f"*/{RESULT_FILE}"))
     if not files:
         found.add(f"{results_dir}: no result.json although the query stage finished", fix)
     for path in files:
         data = json_or_problem(path, found, fix)
-        if data is not None and not isinstance(data, dict):
-            found.add(f"{path}: expected an object, got {type(data).__name__}", fix)
+        if data is None:
+            continue
+        try:
+            ResultRecord.from_data(data, path)
+        except GautoaoError as exc:
+            found.add(str(exc), fix)

@@ -13,6 +13,7 @@ import importlib
 import sys
 import traceback
 from collections.abc import Sequence
+from typing import NoReturn
 
 from .errors import GautoaoError
 
@@ -36,7 +37,7 @@ COMMAND_MODULES = (
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # argparse exits 2 already; keep its usage line
+    def error(self, message: str) -> NoReturn:  # argparse exits 2 already; keep its usage line
         self.print_usage(sys.stderr)
         self.exit(2, f"gautoao: error: {message}\n")
 

@@ -41,18 +41,30 @@ class ComponentRef(BaseModel):
         return {"plugin": self.plugin, **opts}
 
 
-def ref(kind: str) -> type[ComponentRef]:
-    """The ComponentRef subclass for ``kind`` (one class per kind, created once)."""
-    if kind not in _REFS:
-        _REFS[kind] = type(f"{kind.title().replace('_', '')}Ref", (ComponentRef,), {"kind": kind, "__module__": __name__})
-    return _REFS[kind]
+# One class per kind, declared (not built by a factory) so type checkers see them as types.
+class CameraRef(ComponentRef):
+    kind: ClassVar[str] = "camera"
 
 
-_REFS: dict[str, type[ComponentRef]] = {}
-CameraRef = ref("camera")
-ArmRef = ref("arm")
-SegmenterRef = ref("segmenter")
-FeatureExtractorRef = ref("feature_extractor")
-SplatterRef = ref("splatter")
-PartSelectorRef = ref("part_selector")
-PoseEstimatorRef = ref("pose_estimator")
+class ArmRef(ComponentRef):
+    kind: ClassVar[str] = "arm"
+
+
+class SegmenterRef(ComponentRef):
+    kind: ClassVar[str] = "segmenter"
+
+
+class FeatureExtractorRef(ComponentRef):
+    kind: ClassVar[str] = "feature_extractor"
+
+
+class SplatterRef(ComponentRef):
+    kind: ClassVar[str] = "splatter"
+
+
+class PartSelectorRef(ComponentRef):
+    kind: ClassVar[str] = "part_selector"
+
+
+class PoseEstimatorRef(ComponentRef):
+    kind: ClassVar[str] = "pose_estimator"

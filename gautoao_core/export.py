@@ -21,7 +21,6 @@ one answer (``results/<task>/part.ply`` marks them in :data:`~gautoao_core.query
 from __future__ import annotations
 
 import argparse
-import json
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -31,6 +30,7 @@ import numpy as np
 from .capture import atomic_write_bytes, atomic_write_json
 from .errors import GautoaoError
 from .reconstruct.fit import C0, GaussianModel
+from .reconstruct.meta import SceneMeta
 from .reconstruct.scene import PLY_NAME, load_scene, ply_bytes
 
 FORMATS = ("inria", "splat")
@@ -74,55 +74,47 @@ def splat_bytes(model: GaussianModel) -> bytes:
 
 
 # ----------------------------------------------------------------------------- INRIA folder
-def inria_cameras(meta: dict[str, Any]) -> list[dict[str, Any]]:
+def inria_cameras(meta: SceneMeta) -> list[dict[str, Any]]:
     """cameras.json entries of the scene's fitted views. INRIA stores the camera-to-world pose
     (the inverse of its world-to-camera [R | T]) in COLMAP's axes, which are OpenCV's, so the
     scene's T_E_C (OpenCV axes, with the fit's extrinsic correction) goes in as it is."""
-    intr = meta.get("intrinsics") or {}
-    names = list(meta.get("frames_used") or [])
+    intr = meta.intrinsics
+    names = meta.frames_used
     out = []
-    for i, T in enumerate(meta.get("T_E_C") or []):
-        T = np.asarray(T, np.float64)
+    for i, T_list in enumerate(meta.T_E_C):
+        T = np.asarray(T_list, np.float64)
         name = Path(str(names[i])).stem if i < len(names) else f"{i:05d}"
-        out.append({"id": i, "img_name": name, "width": int(intr.get("width", 0)), "height": int(intr.get("height", 0)),
+        out.append({"id": i, "img_name": name, "width": intr.width if intr else 0, "height": intr.height if intr else 0,
                     "position": T[:3, 3].tolist(), "rotation": T[:3, :3].tolist(),
-                    "fy": float(intr.get("fy", 0.0)), "fx": float(intr.get("fx", 0.0))})
+                    "fy": intr.fy if intr else 0.0, "fx": intr.fx if intr else 0.0})
     return out
 
 
-def write_inria(out: Path, model: GaussianModel, meta: dict[str, Any]) -> Path:
+def write_inria(out: Path, model: GaussianModel, meta: SceneMeta) -> Path:
     """The INRIA output folder in ``out``; returns the PLY's path."""
-    iteration = int((meta.get("fit") or {}).get("steps") or 0)
+    iteration = meta.fit.steps
     ply = out / "point_cloud" / f"iteration_{iteration}" / PLY_NAME
     ply.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(ply, ply_bytes(model, pad_sh(np.asarray(model.sh_rest))))
     atomic_write_json(out / "cameras.json", inria_cameras(meta))
     # the INRIA code writes str(Namespace) of its arguments; its viewer reads sh_degree and source_path
     args = argparse.Namespace(data_device="cuda", eval=False, images="images", model_path=str(out.resolve()),
-                              resolution=-1, sh_degree=INRIA_SH_DEGREE, source_path=str(meta.get("capture", "")),
+                              resolution=-1, sh_degree=INRIA_SH_DEGREE, source_path=meta.capture,
                               white_background=False)
     atomic_write_bytes(out / "cfg_args", str(args).encode())
     return ply
 
 
 # ----------------------------------------------------------------------------- parts
-def _results(run_dir: Path) -> list[tuple[Path, dict[str, Any]]]:
-    out = []
-    for path in sorted((run_dir / "results").glob("*/result.json")):
-        try:
-            out.append((path.parent, json.loads(path.read_text())))
-        except json.JSONDecodeError as exc:
-            raise GautoaoError(f"{path}: corrupt ({exc}); answer the task again with `gautoao query`") from None
-    return out
-
-
 def find_part(run_dir: Path, name: str) -> Path:
     """The result folder of the answer whose part (or task, or folder name) is ``name``."""
-    results = _results(run_dir)
+    from .query.result import read_results
+
+    results = read_results(run_dir / "results")
     key = name.strip().lower()
-    hits = [d for d, r in results if key in (str(r.get("part", "")).lower(), str(r.get("task", "")).lower(), d.name)]
+    hits = [d for d, r in results if key in (r.part.lower(), r.task.lower(), d.name)]
     if not hits:
-        known = ", ".join(f"'{r.get('part')}' ({d.name})" for d, r in results) or "none"
+        known = ", ".join(f"'{r.part}' ({d.name})" for d, r in results) or "none"
         raise GautoaoError(f"no answer in {run_dir / 'results'} has part '{name}' (answers: {known}); "
                            f"answer it first with `gautoao query {run_dir} --task ...` or pass one of those")
     if len({d for d in hits}) > 1:

@@ -155,7 +155,7 @@ class Arm(Device):
                 f"joint {j} target {np.degrees(q[j]):.1f} deg is outside its limits "
                 f"[{np.degrees(lower[j]):.1f}, {np.degrees(upper[j]):.1f}] deg; nothing was moved")
 
-    def move_joints(self, q: Sequence[float], speed: float = 0.5, acceleration: float = 0.5) -> None:
+    def move_joints(self, q: Sequence[float] | np.ndarray, speed: float = 0.5, acceleration: float = 0.5) -> None:
         """Check limits, then move all joints to ``q`` (radians) at ``speed`` rad/s, ``acceleration`` rad/s^2."""
         self.require_connected()
         target = np.asarray(q, dtype=np.float64)
@@ -301,12 +301,12 @@ class Splatter(abc.ABC):
 
         self.check_targets(targets, viewmats, width, height)
         n = means.shape[0]
-        args = [t.detach() for t in (means, quats, scales, opacities)]
+        m, q, s, o = (t.detach() for t in (means, quats, scales, opacities))
         pieces = []
         for a in range(0, targets.shape[-1], self.weighted_sums_chunk):
             b = min(a + self.weighted_sums_chunk, targets.shape[-1])
             colors = torch.zeros(n, b - a, dtype=targets.dtype, device=targets.device, requires_grad=True)
-            out = self.rasterize(*args, colors, viewmats, Ks, width, height, near_plane=near_plane,
+            out = self.rasterize(m, q, s, o, colors, viewmats, Ks, width, height, near_plane=near_plane,
                                  far_plane=far_plane)
             (g,) = torch.autograd.grad((out.colors * targets[..., a:b]).sum(), colors)
             pieces.append(g)

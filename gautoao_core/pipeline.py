@@ -26,15 +26,16 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import yaml
-from pydantic import BaseModel, Field
+from pydantic import ConfigDict, Field
 
-from .capture import atomic_write_bytes, atomic_write_json
+from .capture import atomic_write_bytes
 from .config import STAGES, RunConfig, resolve, resolve_path, to_dict
 from .errors import FolderError, GautoaoError
 from .folders import RUN_ENTRIES, check_output_dir, folder_lock, make_dir
+from .records import StageRecord
 
 #: stage name -> "module:function"; each function takes a RunContext.
 STAGE_FUNCTIONS = {
@@ -129,8 +130,13 @@ def _run_stages(ctx: RunContext, order: Sequence[str]) -> None:
 RUN_SCHEMA_VERSION = 1
 
 
-class RunRecord(BaseModel):
+class RunRecord(StageRecord):
     """run.json: what has been run in a run folder, with which code and config."""
+
+    model_config = ConfigDict(extra="ignore")  # run.json is rewritten after every stage, never refused for a key
+    FILE: ClassVar[str] = "run.json"
+    SCHEMA: ClassVar[int] = RUN_SCHEMA_VERSION
+    REBUILD: ClassVar[str] = "delete the run folder to start it afresh"
 
     schema_version: int = Field(default=RUN_SCHEMA_VERSION, description="Layout version of this file.")
     gautoao: str = Field(description="gautoao version that wrote the file.")
@@ -154,18 +160,8 @@ def config_digest(cfg: RunConfig) -> str:
 
 def read_run_record(run_dir: str | Path) -> RunRecord | None:
     """The folder's run.json (None when absent). Raises GautoaoError when it is unreadable or newer."""
-    path = Path(run_dir) / "run.json"
-    if not path.exists():
-        return None
-    try:
-        rec = RunRecord.model_validate_json(path.read_text())
-    except (OSError, ValueError) as exc:  # ValidationError and bad UTF-8 are ValueErrors
-        raise GautoaoError(f"{path}: not a valid run.json ({str(exc).splitlines()[0]}); delete the run folder "
-                           "to start it afresh") from None
-    if rec.schema_version > RUN_SCHEMA_VERSION:
-        raise GautoaoError(f"{path}: run.json schema {rec.schema_version} is newer than this gautoao "
-                           f"({RUN_SCHEMA_VERSION}); upgrade gautoao")
-    return rec
+    path = Path(run_dir) / RunRecord.FILE
+    return RunRecord.read(path) if path.exists() else None
 
 
 def _write_run_json(ctx: RunContext, order: Sequence[str]) -> None:
@@ -178,4 +174,4 @@ def _write_run_json(ctx: RunContext, order: Sequence[str]) -> None:
         prev = None  # a damaged record of earlier timings is replaced, not a reason to fail the run
     timings = {**(prev.timings_s if prev is not None and prev.config_sha256 == digest else {}), **ctx.timings}
     rec = RunRecord(gautoao=__version__, stages=list(order), timings_s=timings, config_sha256=digest)
-    atomic_write_json(ctx.run_dir / "run.json", rec.model_dump(mode="json"))
+    rec.write(ctx.run_dir / RunRecord.FILE)

@@ -42,11 +42,11 @@ def resolve_T_W_C(capture_cfg: Any, base_cfg: Any, camera: Any) -> tuple[np.ndar
         path = resolve_path(base_cfg, capture_cfg.T_W_C_file)
         assert path is not None
         return load_T_W_C(path), str(path)
-    T = camera.T_W_C() if camera is not None else None
-    if T is None:
+    T_cam = camera.T_W_C() if camera is not None else None
+    if T_cam is None:
         raise ConfigError("capture: the camera pose in the robot base frame is unknown; set capture.T_W_C_file to "
                           "the calibration.json written by `gautoao calibrate` (or capture.T_W_C to a 4x4 matrix)")
-    return np.asarray(T, dtype=np.float64), "camera"
+    return np.asarray(T_cam, dtype=np.float64), "camera"
 
 
 def check_capture_output(ctx: Any) -> None:

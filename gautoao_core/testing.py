@@ -116,7 +116,7 @@ def check_segmenter(segmenter: Segmenter, image: ImageInput | None = None) -> Ma
     for name in LEVELS:
         sc = out.levels[name].scores
         _expect(bool(np.all((sc >= 0) & (sc <= 1))), f"level {name}: scores outside [0, 1]")
-    _expect(isinstance(segmenter.identity(), str) and segmenter.identity(), "identity() must be a non-empty string")
+    _expect(isinstance(segmenter.identity(), str) and bool(segmenter.identity()), "identity() must be a non-empty string")
     return out
 
 
@@ -148,7 +148,7 @@ def check_feature_extractor(extractor: FeatureExtractor, image: ImageInput | Non
                 f"dense(): expected float32 (h, w, {dim}), got {getattr(f, 'dtype', None)} {getattr(f, 'shape', None)}")
         _expect(0 < f.shape[0] <= h and 0 < f.shape[1] <= w, f"dense(): feature map {f.shape[:2]} larger than the image")
         _expect(bool(np.all(np.isfinite(f))), "dense(): not finite")
-    _expect(isinstance(extractor.identity(), str) and extractor.identity(), "identity() must be a non-empty string")
+    _expect(isinstance(extractor.identity(), str) and bool(extractor.identity()), "identity() must be a non-empty string")
 
 
 def check_splatter(splatter: Splatter, channels: int = 4) -> None:
@@ -186,10 +186,10 @@ def check_splatter(splatter: Splatter, channels: int = 4) -> None:
     # weighted_sums (learning-free lifting) must be the colour gradient of a render, whether the
     # plugin keeps the interface's default or computes it its own way
     targets = torch.rand(1, 24, 32, channels).to(dev)
-    args = [t.detach() for t in (means, quats, scales, opac)]
-    got = splatter.weighted_sums(*args, targets, view, K, 32, 24)
+    m, q, s, o = (t.detach() for t in (means, quats, scales, opac))
+    got = splatter.weighted_sums(m, q, s, o, targets, view, K, 32, 24)
     _expect(tuple(got.shape) == (n, channels), f"weighted_sums shape {tuple(got.shape)}, expected ({n}, {channels})")
-    want = Splatter.weighted_sums(splatter, *args, targets, view, K, 32, 24)
+    want = Splatter.weighted_sums(splatter, m, q, s, o, targets, view, K, 32, 24)
     err = float((got - want).abs().max()) / max(float(want.abs().max()), 1e-12)
     _expect(err < 1e-3, f"weighted_sums differs from the colour gradient of rasterize (relative error {err:.1e})")
 

@@ -69,14 +69,13 @@ def _task_list(cfg: Any, labels_info: dict[str, Any] | None) -> list[str]:
 
 def read_answers(run_dir: Path, tasks: list[str]) -> list[Answer]:
     """The query stage's result.json of each task, in task order."""
-    import json
-
     from ..query.answer import slug
+    from ..query.result import RESULT_FILE, ResultRecord
 
     out = []
     for t in tasks:
-        r = json.loads((run_dir / "results" / slug(t) / "result.json").read_text())
-        out.append(Answer(task=r["task"], part=r["part"], T_E_O=r["T_E_O"], confidence=float(r["confidence"])))
+        r = ResultRecord.read(run_dir / "results" / slug(t) / RESULT_FILE)
+        out.append(Answer(task=r.task, part=r.part, T_E_O=r.T_E_O, confidence=r.confidence))
     return out
 
 

@@ -30,7 +30,7 @@ def _run_one(name: str, posed_src: Path, work: Path, quiet: bool) -> dict:
     from gautoao_core.cli import main
 
     truth_cap = read_capture(posed_src, verify="none")
-    truth = {f.name: f.T_E_C for f in truth_cap.frames}
+    truth = {f.name: truth_cap.pose(i) for i, f in enumerate(truth_cap.frames)}
     src = work / f"{name}-nopose"
     shutil.copytree(posed_src, src)
     strip_poses(src)
@@ -49,7 +49,7 @@ def _run_one(name: str, posed_src: Path, work: Path, quiet: bool) -> dict:
     if rc != 0:
         return {"scene": name, "frames": len(truth), "registered": 0, "seconds": round(seconds, 2), "error": f"exit {rc}"}
     cap = read_capture(out, verify="none")
-    T = np.stack([f.T_E_C for f in cap.frames])
+    T = cap.poses()
     T_true = np.stack([truth[f.name] for f in cap.frames])
     rep = _json.loads((out / TRANSFORMS).read_text())[POSE_SOURCE_KEY]["report"]
     e = pose_errors(T, T_true)

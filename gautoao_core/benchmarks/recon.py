@@ -59,7 +59,7 @@ def run(json: bool = False, quick: bool = False, out: str | None = None) -> list
     rows.append({"benchmark": "recon", "step": "stage total (learning-free lifting)", "seconds": round(stage_lf, 3), **info})
     rows.append({"benchmark": "recon", "step": "LangSplat / learning-free lifting time", "seconds": None,
                  "ratio": round(ls / lf, 2) if lf == lf and lf > 0 else None,
-                 "learning_free_renders": res.meta["lifting"].get("learning_free_renders"), **info})
+                 "learning_free_renders": res.meta.lifting.get("learning_free_renders"), **info})
     rows.append({"benchmark": "recon", "step": "capture + preprocess (inputs, not part of the stage)",
                  "seconds": round(t_inputs, 3), **info})
     rows.append({"benchmark": "recon", "step": "build_scene wall time (both lifting modes)", "seconds": round(wall, 3), **info})

@@ -33,6 +33,7 @@ from .files import (
     encode_png,
     hidden_sibling,
     json_or_problem,
+    load_json,
     png_size,
     read_png,
 )
@@ -55,6 +56,6 @@ __all__ = [
     "FORMAT_VERSION", "FRAME_FOLDERS", "LABELS_INFO", "POSE_SOURCE_KEY", "SIDECAR", "TRANSFORMS", "Capture",
     "CaptureFrame", "CaptureWriter", "atomic_write_bytes", "atomic_write_json", "atomic_write_png",
     "committed_frames", "depth_from_png", "depth_to_png", "encode_png", "frame_name", "hidden_sibling",
-    "inspect_capture", "json_or_problem", "png_size", "read_capture", "read_png", "require_new_output",
+    "inspect_capture", "json_or_problem", "load_json", "png_size", "read_capture", "read_png", "require_new_output",
     "write_posed_capture",
 ]

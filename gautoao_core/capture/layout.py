@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import CaptureError
 from ..geometry import nearest_rigid, rigidity_error
 from ..types import Frame, Intrinsics
 from .files import depth_from_png, read_png
@@ -100,6 +101,18 @@ class Capture:
     def has_poses(self) -> bool:
         """Every frame has a camera pose (always true for a capture read with require_poses=True)."""
         return all(f.T_E_C is not None for f in self.frames)
+
+    def pose(self, i: int) -> np.ndarray:
+        """(4, 4) T_E_C of frame ``i``; CaptureError for a frame without one (``require_poses=False``)."""
+        T = self.frames[i].T_E_C
+        if T is None:
+            raise CaptureError(f"{self.root}: frame {self.frames[i].name} has no camera pose; "
+                               "give it one with `gautoao capture poses`")
+        return T
+
+    def poses(self) -> np.ndarray:
+        """(V, 4, 4) T_E_C of every frame (see :meth:`pose`)."""
+        return np.stack([self.pose(i) for i in range(len(self.frames))]) if self.frames else np.zeros((0, 4, 4))
 
     def load_rgb(self, i: int) -> np.ndarray:
         return read_png(self.frames[i].rgb_path, color=True)

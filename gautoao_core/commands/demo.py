@@ -63,14 +63,11 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _print_answers(results_dir: Path) -> None:
-    import json
+    from gautoao_core.query.result import read_results
 
-    for path in sorted(results_dir.glob("*/result.json")):
-        r = json.loads(path.read_text())
-        task = r["task"]
-        print(f"\ntask {task!r} -> part {r['part']!r} (confidence {r['confidence']:.2f}, "
-              f"{r['counts']['part']} Gaussians)")
+    for _, r in read_results(results_dir):
+        print(f"\ntask {r.task!r} -> part {r.part!r} (confidence {r.confidence:.2f}, {r.counts.part} Gaussians)")
         print("  T_E_O (part pose in the end-effector frame, metres):")
-        for row in r["T_E_O"]:
+        for row in r.T_E_O:
             print("    [" + "  ".join(f"{v:+.4f}" for v in row) + "]")
     print()

@@ -38,16 +38,17 @@ def _run(args: argparse.Namespace) -> int:
     out = args.out or args.run
     results = scene.answer_tasks(tasks, object=args.object, T_W_E=scene.capture_T_W_E, out=out,
                                  log=(lambda m: None) if args.json else print)
-    write_report(out, results, [out / "results" / slug(r["task"]) for r in results], capture_views=[],
+    write_report(out, results, [out / "results" / slug(r.task) for r in results], capture_views=[],
                  scene_dir=args.run / "scene" if (args.run / "scene").is_dir() else args.run)
     if args.json:
-        print(json.dumps([{k: r[k] for k in ("object", "task", "part", "T_E_O", "confidence", "counts")} for r in results],
+        print(json.dumps([r.model_dump(mode="json", include={"object", "task", "part", "T_E_O", "confidence", "counts"})
+                          for r in results],
                          indent=2))
     else:
         for r in results:
-            print(f"\n{r['task']!r} -> {r['part']}  (confidence {r['confidence']:.2f})")
+            print(f"\n{r.task!r} -> {r.part}  (confidence {r.confidence:.2f})")
             print("T_E_O =")
-            for row in r["T_E_O"]:
+            for row in r.T_E_O:
                 print("  [" + "  ".join(f"{v:+.4f}" for v in row) + "]")
         print(f"\nresults: {out / 'results'}   report: {out / 'report.html'}")
     return 0

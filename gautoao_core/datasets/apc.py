@@ -33,7 +33,8 @@ def decode_depth(raw: np.ndarray) -> np.ndarray:
 def _matrices(text: str) -> list[tuple[str, np.ndarray]]:
     """(heading, matrix) for every ``# heading`` followed by rows of numbers in cam.info.txt."""
     out: list[tuple[str, np.ndarray]] = []
-    heading, rows = None, []
+    heading: str | None = None
+    rows: list[list[float]] = []
     for line in text.splitlines() + ["#"]:
         s = line.strip()
         if s.startswith("#"):
@@ -65,8 +66,7 @@ def scene_mask(depth: np.ndarray, min_depth_m: float, max_depth_m: float) -> np.
     import cv2
 
     m = ((depth >= min_depth_m) & (depth <= max_depth_m)).astype(np.uint8)
-    m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
-    return m > 0
+    return np.asarray(cv2.morphologyEx(m, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))) > 0
 
 
 def convert_apc(src: str | Path, dst: str | Path, *, min_depth_m: float = 0.2, max_depth_m: float = 1.0) -> Path:

@@ -2,11 +2,11 @@
 
 Layout of ``RUN/preprocess/``::
 
-    frames.json              {"frames": [{"index", "name", "used", "reason", "n_masks"}], "levels",
-                              "clip_dim", "dino_dim", "feature_stride", "feature_size": [w, h],
-                              "mask_stride"}
-    report.json / report.md  every mask of every frame: level, area, R_d, fraction inside the
-                             object, kept or dropped and why
+    frames.json              :class:`~.records.FramesIndex`: per frame index, name, used, reason,
+                             n_masks; levels, clip_dim, dino_dim, feature_stride,
+                             feature_size [w, h], mask_stride, theta_d, models
+    report.json / report.md  :class:`~.records.PreprocessReport`: every mask of every frame: level,
+                             area, R_d, fraction inside the object, kept or dropped and why
     masks/<name>.png         uint8 0/255 object+gripper mask at image size (pixels rigid in E)
     features/<name>.npz      per frame, at image size / feature_stride (index maps: / mask_stride):
                                seg_<level>  int16 (h r, w r), r = feature_stride / mask_stride: index of
@@ -23,7 +23,6 @@ preprocessing also keeps): exact, and ~100x smaller than dense 512-d maps.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,8 +33,9 @@ import numpy as np
 from ..cachefile import UNREADABLE, npz_arrays, read_cache
 from ..errors import CaptureError
 from ..types import LEVELS
+from .records import FramesIndex
 
-FRAMES_JSON = "frames.json"
+FRAMES_JSON = FramesIndex.FILE
 
 
 @dataclass
@@ -89,14 +89,9 @@ def load_frame_features(preprocess_dir: str | Path, name: str) -> FrameFeatures:
                          {lv: z[f"emb_{lv}"].astype(np.float32) for lv in LEVELS}, z["dino"].astype(np.float32))
 
 
-def load_frames_index(preprocess_dir: str | Path) -> dict[str, Any]:
-    path = Path(preprocess_dir) / FRAMES_JSON
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise CaptureError(f"{path} is missing: run the preprocess stage first") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CaptureError(f"{path}: corrupt ({exc}); re-run the preprocess stage") from None
+def load_frames_index(preprocess_dir: str | Path) -> FramesIndex:
+    """``frames.json`` of a preprocess folder; GautoaoError when it is missing or does not read."""
+    return FramesIndex.read(Path(preprocess_dir) / FRAMES_JSON)
 
 
 def load_object_mask(preprocess_dir: str | Path, name: str) -> np.ndarray:

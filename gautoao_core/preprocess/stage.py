@@ -26,8 +26,9 @@ from ..progress import progress
 from ..types import LEVELS, ImageInput
 from .config import PreprocessConfig
 from .features import level_maps, upsample_dense
-from .io import FRAMES_JSON, cached_key, save_frame_features
+from .io import cached_key, save_frame_features
 from .isolation import depth_window, isolate, prompts_for
+from .records import FrameReport, FramesIndex, FrameStatus, PreprocessReport
 
 
 def _label_names(cap: Capture) -> tuple[dict[int, str] | None, str | None]:
@@ -86,7 +87,7 @@ class Preprocessor:
         self.log: Callable[[str], None] = print
 
     def run(self, cap: Capture, out: Path, show_progress: bool = True,
-            log: Callable[[str], None] = print) -> dict[str, Any]:
+            log: Callable[[str], None] = print) -> FramesIndex:
         self.log = log
         (out / "masks").mkdir(parents=True, exist_ok=True)
         (out / "features").mkdir(parents=True, exist_ok=True)
@@ -101,15 +102,17 @@ class Preprocessor:
             entry, hit = self._frame(cap, i, out, names, description, fsize)
             entries.append(entry)
             reused += hit
-        index = {"frames": [{k: e[k] for k in ("index", "name", "used", "reason", "n_masks")} for e in entries],
-                 "levels": list(LEVELS), "clip_dim": int(self.clip.dim),
-                 "dino_dim": int(self.dino.dim if self.dino_basis is None else self.dino_basis.shape[0]),
-                 "dino_model_dim": int(self.dino.dim),
-                 "feature_stride": s, "feature_size": fsize, "mask_stride": self.cfg.mask_stride, "theta_d": self.cfg.theta_d,
-                 "models": self.identities, "reused_from_cache": reused}
-        atomic_write_json(out / FRAMES_JSON, index)
-        atomic_write_json(out / "report.json", {"theta_d": self.cfg.theta_d, "frames": entries})
-        atomic_write_bytes(out / "report.md", _report_md(entries, self.cfg.theta_d).encode())
+        report = PreprocessReport(theta_d=self.cfg.theta_d, frames=[FrameReport.model_validate(e) for e in entries])
+        index = FramesIndex(frames=[FrameStatus.model_validate(f.model_dump(include=set(FrameStatus.model_fields)))
+                                    for f in report.frames],
+                            clip_dim=int(self.clip.dim),
+                            dino_dim=int(self.dino.dim if self.dino_basis is None else self.dino_basis.shape[0]),
+                            dino_model_dim=int(self.dino.dim), feature_stride=s, feature_size=fsize,
+                            mask_stride=self.cfg.mask_stride, theta_d=self.cfg.theta_d, models=self.identities,
+                            reused_from_cache=reused)
+        index.write(out / FramesIndex.FILE)
+        report.write(out / PreprocessReport.FILE)
+        atomic_write_bytes(out / "report.md", _report_md(report).encode())
         return index
 
     def _dino_basis(self, cap: Capture, out: Path, names: dict[int, str] | None,
@@ -161,9 +164,10 @@ class Preprocessor:
     def _frame(self, cap: Capture, i: int, out: Path, names: dict[int, str] | None, description: str | None,
                fsize: list[int]) -> tuple[dict[str, Any], bool]:
         f = cap.frames[i]
+        T_E_C = cap.pose(i)
         rgb, depth, labels = cap.load_rgb(i), cap.load_depth(i), cap.load_labels(i)
         basis_id = "" if self.dino_basis is None else hashlib.sha256(self.dino_basis.tobytes()).hexdigest()[:16]
-        key = frame_key(rgb, depth, labels, f.T_E_C, self.identities + [basis_id], self.options)
+        key = frame_key(rgb, depth, labels, T_E_C, self.identities + [basis_id], self.options)
         entry_path = out / "frames" / f"{f.name}.json"
         feat_path = out / "features" / f"{f.name}.npz"
         cached = read_cache(entry_path, _cached_entry, self.log)
@@ -173,8 +177,8 @@ class Preprocessor:
         K = cap.intrinsics.K
         iso_opts = self.cfg.isolation
         image = ImageInput(rgb=rgb, labels=labels, view_id=i, label_names=names, object_description=description)
-        window = depth_window(depth, K, f.T_E_C, iso_opts)
-        prompts = prompts_for(K, f.T_E_C, depth.shape, iso_opts)
+        window = depth_window(depth, K, T_E_C, iso_opts)
+        prompts = prompts_for(K, T_E_C, depth.shape, iso_opts)
         masks = self.segmenter.segment(image, prompts).validate(*depth.shape)
         iso = isolate({lv: masks.levels[lv].masks for lv in LEVELS}, depth, window, theta_d=self.cfg.theta_d,
                       min_pixels=self.cfg.min_mask_pixels, opts=iso_opts, box=prompts.box)
@@ -187,8 +191,8 @@ class Preprocessor:
                                              "the depth-coverage filter and the depth window"))
             feat_path.unlink(missing_ok=True)
         else:
-            kept = {lv: masks.levels[lv].masks[iso.kept[lv]] for lv in LEVELS}
-            emb = {lv: self.clip.embed_masks(image, kept[lv]) for lv in LEVELS}
+            kept: dict[str, np.ndarray] = {lv: masks.levels[lv].masks[iso.kept[lv]] for lv in LEVELS}
+            emb: dict[str, np.ndarray] = {lv: self.clip.embed_masks(image, kept[lv]) for lv in LEVELS}
             r = self.cfg.feature_stride // self.cfg.mask_stride  # index-map pixels per feature pixel (per side)
             seg = level_maps(kept, self.cfg.mask_stride)
             seg = {lv: m[: fsize[1] * r, : fsize[0] * r] for lv, m in seg.items()}
@@ -204,30 +208,31 @@ class Preprocessor:
         return entry, False
 
 
-def _report_md(entries: list[dict[str, Any]], theta_d: float) -> str:
-    used = sum(e["used"] for e in entries)
+def _report_md(report: PreprocessReport) -> str:
+    entries, theta_d = report.frames, report.theta_d
+    used = sum(e.used for e in entries)
     lines = ["# Preprocess report", "", f"{used} of {len(entries)} frames used; depth-coverage threshold "
              f"theta_d = {theta_d:.2f} (R_d = mask pixels with depth / mask pixels).", "",
              "| frame | used | kept (subpart/part/whole) | dropped: low R_d | dropped: outside object | reason |",
              "|---|---|---|---|---|---|"]
     for e in entries:
-        low = sum(1 for m in e["masks"] if not m["kept"] and "R_d" in m["reason"])
-        out = sum(1 for m in e["masks"] if not m["kept"] and "inside" in m["reason"])
-        n = e["n_masks"]
-        lines.append(f"| {e['name']} | {'yes' if e['used'] else 'no'} | {n['subpart']}/{n['part']}/{n['whole']} | "
-                     f"{low} | {out} | {e['reason']} |")
+        low = sum(1 for m in e.masks if not m["kept"] and "R_d" in m["reason"])
+        out = sum(1 for m in e.masks if not m["kept"] and "inside" in m["reason"])
+        n = e.n_masks
+        lines.append(f"| {e.name} | {'yes' if e.used else 'no'} | {n['subpart']}/{n['part']}/{n['whole']} | "
+                     f"{low} | {out} | {e.reason} |")
     return "\n".join(lines) + "\n"
 
 
-def run(ctx: Any) -> dict[str, Any]:
+def run(ctx: Any) -> FramesIndex:
     """Pipeline entry point."""
     cfg: PreprocessConfig = ctx.cfg.preprocess
     cap = read_capture(ctx.capture_dir, verify="header")
     pre = Preprocessor(cfg, cfg.segmenter.create(ctx.registry), cfg.clip.create(ctx.registry),
                        cfg.dino.create(ctx.registry))
     index = pre.run(cap, ctx.preprocess_dir, log=ctx.log)
-    used = sum(f["used"] for f in index["frames"])
-    ctx.log(f"preprocess: {used}/{len(index['frames'])} frames usable ({index['reused_from_cache']} from cache); "
+    used = len(index.used())
+    ctx.log(f"preprocess: {used}/{len(index.frames)} frames usable ({index.reused_from_cache} from cache); "
             f"report: {ctx.preprocess_dir / 'report.md'}")
     if used == 0:
         from ..errors import GautoaoError

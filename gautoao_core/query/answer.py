@@ -1,8 +1,8 @@
 """The 3D query of one (object, part) on a loaded scene, and the files of a result folder
 (:class:`gautoao_core.api.Scene` selects the part, calls :func:`run_query`, computes the pose).
 
-``results/<task-slug>/`` gets ``result.json`` (object, task, part, T_E_O 4x4, T_W_O, grasp,
-confidence, counts, timings, versions), ``part.ply`` (the scene's Gaussian centres, the part in
+``results/<task-slug>/`` gets ``result.json`` (:class:`~.result.ResultRecord`: object, task, part,
+T_E_O 4x4, T_W_O, confidence, counts, timings, source, versions), ``part.ply`` (the scene's Gaussian centres, the part in
 red), ``heatmap_<k>.png`` (part relevancy over the rendered colours at capture views).
 """
 
@@ -16,12 +16,13 @@ from typing import Any
 
 import numpy as np
 
-from ..capture import atomic_write_bytes, atomic_write_json, encode_png
+from ..capture import atomic_write_bytes, encode_png
 from ..geometry import raster_K
 from .config import QueryConfig
 from .engine import QueryResult, QueryScene, query_gautoao, query_langsplat, render_channels, text_embeddings
 from .gripper import ToolModel
 from .relevancy import CANONICAL_NEGATIVES
+from .result import RESULT_FILE, AnswerSource, ResultRecord
 
 #: part.ply's colours: the part's Gaussians, the rest of the object's, the others' (``gautoao export --part`` reads them).
 PART_RGB, OBJECT_RGB, OTHER_RGB = (230, 40, 30), (110, 150, 220), (150, 150, 150)
@@ -44,7 +45,8 @@ class SceneContext:
     width: int
     height: int
     T_W_E: np.ndarray | None     # current arm pose (last capture frame) for T_W_O
-    grasp: dict[str, Any] = field(default_factory=dict)
+    #: the capture the views come from (result.json ``source``)
+    source: AnswerSource = field(default_factory=lambda: AnswerSource(path=None, frames=0))
     vocabulary: list[str] = field(default_factory=list)
     synonyms: dict[str, list[str]] = field(default_factory=dict)
     description: str | None = None
@@ -109,8 +111,8 @@ def write_points_ply(path: Path, points: np.ndarray, colours: np.ndarray) -> Non
     atomic_write_bytes(path, header + rec.tobytes())
 
 
-def write_result(sc: SceneContext, res: QueryResult, result: dict[str, Any], out_dir: Path, heatmap_views: int
-                 ) -> dict[str, Any]:
+def write_result(sc: SceneContext, res: QueryResult, result: ResultRecord, out_dir: Path, heatmap_views: int
+                 ) -> ResultRecord:
     """Write a result folder (part.ply, heatmap_<k>.png, result.json) under ``out_dir``; returns
     ``result`` with the heat-map file names and the time the outputs took added."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -124,7 +126,7 @@ def write_result(sc: SceneContext, res: QueryResult, result: dict[str, Any], out
         name = f"heatmap_{k}.png"
         atomic_write_bytes(out_dir / name, encode_png(img))
         heat_files.append(name)
-    timings = {**result.get("timings_s", {}), "outputs_s": round(time.perf_counter() - t0, 4)}
-    result = {**result, "heatmaps": heat_files, "timings_s": timings}
-    atomic_write_json(out_dir / "result.json", result)
+    timings = {**result.timings_s, "outputs_s": round(time.perf_counter() - t0, 4)}
+    result = result.model_copy(update={"heatmaps": heat_files, "timings_s": timings})
+    result.write(out_dir / RESULT_FILE)
     return result

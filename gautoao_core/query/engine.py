@@ -55,6 +55,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from ..errors import GautoaoError
 from ..types import LEVELS
 from .gripper import ToolModel
+from .outputs import DinoForeground, QueryResult
 from .relevancy import relevancy
 
 
@@ -170,28 +171,6 @@ class QueryScene:
             x = _fill_features(self, name)
             self.cache[key] = np.sqrt(np.einsum("ij,ij->i", x, x, dtype=np.float32)).astype(np.float32)
         return self.cache[key]
-
-
-@dataclass
-class QueryResult:
-    """Gaussian index sets and per-Gaussian scores of one query."""
-
-    mode: str
-    object_set: np.ndarray        # int indices (all Gaussians in langsplat mode)
-    part_set: np.ndarray          # int indices
-    part_relevancy: np.ndarray    # (N,) float32, relevancy used to pick the part
-    object_relevancy: np.ndarray  # (N,) float32 (zeros in langsplat mode)
-    level: str                    # level of the part query
-    seed: int = -1
-    info: dict[str, Any] = field(default_factory=dict)
-    #: (K, D) the negatives ``part_relevancy`` was computed against (the canonical ones, plus the
-    #: object phrase in GauTOAO mode with ``object_as_negative``); renders of the part map use them too
-    part_negatives: np.ndarray | None = None
-
-    @property
-    def confidence(self) -> float:
-        """Mean part relevancy over the part set (0..1)."""
-        return float(self.part_relevancy[self.part_set].mean()) if len(self.part_set) else 0.0
 
 
 def _unit(x: np.ndarray) -> np.ndarray:
@@ -317,6 +296,8 @@ def render_channels(splatter: Any, scene: QueryScene, channels: np.ndarray, view
             parts.append(out.colors[0].numpy())
             if depth is None:
                 depth, alpha = out.depths[0, ..., 0].numpy(), out.alphas[0, ..., 0].numpy()
+    if depth is None or alpha is None:
+        raise GautoaoError("render_channels: no channels to render (channels has 0 columns)")
     return np.concatenate(parts, axis=2), depth, alpha
 
 
@@ -333,7 +314,7 @@ def view_subset(scene: QueryScene, keep: np.ndarray, max_gaussians: int) -> tupl
 
 
 def dino_foreground(splatter: Any, scene: QueryScene, obj_rel: np.ndarray, keep: np.ndarray, size: int,
-                    frame_on: np.ndarray | None = None, max_gaussians: int = 0) -> dict[str, Any]:
+                    frame_on: np.ndarray | None = None, max_gaussians: int = 0) -> DinoForeground:
     """Render DINO + object relevancy of ``keep`` (at most ``max_gaussians`` of them, 0 = all, see
     :func:`view_subset`) from the virtual view framed on ``frame_on``; PCA-1 mask with an automatic sign."""
     view, K = virtual_view(scene.means[keep if frame_on is None else frame_on], size)
@@ -358,8 +339,8 @@ def dino_foreground(splatter: Any, scene: QueryScene, obj_rel: np.ndarray, keep:
     mask = pos if sign > 0 else neg
     dino_img = np.zeros(alpha.shape + (scene.dino.shape[1],), np.float32)
     dino_img[covered] = feats
-    return {"view": view, "K": K, "mask": mask, "relevancy": rel, "depth": depth, "dino": dino_img,
-            "alpha": alpha, "sign": sign, "coverage": float(mask.sum() / covered.sum())}
+    return DinoForeground(view=view, K=K, mask=mask, relevancy=rel, depth=depth, dino=dino_img, alpha=alpha,
+                          sign=sign, coverage=float(mask.sum() / covered.sum()))
 
 
 def _mean_direction(x: np.ndarray, norms: np.ndarray, idx: np.ndarray) -> np.ndarray:
@@ -459,12 +440,12 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
     frame = solid[r >= 0.5] if (r >= 0.5).sum() >= 3 else solid
     fg = dino_foreground(splatter, scene, obj_rel, keep, opts.view_size, frame_on=frame,
                          max_gaussians=opts.view_max_gaussians)
-    score = np.where(fg["mask"], fg["relevancy"], -np.inf)
+    score = np.where(fg.mask, fg.relevancy, -np.inf)
     v, u = np.unravel_index(int(np.argmax(score)), score.shape)
-    z = float(fg["depth"][v, u])
-    K = fg["K"]
+    z = float(fg.depth[v, u])
+    K = fg.K
     p_cam = np.array([(u + 0.5 - K[0, 2]) / K[0, 0] * z, (v + 0.5 - K[1, 2]) / K[1, 1] * z, z])
-    T_E_V = np.linalg.inv(fg["view"])
+    T_E_V = np.linalg.inv(fg.view)
     p_E = T_E_V[:3, :3] @ p_cam + T_E_V[:3, 3]
     d = np.linalg.norm(scene.means[solid] - p_E, axis=1)
     near = solid[d <= max(opts.fill_radius_m, float(d.min()) + 1e-6)]
@@ -486,14 +467,14 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
         obj = flood_fill(seed, graph, scene.dino, -np.inf, allowed & join)  # membership alone decides
     else:
         contrast = {"used": False}
-        obj = flood_fill(seed, graph, scene.dino, opts.fill_similarity, allowed, reference=fg["dino"][v, u])
+        obj = flood_fill(seed, graph, scene.dino, opts.fill_similarity, allowed, reference=fg.dino[v, u])
     part_neg = np.concatenate([negatives, np.asarray(q_object, np.float32)[None]]) if opts.object_as_negative else negatives
     part_rel = relevancy(scene.clip[opts.part_level], q_part, part_neg, norms=scene.norms(opts.part_level)
                          ).astype(np.float32)
     norm = _normalise(part_rel[obj])
     cand = obj[norm > opts.part_threshold]
     part = largest_component(cand, graph, opts.part_min_piece) if len(cand) else cand
-    info = {"seed_E": scene.means[seed].tolist(), "dino_mask_coverage": fg["coverage"], "dino_sign": fg["sign"],
+    info = {"seed_E": scene.means[seed].tolist(), "dino_mask_coverage": fg.coverage, "dino_sign": fg.sign,
             "n_candidates": int(len(cand)), "n_solid": int(len(solid)), "fill": opts.fill_reference, "contrast": contrast,
             "gripper": gripper}
     return QueryResult("gautoao", obj, part, part_rel, obj_rel, opts.part_level, seed, info, part_neg)

@@ -31,14 +31,13 @@ Protocol (docs/evaluation.md):
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..capture import Capture, atomic_write_json
+from ..capture import Capture
 from ..errors import GautoaoError
 from ..geometry import raster_K
 from .answer import SceneContext, run_query
@@ -61,13 +60,15 @@ def held_out(n_frames: int, every: int) -> list[int]:
 
 def mark_held_out(preprocess_dir: Path, indices: list[int]) -> None:
     """Mark frames unused in frames.json so the reconstruct stage does not fit on them."""
-    path = preprocess_dir / "frames.json"
-    meta = json.loads(path.read_text())
-    for f in meta["frames"]:
-        if int(f["index"]) in indices:
-            f["used"] = False
-            f["reason"] = "held out for evaluation"
-    atomic_write_json(path, meta)
+    from ..preprocess.records import FramesIndex
+
+    path = preprocess_dir / FramesIndex.FILE
+    index = FramesIndex.read(path)
+    for f in index.frames:
+        if f.index in indices:
+            f.used = False
+            f.reason = "held out for evaluation"
+    index.write(path)
 
 
 def part_ids(labels_info: dict[str, Any], part: str) -> list[int]:
@@ -269,6 +270,8 @@ def evaluate_run(run_dir: Path, cfg: Any, registry: Any, views: list[int], modes
         raise GautoaoError(f"{cap_dir}: no labels.json with tasks; eval needs ground-truth labels (see docs/capture-format.md)")
     sc = scene_context(run_dir / "scene", cap_dir, registry, cfg.preprocess.clip, cfg.reconstruct.splatter, cfg.query)
     phrase = cfg.query.object or info.get("description") or info.get("object")
+    if not phrase:
+        raise GautoaoError(f"{cap_dir}: labels.json names no object; set query.object or add a description")
     part_class = str(info.get("class") or UNCLASSED)
     train = [i for i in range(len(cap)) if i not in set(views)]
     pick = [train[k] for k in np.unique(np.linspace(0, len(train) - 1, min(label_views, len(train))).round().astype(int))]
@@ -290,6 +293,8 @@ def build_and_evaluate(cfg_data: dict[str, Any], registry: Any, run_dir: Path, *
 
     cfg = load_config(data={**cfg_data, "stages": ["preprocess"]})
     run_pipeline(cfg, registry, run_dir, log=log)
+    if cfg.capture.input is None:
+        raise GautoaoError("eval: capture.input must name the capture to evaluate")
     n = len(read_capture(Path(cfg.capture.input), verify="none"))
     views = held_out(n, holdout_every)
     mark_held_out(run_dir / "preprocess", views)

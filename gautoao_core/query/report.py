@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..capture import atomic_write_bytes
+from .result import ResultRecord
 
 _CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:2rem auto;max-width:1100px;color:#222}
@@ -94,7 +95,7 @@ def _matrix(T: list[list[float]]) -> str:
     return f'<table class="mat">{rows}</table>'
 
 
-def write_report(run_dir: Path, results: list[dict[str, Any]], result_dirs: list[Path], *,
+def write_report(run_dir: Path, results: list[ResultRecord], result_dirs: list[Path], *,
                  capture_views: list[Path], preprocess_summary: str = "", title: str = "GauTOAO result",
                  scene_dir: Path | None = None) -> Path:
     """Write ``run_dir/report.html``; the fit's curves come from ``scene_dir`` (default ``run_dir/scene``)."""
@@ -103,7 +104,7 @@ def write_report(run_dir: Path, results: list[dict[str, Any]], result_dirs: list
     history = load_fit_history(scene_dir if scene_dir is not None else run_dir / "scene")
     parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
              f"<style>{_CSS}</style></head><body>"]
-    obj = results[0]["object"] if results else ""
+    obj = results[0].object if results else ""
     parts.append(f"<h1>{html.escape(title)}</h1><p class='sub'>Object: <b>{html.escape(obj)}</b> &middot; "
                  f"{len(results)} task(s) &middot; run folder <code>{html.escape(str(run_dir))}</code></p>")
     if capture_views:
@@ -115,27 +116,27 @@ def write_report(run_dir: Path, results: list[dict[str, Any]], result_dirs: list
             parts.append(f"<p class='sub'>{html.escape(preprocess_summary)}</p>")
     parts.append(fit_section(history))
     for res, d in zip(results, result_dirs, strict=True):
-        parts.append(f"<h2>Task: &ldquo;{html.escape(res['task'])}&rdquo;</h2>")
-        parts.append(f"<p>Part: <span class='part'>{html.escape(res['part'])}</span> "
-                     f"<span class='sub'>(chosen by {html.escape(str(res['part_source']))}; "
-                     f"{html.escape(res['mode'])} query at the {html.escape(res['level'])} level; "
-                     f"confidence {res['confidence']:.2f})</span></p>")
-        if res.get("heatmaps"):
+        parts.append(f"<h2>Task: &ldquo;{html.escape(res.task)}&rdquo;</h2>")
+        parts.append(f"<p>Part: <span class='part'>{html.escape(res.part)}</span> "
+                     f"<span class='sub'>(chosen by {html.escape(res.part_source)}; "
+                     f"{html.escape(res.mode)} query at the {html.escape(res.level)} level; "
+                     f"confidence {res.confidence:.2f})</span></p>")
+        if res.heatmaps:
             parts.append("<div class='row'>")
-            for name in res["heatmaps"]:
+            for name in res.heatmaps:
                 parts.append(f"<figure>{_img(d / name, name)}<figcaption>part relevancy</figcaption></figure>")
             parts.append(colour_bar() + "</div>")
-        ext = ", ".join(f"{e * 100:.1f}" for e in res["extents_m"])
-        origin = np.asarray(res["T_E_O"])[:3, 3] * 100
-        c = res["counts"]
-        t = res["timings_s"]
-        parts.append("<div class='card'><div><h3>Pose of the part in E (T_E_O)</h3>" + _matrix(res["T_E_O"]))
+        ext = ", ".join(f"{e * 100:.1f}" for e in res.extents_m)
+        origin = np.asarray(res.T_E_O)[:3, 3] * 100
+        c = res.counts
+        t = res.timings_s
+        parts.append("<div class='card'><div><h3>Pose of the part in E (T_E_O)</h3>" + _matrix(res.T_E_O))
         parts.append(f"<p class='sub'>origin {origin[0]:+.1f}, {origin[1]:+.1f}, {origin[2]:+.1f} cm; "
                      f"extents {ext} cm along x<sub>O</sub>, y<sub>O</sub>, z<sub>O</sub></p>")
-        if res.get("T_W_O"):
-            parts.append("<h3>In the robot base frame (T_W_O, current arm pose)</h3>" + _matrix(res["T_W_O"]))
+        if res.T_W_O:
+            parts.append("<h3>In the robot base frame (T_W_O, current arm pose)</h3>" + _matrix(res.T_W_O))
         parts.append("</div><div><h3>Numbers</h3><table class='kv'>")
-        rows = [("Gaussians", c["gaussians"]), ("object Gaussians", c["object"]), ("part Gaussians", c["part"]),
+        rows = [("Gaussians", c.gaussians), ("object Gaussians", c.object), ("part Gaussians", c.part),
                 ("selection", f"{t.get('select_s', 0):.3f} s"), ("query", f"{t.get('query_s', 0):.3f} s"),
                 ("pose", f"{t.get('pose_s', 0):.3f} s")]
         for k, v in rows:

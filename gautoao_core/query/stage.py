@@ -3,7 +3,6 @@ results/ and report.html) and the loader of a built scene for queries."""
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -13,10 +12,14 @@ import numpy as np
 from ..cachefile import StaleCache, read_cache
 from ..capture import read_capture
 from ..errors import GautoaoError
+from ..preprocess.io import load_frames_index
+from ..preprocess.records import FramesIndex
+from ..reconstruct.meta import SceneMeta
 from .answer import SceneContext, slug
 from .config import QueryConfig
 from .engine import QueryScene
 from .report import write_report
+from .result import AnswerSource, ResultRecord
 
 GRAPH_FILE = "knn_graph.npz"
 
@@ -62,7 +65,7 @@ def cached_graph(scene: QueryScene, scene_dir: Path, k: int, radius: float,
         pass
 
 
-def load_query_scene(scene_dir: Path) -> tuple[QueryScene, dict[str, Any]]:
+def load_query_scene(scene_dir: Path) -> tuple[QueryScene, SceneMeta]:
     """The reconstruct stage's scene files as a QueryScene (+ their metadata)."""
     from ..reconstruct.scene import load_scene
 
@@ -77,7 +80,7 @@ def load_query_scene(scene_dir: Path) -> tuple[QueryScene, dict[str, Any]]:
                    opacities=(1 / (1 + np.exp(-m.logit_opacities))).astype(np.float32),
                    rgb=np.clip(0.5 + 0.28209479177387814 * m.sh0, 0, 1).astype(np.float32),
                    clip=clip, dino=np.asarray(feats["dino"], np.float32))
-    return q, dict(s.meta)
+    return q, s.meta
 
 
 def scene_context(scene_dir: Path, capture_dir: Path | None, registry: Any, clip_ref: Any, splatter_ref: Any,
@@ -90,37 +93,37 @@ def scene_context(scene_dir: Path, capture_dir: Path | None, registry: Any, clip
     cached_graph(scene, scene_dir, cfg.two_stage.knn, cfg.two_stage.fill_radius_m)
     cap = read_capture(capture_dir, verify="none") if capture_dir is not None and capture_dir.exists() else None
     if cap is not None:  # every capture frame (held-out ones too), with the fit's extrinsic correction
-        T_E_C = np.stack([f.T_E_C for f in cap.frames])
-        if meta.get("camera_correction") is not None:
-            T_E_C = T_E_C @ np.asarray(meta["camera_correction"], np.float64)
+        T_E_C = cap.poses()
+        correction = meta.correction()
+        if correction is not None:
+            T_E_C = T_E_C @ correction
     else:
-        T_E_C = np.asarray(meta.get("T_E_C", np.eye(4)[None]))
+        T_E_C = np.asarray(meta.T_E_C) if meta.T_E_C else np.eye(4)[None]
     if cap is not None:
         intr = cap.intrinsics
+    elif meta.intrinsics is not None:
+        intr = meta.intrinsics
     else:
-        from ..types import Intrinsics
-
-        intr = Intrinsics(**meta["intrinsics"])
+        raise GautoaoError(f"{scene_dir / SceneMeta.FILE}: no intrinsics and no capture to take them from; "
+                           "re-run the reconstruct stage or keep the run's capture folder")
     width = min(cfg.heatmap_width, intr.width)
     height = int(round(intr.height * width / intr.width))
     K = intr.scaled(width, height).K
-    info = (cap.labels_info if cap is not None else None) or meta.get("labels_info") or {}
+    info = (cap.labels_info if cap is not None else None) or meta.labels_info or {}
     parts = info.get("parts") or {}
     vocab = [str(v) for k, v in sorted(parts.items(), key=lambda kv: int(kv[0])) if int(k) >= 10]
     syn = {str(k): [str(x) for x in v] for k, v in (info.get("synonyms") or {}).items()}
     T_W_E = cap.frames[-1].T_W_E if cap is not None else None
-    grasp = {"capture": str(capture_dir) if capture_dir else None, "frames": len(T_E_C)}
-    if "grasp" in info:
-        grasp["T_E_object"] = info["grasp"]
+    source = AnswerSource(path=str(capture_dir) if capture_dir else None, frames=len(T_E_C), T_E_object=info.get("grasp"))
     return SceneContext(scene=scene, splatter=splatter_for_scene(splatter_ref, registry, meta), clip=clip_ref.create(registry),
-                        T_E_C=T_E_C, K=K, width=width, height=height, T_W_E=T_W_E, grasp=grasp,
+                        T_E_C=T_E_C, K=K, width=width, height=height, T_W_E=T_W_E, source=source,
                         vocabulary=vocab, synonyms=syn, description=info.get("description") or info.get("object"),
                         tasks=list(info.get("tasks") or []),
                         tool=tool_from_sidecar(cap.sidecar) if cap is not None else None,
-                        versions={"gautoao": __version__, "scene": str(meta.get("versions", {}).get("gautoao", ""))})
+                        versions={"gautoao": __version__, "scene": meta.versions.get("gautoao", "")})
 
 
-def run(ctx: Any) -> list[dict[str, Any]]:
+def run(ctx: Any) -> list[ResultRecord]:
     """Pipeline entry point."""
     from ..api import Scene, load_context
 
@@ -134,11 +137,10 @@ def run(ctx: Any) -> list[dict[str, Any]]:
         imgs = sorted((cap_dir / "images").glob("*.png"))
         views = [imgs[i] for i in np.unique(np.linspace(0, len(imgs) - 1, min(4, len(imgs))).round().astype(int))] if imgs else []
     pre = ""
-    idx = ctx.preprocess_dir / "frames.json"
-    if idx.exists():
-        fr = json.loads(idx.read_text())["frames"]
-        pre = f"{sum(f['used'] for f in fr)} of {len(fr)} frames used after the depth-coverage filter."
-    path = write_report(ctx.run_dir, results, [ctx.results_dir / slug(r["task"]) for r in results],
+    if (ctx.preprocess_dir / FramesIndex.FILE).exists():
+        index = load_frames_index(ctx.preprocess_dir)
+        pre = f"{len(index.used())} of {len(index.frames)} frames used after the depth-coverage filter."
+    path = write_report(ctx.run_dir, results, [ctx.results_dir / slug(r.task) for r in results],
                         capture_views=views, preprocess_summary=pre)
     ctx.log(f"report: {path}")
     return results

@@ -104,7 +104,7 @@ def moved_colours_fused(params: dict[str, Any], centre: Any, shading: dict[str, 
     else:
         R, t = torch.eye(3, dtype=means.dtype), torch.zeros(3, dtype=means.dtype)
         qa = torch.tensor([1.0, 0.0, 0.0, 0.0], dtype=means.dtype)
-    if mode:
+    if mode and shading is not None:
         L = shading["light_W"] / shading["light_W"].norm().clamp_min(1e-8)
         L_E, ambient, diffuse = R_E_W @ L, shading["ambient"], shading["diffuse"]
     else:

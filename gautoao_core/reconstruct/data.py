@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -10,6 +9,7 @@ import numpy as np
 
 from ..capture import Capture, read_png
 from ..errors import GautoaoError
+from ..preprocess.records import FramesIndex
 from ..types import Intrinsics
 
 
@@ -47,17 +47,11 @@ class Views:
                      [self.indices[k] for k in keep], [self.names[k] for k in keep])
 
 
-def preprocess_frames(preprocess_dir: Path | None) -> dict | None:
+def preprocess_frames(preprocess_dir: Path | None) -> FramesIndex | None:
     """``frames.json`` of a preprocess folder, or None when there is none."""
-    if preprocess_dir is None or not (preprocess_dir / "frames.json").exists():
+    if preprocess_dir is None or not (preprocess_dir / FramesIndex.FILE).exists():
         return None
-    try:
-        meta = json.loads((preprocess_dir / "frames.json").read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise GautoaoError(f"{preprocess_dir / 'frames.json'}: unreadable ({exc}); re-run the preprocess stage") from None
-    if not isinstance(meta, dict) or not isinstance(meta.get("frames"), list):
-        raise GautoaoError(f"{preprocess_dir / 'frames.json'}: expected an object with a 'frames' list")
-    return meta
+    return FramesIndex.read(preprocess_dir / FramesIndex.FILE)
 
 
 def used_indices(cap: Capture, preprocess_dir: Path | None) -> list[int]:
@@ -65,13 +59,13 @@ def used_indices(cap: Capture, preprocess_dir: Path | None) -> list[int]:
     meta = preprocess_frames(preprocess_dir)
     if meta is None:
         return list(range(len(cap)))
-    used = [int(f["index"]) for f in meta["frames"] if f.get("used", True)]
+    used = [f.index for f in meta.used()]
     bad = [i for i in used if not 0 <= i < len(cap)]
     if bad:
         raise GautoaoError(f"{preprocess_dir}/frames.json names frames {bad} the capture does not have ({len(cap)} frames)")
     if not used:
         raise GautoaoError(f"{preprocess_dir}/frames.json marks every frame unused (reasons: "
-                           f"{sorted({f.get('reason', '') for f in meta['frames']})}); lower preprocess.theta_d or recapture")
+                           f"{sorted({f.reason for f in meta.frames})}); lower preprocess.theta_d or recapture")
     return used
 
 
@@ -110,6 +104,6 @@ def load_views(cap: Capture, indices: list[int], *, masks_dir: Path | None = Non
         rgbs.append(rgb.astype(np.float32) / 255.0)
         depths.append(np.nan_to_num(depth, nan=0.0).astype(np.float32))
         masks.append(mask)
-    poses = np.stack([cap.frames[i].T_E_C for i in indices]) if T_E_C is None else np.asarray(T_E_C, np.float64)
+    poses = np.stack([cap.pose(i) for i in indices]) if T_E_C is None else np.asarray(T_E_C, np.float64)
     return Views(np.stack(rgbs), np.stack(depths), np.stack(masks), poses, fit_intr, list(indices),
                  [cap.frames[i].name for i in indices])

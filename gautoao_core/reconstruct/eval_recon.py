@@ -169,7 +169,7 @@ def main(args: Any) -> int:
         out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="gautoao-eval-recon-"))
         capture_dir, cfg = build_demo_capture(out, registry, overrides, log=log)
         cfg = load_config(data=None, overrides=[]) if cfg is None else cfg
-        work = out
+        work: Path | None = out
     else:
         capture_dir = Path(args.path)
         if (capture_dir / "capture" / "transforms.json").exists():  # a run folder was given
@@ -177,8 +177,8 @@ def main(args: Any) -> int:
         cfg = load_config(args.config, overrides) if args.config else load_config(None, overrides)
         work = Path(args.out) if args.out else None
     resolve(cfg, registry, stages=["reconstruct"])
-    pre = capture_dir.parent / "preprocess"
-    pre = pre if (pre / "frames.json").exists() else None
+    pre_dir = capture_dir.parent / "preprocess"
+    pre = pre_dir if (pre_dir / "frames.json").exists() else None
     res = evaluate_capture(capture_dir, cfg.reconstruct, registry, every=args.every, preprocess_dir=pre,
                            seed=cfg.seed, log=log, work_dir=work)
     if args.json:

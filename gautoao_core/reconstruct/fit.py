@@ -85,6 +85,7 @@ class GaussianModel:
 
     @property
     def sh_degree(self) -> int:
+        assert self.sh_rest is not None  # set by __post_init__
         return int(round(math.sqrt(self.sh_rest.shape[1] + 1))) - 1
 
     def __len__(self) -> int:
@@ -604,10 +605,10 @@ class Fitter:
         out = self.splatter.rasterize(means, quats, scales, opac, colors, self.vm[k:k + 1], Ks, x1 - x0, y1 - y0)
         gt, m, dgt = (t[k:k + 1, y0:y1, x0:x1] for t in (self.rgb, self.mask, self.depth))
         band = bg = None
-        if self.bg is not None:
+        if self.bg is not None and self.band is not None:  # set together
             band = self.band[k:k + 1, y0:y1, x0:x1]
             bg = self.bg[:, y0:y1, x0:x1]
-            if self.bg_unseen is not None:
+            if self.bg_unseen is not None and self.bg_seen is not None:
                 bg = torch.where(self.bg_seen[:, y0:y1, x0:x1], bg, self.bg_unseen[:, y0:y1, x0:x1])
         weights = LossWeights(self.fc.ssim_weight, self.fc.depth_weight, self.fc.alpha_weight, self.extent)
         loss, mse = image_loss(out.colors, out.alphas, out.depths, gt, m, band, bg, dgt, weights,

@@ -328,7 +328,7 @@ def lift_langsplat(splatter: Any, model: GaussianModel, inputs: LiftInputs, cfg:
     t0 = time.perf_counter()
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    levels = [lv for lv in LEVELS if f"clip_{lv}" in inputs.features[0].sets()]
+    levels: list[str] = [lv for lv in LEVELS if f"clip_{lv}" in inputs.features[0].sets()]
     if not levels:
         raise GautoaoError("LangSplat lifting: no CLIP levels in the preprocess output")
     data = torch.from_numpy(_clip_samples(inputs, levels, 200_000, rng))
@@ -389,8 +389,8 @@ def lift_langsplat(splatter: Any, model: GaussianModel, inputs: LiftInputs, cfg:
         K[:, 1, 2] -= y0
         out = splatter.rasterize(means, quats, scales, opac, lat, vm[k:k + 1], K, x1 - x0, y1 - y0)
         tgt = torch.from_numpy(targets[k][y0:y1, x0:x1])[None]
-        val = torch.from_numpy(valids[k][y0:y1, x0:x1])[None]
-        loss = ((out.colors - tgt).abs() * val).sum() / val.sum().clamp_min(1.0)
+        valid = torch.from_numpy(valids[k][y0:y1, x0:x1])[None]
+        loss = ((out.colors - tgt).abs() * valid).sum() / valid.sum().clamp_min(1.0)
         lopt.zero_grad()
         loss.backward()
         lopt.step()

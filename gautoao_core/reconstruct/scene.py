@@ -14,9 +14,9 @@
                         <set>.weight       float32 (N,) blending-weight sum (0 = never observed)
                         langsplat.latents  float16 (N, L, 3), langsplat.levels str (L,),
                         langsplat.decoder.<param>  float32 decoder weights (LangSplat baseline)
-    meta.json         frames used, poses, intrinsics, config, versions, timings, sizes, and the
-                      ``rasterizer`` the model was fitted with (rasterize_mode, eps2d): queries
-                      render the scene that way (:func:`splatter_for_scene`)
+    meta.json         :class:`~.meta.SceneMeta`: frames used, poses, intrinsics, config, versions,
+                      timings, sizes, and the ``rasterizer`` the model was fitted with
+                      (rasterize_mode, eps2d): queries render the scene that way (:func:`splatter_for_scene`)
     fit_history.json  the fit's loss and training PSNR every 10 steps (report.html plots it)
     ckpt.pt           fit checkpoint (``--resume``)
 
@@ -47,12 +47,13 @@ import numpy as np
 from ..capture import atomic_write_bytes, atomic_write_json
 from ..errors import GautoaoError
 from .fit import GaussianModel
+from .meta import Rasterizer, SceneMeta
 
 PLY_NAME = "point_cloud.ply"
 FEATURES_NAME = "features.npz"
 EXTRAS_NAME = "extras.npz"
 HISTORY_NAME = "fit_history.json"
-META_NAME = "meta.json"
+META_NAME = SceneMeta.FILE
 CKPT_NAME = "ckpt.pt"
 PLY_FIELDS = (["x", "y", "z", "nx", "ny", "nz", "f_dc_0", "f_dc_1", "f_dc_2", "opacity"]
               + [f"scale_{i}" for i in range(3)] + [f"rot_{i}" for i in range(4)])
@@ -67,28 +68,28 @@ SPEC_FIELDS = ["spec_strength", "spec_shininess"]
 
 #: How scenes written before ``meta.json`` recorded their rasteriser were fitted: every splatter
 #: then used gsplat's classic mode with a 0.3 px^2 low-pass.
-LEGACY_RASTERIZER = {"rasterize_mode": "classic", "eps2d": 0.3}
+LEGACY_RASTERIZER = Rasterizer(rasterize_mode="classic", eps2d=0.3)
 
 
-def rasterizer_of(splatter: Any) -> dict[str, Any] | None:
+def rasterizer_of(splatter: Any) -> Rasterizer | None:
     """``{rasterize_mode, eps2d}`` of a splatter whose options have both (the built-in ones), else None."""
     o = getattr(splatter, "options", None)
     if o is None or not hasattr(o, "rasterize_mode") or not hasattr(o, "eps2d"):
         return None
-    return {"rasterize_mode": str(o.rasterize_mode), "eps2d": float(o.eps2d)}
+    return Rasterizer(rasterize_mode=str(o.rasterize_mode), eps2d=float(o.eps2d))
 
 
-def splatter_for_scene(ref: Any, registry: Any, meta: Mapping[str, Any]) -> Any:
+def splatter_for_scene(ref: Any, registry: Any, meta: SceneMeta) -> Any:
     """The splatter of config reference ``ref``, set to rasterise as the scene was fitted
-    (``meta["rasterizer"]``; :data:`LEGACY_RASTERIZER` for scenes without the record). A model fitted
+    (``meta.rasterizer``; :data:`LEGACY_RASTERIZER` for scenes without the record). A model fitted
     in one mode renders differently in the other, so the scene's record wins over the config's
     options. Splatters without these options are created as configured."""
     splatter = ref.create(registry)
-    want = meta.get("rasterizer") or LEGACY_RASTERIZER
+    want = meta.rasterizer or LEGACY_RASTERIZER
     have = rasterizer_of(splatter)
     if have is None or have == want:
         return splatter
-    opts = splatter.options.model_copy(update={k: want[k] for k in ("rasterize_mode", "eps2d")})
+    opts = splatter.options.model_copy(update=want.model_dump())
     return registry.create(ref.kind, ref.plugin, opts)
 
 
@@ -113,6 +114,7 @@ def ply_bytes(model: GaussianModel, sh_rest: np.ndarray | None = None) -> bytes:
         rec[f"f_rest_{i}"] = rest[:, i]
     for i, a in enumerate("xyz"):
         rec[a] = model.means[:, i]
+    assert model.normals is not None  # set by GaussianModel.__post_init__
     for i, a in enumerate(("nx", "ny", "nz")):
         rec[a] = model.normals[:, i]
     for i in range(3):
@@ -328,13 +330,15 @@ class Scene:
 
     model: GaussianModel
     features: FeatureStore
-    meta: dict[str, Any]
+    meta: SceneMeta
 
 
 def save_scene(scene_dir: str | Path, model: GaussianModel, feature_arrays_: dict[str, np.ndarray] | None,
-               meta: dict[str, Any]) -> dict[str, Any]:
-    """Write the PLY, extras.npz, the features sidecar (if any) and meta.json atomically; returns file sizes."""
+               meta: SceneMeta | Mapping[str, Any]) -> dict[str, int]:
+    """Write the PLY, extras.npz, the features sidecar (if any) and meta.json atomically; returns file
+    sizes. A mapping ``meta`` is validated as a :class:`SceneMeta` first."""
     d = Path(scene_dir)
+    record = meta if isinstance(meta, SceneMeta) else SceneMeta.from_data(dict(meta), d / META_NAME)
     d.mkdir(parents=True, exist_ok=True)
     write_ply(d / PLY_NAME, model)
     atomic_write_bytes(d / EXTRAS_NAME, npz_bytes(extra_arrays(model)))
@@ -344,7 +348,7 @@ def save_scene(scene_dir: str | Path, model: GaussianModel, feature_arrays_: dic
         sizes[FEATURES_NAME] = (d / FEATURES_NAME).stat().st_size
     elif (d / FEATURES_NAME).exists():
         os.unlink(d / FEATURES_NAME)  # a stale sidecar would not match the new Gaussians
-    atomic_write_json(d / META_NAME, meta)
+    record.write(d / META_NAME)
     return sizes
 
 
@@ -380,8 +384,5 @@ def load_scene(scene_dir: str | Path) -> Scene:
                     (".basis", ".mean")) and v.shape[0] != len(model):
                 raise GautoaoError(f"{d / FEATURES_NAME}: {k} has {v.shape[0]} rows but the PLY has {len(model)} "
                                    "Gaussians; the files are from different runs")
-    try:
-        meta = json.loads((d / META_NAME).read_text()) if (d / META_NAME).exists() else {}
-    except json.JSONDecodeError as exc:
-        raise GautoaoError(f"{d / META_NAME}: corrupt ({exc})") from None
+    meta = SceneMeta.read(d / META_NAME) if (d / META_NAME).exists() else SceneMeta()
     return Scene(model, FeatureStore(raw), meta)

@@ -24,10 +24,9 @@ from .config import ReconstructConfig
 from .data import Views, load_views, preprocess_frames, used_indices
 from .fit import FitResult, Fitter, GaussianModel, torch_threads
 from .init import fused_cloud
+from .meta import FitRecord, SceneMeta
 from .poses import PoseCorrection, correction_of, poses_from_capture, refine_icp
-from .scene import CKPT_NAME, bytes_per_gaussian, feature_arrays, rasterizer_of, save_fit_history, save_scene
-
-SCENE_FORMAT = 1
+from .scene import CKPT_NAME, META_NAME, bytes_per_gaussian, feature_arrays, rasterizer_of, save_fit_history, save_scene
 
 
 @dataclass
@@ -40,7 +39,7 @@ class BuildResult:
     timings: dict[str, float] = field(default_factory=dict)
     corrections: list[PoseCorrection] = field(default_factory=list)
     features: dict[str, np.ndarray] = field(default_factory=dict)
-    meta: dict[str, Any] = field(default_factory=dict)
+    meta: SceneMeta = field(default_factory=SceneMeta)
 
 
 def prepare_views(cap: Capture, indices: list[int], rc: ReconstructConfig, *, masks_dir: Path | None,
@@ -115,7 +114,7 @@ def build_scene(cap: Capture, rc: ReconstructConfig, registry: Any, *, scene_dir
     model = fit.model
     if fit.camera_correction is not None:
         views.T_E_C = views.T_E_C @ fit.camera_correction
-        c = correction_summary(fit.camera_correction)
+        c = correction_summary(fit.camera_correction) or {}
         log(f"[reconstruct] extrinsic correction: {c['translation_mm']:.2f} mm, {c['rotation_deg']:.3f} deg")
     features: dict[str, np.ndarray] = {}
     weights: dict[str, np.ndarray] = {}
@@ -124,7 +123,7 @@ def build_scene(cap: Capture, rc: ReconstructConfig, registry: Any, *, scene_dir
     if rc.lift.mode != "none" and pre_meta is None:
         log("[reconstruct] no preprocess output (RUN/preprocess/frames.json): the scene is saved without features")
         lift_info["mode"] = "none"
-    elif rc.lift.mode != "none":
+    elif rc.lift.mode != "none" and preprocess_dir is not None:  # pre_meta is None without it
         with torch_threads(rc.fit.torch_threads):
             features, weights, langsplat = _lift_all(splatter, model, views, cap, rc, preprocess_dir, timings,
                                                      lift_info, seed, log)
@@ -132,39 +131,37 @@ def build_scene(cap: Capture, rc: ReconstructConfig, registry: Any, *, scene_dir
                             langsplat=langsplat) if (features or langsplat) else None
     if arrays is not None:
         bpg = bytes_per_gaussian(arrays, len(model))
-        bpg["ply"] += 12.0 * model.sh_rest.shape[1]  # f_rest_* floats
+        bpg["ply"] += 12.0 * np.asarray(model.sh_rest).shape[1]  # f_rest_* floats
         lift_info["bytes_per_gaussian"] = {k: round(v, 1) for k, v in bpg.items()}
         lift_info["mb_at_100k_gaussians"] = round((bpg["ply"] + bpg["features"]) * 100_000 / 1e6 + bpg["shared_bytes"] / 1e6, 1)
-    excluded = [{"index": f["index"], "name": f.get("name"), "reason": f.get("reason", "")}
-                for f in (pre_meta or {}).get("frames", []) if not f.get("used", True)]
+    excluded = [{"index": f.index, "name": f.name, "reason": f.reason}
+                for f in (pre_meta.frames if pre_meta is not None else []) if not f.used]
     intr = cap.intrinsics
-    meta = {
-        "format": "gautoao-scene", "version": SCENE_FORMAT, "frame": _frame_label(cap),
-        "pose_source": None if cap.pose_source is None else {k: cap.pose_source.get(k) for k in ("estimator", "source_capture")}
+    meta = SceneMeta(
+        frame=_frame_label(cap),
+        pose_source=None if cap.pose_source is None else {k: cap.pose_source.get(k) for k in ("estimator", "source_capture")}
         | {"frame": (cap.pose_source.get("report") or {}).get("frame")},
-        "n_gaussians": len(model), "extent_m": round(fit.extent, 5),
-        "capture": str(cap.root), "frames_used": views.names, "frame_indices": views.indices,
-        "frames_excluded": excluded, "T_E_C": views.T_E_C.tolist(),
-        "pose_refinement": {"method": rc.poses.refine, "corrections": [c.as_dict() for c in corrections]},
-        "pose_orthonormalisation": {"largest_correction": cap.pose_correction, "tolerance": ORTHONORMAL_TOL},
-        "intrinsics": {"width": intr.width, "height": intr.height, "fx": intr.fx, "fy": intr.fy, "cx": intr.cx,
-                       "cy": intr.cy, "distortion": list(intr.distortion)},
-        "fit_size": [views.width, views.height], "labels_info": cap.labels_info, "shading": fit.shading,
-        "rasterizer": rasterizer_of(splatter),
-        "T_W_C": None if cap.T_W_C is None else cap.T_W_C.tolist(),
-        "camera_correction": None if fit.camera_correction is None else fit.camera_correction.tolist(),
-        "camera_correction_summary": correction_summary(fit.camera_correction),
-        "fit": {"steps": fit.steps, "history": fit.history[-5:], "densify": fit.densify_log},
-        "lifting": lift_info, "config": config if config is not None else rc.model_dump(mode="json"),
-        "versions": _versions(rc.splatter), "timings_s": {k: round(v, 3) for k, v in timings.items()},
-    }
+        n_gaussians=len(model), extent_m=round(fit.extent, 5),
+        capture=str(cap.root), frames_used=views.names, frame_indices=views.indices,
+        frames_excluded=excluded, T_E_C=views.T_E_C.tolist(),
+        pose_refinement={"method": rc.poses.refine, "corrections": [c.as_dict() for c in corrections]},
+        pose_orthonormalisation={"largest_correction": cap.pose_correction, "tolerance": ORTHONORMAL_TOL},
+        intrinsics=intr,
+        fit_size=[views.width, views.height], labels_info=cap.labels_info, shading=fit.shading,
+        rasterizer=rasterizer_of(splatter),
+        T_W_C=None if cap.T_W_C is None else cap.T_W_C.tolist(),
+        camera_correction=None if fit.camera_correction is None else fit.camera_correction.tolist(),
+        camera_correction_summary=correction_summary(fit.camera_correction),
+        fit=FitRecord(steps=fit.steps, history=fit.history[-5:], densify=fit.densify_log),
+        lifting=lift_info, config=config if config is not None else rc.model_dump(mode="json"),
+        versions=_versions(rc.splatter), timings_s={k: round(v, 3) for k, v in timings.items()},
+    )
     t0 = time.perf_counter()
     sizes = save_scene(scene_dir, model, arrays, meta)
     save_fit_history(scene_dir, fit.history, fit.densify_log)
     timings["save"] = round(time.perf_counter() - t0, 3)
-    meta["files_bytes"] = sizes
-    meta["timings_s"] = timings
-    save_scene_meta(scene_dir, meta)
+    meta = meta.model_copy(update={"files_bytes": sizes, "timings_s": timings})
+    meta.write(Path(scene_dir) / META_NAME)
     log(f"[reconstruct] scene: {len(model)} Gaussians, files {', '.join(f'{k} {v / 1e6:.1f} MB' for k, v in sizes.items())}")
     return BuildResult(model, views, fit, timings, corrections, features, meta)
 
@@ -209,13 +206,6 @@ def _frame_label(cap: Capture) -> str:
         return "E (end-effector); camera axes OpenCV"
     return (f"object frame of pose estimator {cap.pose_source.get('estimator', '?')} (not the end-effector frame); "
             "camera axes OpenCV")
-
-
-def save_scene_meta(scene_dir: Path, meta: dict[str, Any]) -> None:
-    from ..capture import atomic_write_json
-    from .scene import META_NAME
-
-    atomic_write_json(Path(scene_dir) / META_NAME, meta)
 
 
 def run(ctx: Any) -> BuildResult:

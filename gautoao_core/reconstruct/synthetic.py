@@ -14,10 +14,12 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ..capture import CaptureWriter, atomic_write_png, frame_name
+from ..errors import GautoaoError
 from ..geometry import make_T, rotvec_to_matrix
 from ..types import LEVELS, ArmState, Frame, Intrinsics
 
@@ -41,13 +43,13 @@ def _texture(p_e: np.ndarray, part: np.ndarray) -> np.ndarray:
 def _camera_pose() -> np.ndarray:
     """T_W_C: camera 0.25 m from the TCP region, looking along +y of W (OpenCV axes)."""
     R = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # columns: cam x,y,z in W
-    return make_T(R, [0.0, -0.25, 0.125])
+    return make_T(R, np.array([0.0, -0.25, 0.125]))
 
 
 def _arm_pose(angle: float, tilt: float) -> np.ndarray:
     """T_W_E: TCP at the origin, E's z axis up (tilted a little), turned by ``angle`` about it."""
-    R = rotvec_to_matrix([tilt, 0.0, 0.0]) @ rotvec_to_matrix([0.0, 0.0, angle])
-    return make_T(R, [0.0, 0.0, 0.0])
+    R = rotvec_to_matrix(np.array([tilt, 0.0, 0.0])) @ rotvec_to_matrix(np.array([0.0, 0.0, angle]))
+    return make_T(R, np.zeros(3))
 
 
 #: Lambertian terms of the optional shading (``highlight``); the light is fixed in W.
@@ -176,10 +178,12 @@ def write_synthetic_preprocess(capture_root: str | Path, out: str | Path, *, str
     dino = part_features(dino_dim, 99)
     for i, fr in enumerate(cap.frames):
         labels = cap.load_labels(i)
+        if labels is None:
+            raise GautoaoError(f"{capture_root}: frame {fr.name} has no labels image; synthetic features need one")
         mask = labels > 0
         atomic_write_png(out / "masks" / f"{fr.name}.png", (mask * 255).astype(np.uint8))
         lab = downsample_index(labels, stride).astype(int)  # as the preprocess stage samples its index maps
-        arrays = {}
+        arrays: dict[str, Any] = {}
         for lvl, feats in level_feats.items():
             arrays[f"clip_{lvl}"] = np.where((lab > 0)[..., None], feats[np.clip(lab - 10, 0, 2)], 0).astype(np.float16)
         arrays["dino"] = np.where((lab > 0)[..., None], dino[np.clip(lab - 10, 0, 2)], 0).astype(np.float16)

@@ -33,7 +33,7 @@ from numba import njit, prange
 # numba and trying it first prints a NumbaWarning at the first parallel call. NUMBA_THREADING_LAYER
 # set by the user still wins.
 if "NUMBA_THREADING_LAYER" not in os.environ:
-    numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
+    numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]  # type: ignore[attr-defined]
 
 from .projection import ALPHA_MAX, ALPHA_THRESHOLD, T_EPS, TILE_SIZE
 

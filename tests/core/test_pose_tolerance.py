@@ -118,7 +118,7 @@ def test_the_run_records_the_largest_correction(capture_dir, tmp_path):
                                             "fit": {"init_max_points": 100}, "lift": {"mode": "none"}}})
     logs: list[str] = []
     run_pipeline(cfg, load_registry(), tmp_path / "run", log=logs.append)
-    rec = load_scene(tmp_path / "run" / "scene").meta["pose_orthonormalisation"]
+    rec = load_scene(tmp_path / "run" / "scene").meta.pose_orthonormalisation
     assert rec["largest_correction"] == read_capture(root).pose_correction > 1e-5
     assert rec["tolerance"] == ORTHONORMAL_TOL
     assert any("re-orthonormalised" in ln and f"{rec['largest_correction']:.2e}" in ln for ln in logs)

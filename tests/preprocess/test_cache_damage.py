@@ -37,7 +37,7 @@ def test_damaged_preprocess_caches_are_recomputed(mock_registry, tmp_path, how):
     assert sorted(n.split()[1] for n in notes) == sorted(str(p) for p in damaged), logs
     assert all(n.endswith("rebuilding it") and "\n" not in n for n in notes)
     # frame 2 came from its cache; frames 0 and 1 were recomputed, all equal to the first run
-    assert load_frames_index(pre)["reused_from_cache"] == 1
+    assert load_frames_index(pre).reused_from_cache == 1
     for n, d in want.items():
         np.testing.assert_array_equal(load_frame_features(pre, n).dino, d)
 
@@ -50,5 +50,5 @@ def test_a_frame_entry_of_the_wrong_shape_is_recomputed(mock_registry, tmp_path)
     entry.write_text(json.dumps({"key": key, "used": False}))  # the right key, but not an entry
     logs = _run(mock_registry, out, ["preprocess"])
     assert any(str(entry) in ln and "StaleCache" in ln for ln in logs), logs
-    assert load_frames_index(out / "preprocess")["reused_from_cache"] == 2
+    assert load_frames_index(out / "preprocess").reused_from_cache == 2
     assert json.loads(entry.read_text())["used"] is True

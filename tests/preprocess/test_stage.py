@@ -35,11 +35,11 @@ def test_preprocess_layout_and_cache(mock_registry, tmp_path):
     _run(mock_registry, out)
     pre = out / "preprocess"
     index = load_frames_index(pre)
-    assert [f["used"] for f in index["frames"]] == [True, True, True]
-    assert index["clip_dim"] == 8 and index["dino_dim"] == 4 and index["feature_size"] == [16, 12]
+    assert [f.used for f in index.frames] == [True, True, True]
+    assert index.clip_dim == 8 and index.dino_dim == 4 and index.feature_size == [16, 12]
     ff = load_frame_features(pre, "frame_00000")
     # index maps at full size (mask_stride 1), features at half (feature_stride 2)
-    assert ff.seg["part"].shape == (24, 32) and ff.emb["part"].shape == (1, 8) and index["mask_stride"] == 1
+    assert ff.seg["part"].shape == (24, 32) and ff.emb["part"].shape == (1, 8) and index.mask_stride == 1
     dense = ff.clip_dense("part")
     assert np.allclose(np.linalg.norm(dense[12, 16]), 1, atol=1e-2) and np.all(dense[0, 0] == 0)
     assert ff.dino.shape == (12, 16, 4)
@@ -49,11 +49,11 @@ def test_preprocess_layout_and_cache(mock_registry, tmp_path):
     assert "3 of 3 frames used" in report and "theta_d = 0.50" in report
     # a second run of the stage alone recomputes nothing
     _run(mock_registry, out, stages=["preprocess"])
-    assert load_frames_index(pre)["reused_from_cache"] == 3
+    assert load_frames_index(pre).reused_from_cache == 3
     # an option change invalidates the cache
     _run(mock_registry, out, stages=["preprocess"], feature_stride=4, mask_stride=2)
     idx = load_frames_index(pre)
-    assert idx["reused_from_cache"] == 0 and idx["feature_size"] == [8, 6]
+    assert idx.reused_from_cache == 0 and idx.feature_size == [8, 6]
     assert load_frame_features(pre, "frame_00000").seg["part"].shape == (12, 16)
 
 
@@ -73,8 +73,8 @@ def test_frames_without_usable_mask_are_excluded(mock_registry, tmp_path):
     with pytest.raises(GautoaoError, match="no frame has a usable object mask"):
         _run(mock_registry, tmp_path / "run", isolation={"center_E": [0, 0, 2.0], "radius_m": 0.1})
     index = load_frames_index(tmp_path / "run" / "preprocess")
-    assert not any(f["used"] for f in index["frames"])
-    assert "no usable object mask" in index["frames"][0]["reason"]
+    assert not any(f.used for f in index.frames)
+    assert "no usable object mask" in index.frames[0].reason
     assert not (tmp_path / "run" / "preprocess" / "features" / "frame_00000.npz").exists()
 
 
@@ -90,7 +90,7 @@ def test_dino_pca_projection(mock_registry, tmp_path):
     _run(mock_registry, out, dino_pca_dim=2)
     pre = out / "preprocess"
     idx = load_frames_index(pre)
-    assert idx["dino_dim"] == 2 and idx["dino_model_dim"] == 4
+    assert idx.dino_dim == 2 and idx.dino_model_dim == 4
     with np.load(pre / "dino_pca.npz") as z:
         comps = z["components"]
     assert np.allclose(comps @ comps.T, np.eye(2), atol=1e-5)

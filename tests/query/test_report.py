@@ -9,6 +9,7 @@ import numpy as np
 from gautoao_core.capture import encode_png
 from gautoao_core.query.answer import heat_colours
 from gautoao_core.query.report import write_report
+from gautoao_core.query.result import AnswerSource, Counts, ResultRecord
 from gautoao_core.reconstruct.scene import save_fit_history
 
 
@@ -26,10 +27,12 @@ def _result(d):
     d.mkdir(parents=True)
     (d / "heatmap_0.png").write_bytes(encode_png(np.zeros((8, 8, 3), np.uint8)))
     T = np.eye(4).tolist()
-    return {"object": "a mug", "task": "pour water", "part": "handle", "part_source": "config", "mode": "gautoao",
-            "level": "subpart", "confidence": 0.8, "heatmaps": ["heatmap_0.png"], "extents_m": [0.01, 0.02, 0.03],
-            "T_E_O": T, "T_W_O": T, "counts": {"gaussians": 900, "object": 300, "part": 40},
-            "timings_s": {"select_s": 0.001, "query_s": 0.02, "pose_s": 0.001}}
+    return ResultRecord(object="a mug", task="pour water", part="handle", part_source="config", part_raw="handle",
+                        mode="gautoao", level="subpart", confidence=0.8, heatmaps=["heatmap_0.png"],
+                        extents_m=[0.01, 0.02, 0.03], T_E_O=T, T_W_O=T,
+                        counts=Counts(gaussians=900, object=300, part=40),
+                        timings_s={"select_s": 0.001, "query_s": 0.02, "pose_s": 0.001}, query_info={}, pose={},
+                        source=AnswerSource(path=None, frames=3), versions={"gautoao": "0"})
 
 
 def _polyline(page: str, series: str) -> tuple[np.ndarray, np.ndarray]:

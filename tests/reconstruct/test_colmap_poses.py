@@ -133,7 +133,8 @@ def test_posed_capture_reconstructs(posable, posed, registry):
     res = build_scene(read_capture(dst, verify="header"), rc, registry, scene_dir=dst.parent / "scene",
                       preprocess_dir=None, log=lambda _m: None)
     assert len(res.model) > 100 and (dst.parent / "scene" / "point_cloud.ply").exists()
-    assert "not the end-effector frame" in res.meta["frame"] and res.meta["pose_source"]["estimator"] == "colmap"
+    assert res.meta.pose_source is not None and res.meta.pose_source["estimator"] == "colmap"
+    assert "not the end-effector frame" in res.meta.frame
     # The depth fused with the estimated poses has the object's true size (RMS radius, which does
     # not depend on the frame's orientation) only if the poses are metric and consistent.
     from gautoao_core.reconstruct.init import fused_cloud

@@ -11,6 +11,7 @@ import pytest
 
 from gautoao_core.cli import main
 from gautoao_core.query.answer import OBJECT_RGB, OTHER_RGB, PART_RGB, write_points_ply
+from gautoao_core.query.result import RESULT_FILE, AnswerSource, Counts, ResultRecord
 from gautoao_core.reconstruct.fit import C0, GaussianModel
 from gautoao_core.reconstruct.scene import save_scene
 
@@ -49,7 +50,10 @@ def run_dir(tmp_path):
     cols[:120] = OBJECT_RGB
     cols[10:50] = PART_RGB
     write_points_ply(d / "part.ply", model.means, cols)
-    (d / "result.json").write_text(json.dumps({"task": "put it into the vase", "part": "stem"}))
+    ResultRecord(object="a bouquet", task="put it into the vase", part="stem", part_source="given", part_raw="stem",
+                 mode="gautoao", level="subpart", T_E_O=np.eye(4).tolist(), T_W_O=None, extents_m=[0.1, 0.1, 0.1],
+                 confidence=0.5, counts=Counts(gaussians=N, object=120, part=40), timings_s={}, query_info={}, pose={},
+                 source=AnswerSource(path=None, frames=len(cams)), versions={}).write(d / RESULT_FILE)
     return run, model, cams
 
 

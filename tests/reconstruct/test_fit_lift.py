@@ -154,13 +154,14 @@ def test_stage_builds_reloadable_scene_with_both_lifting_modes(built_scene, tiny
     scene_dir = tiny_run / "scene"
     s = load_scene(scene_dir)
     meta = s.meta
-    assert "frame_00003" not in meta["frames_used"] and len(meta["frames_used"]) == 9
-    assert meta["frames_excluded"][0]["name"] == "frame_00003"
-    assert meta["n_gaussians"] == len(s.model) and len(meta["T_E_C"]) == 9
-    assert {"gautoao", "torch", "numpy"} <= set(meta["versions"])
-    assert meta["rasterizer"] == {"rasterize_mode": "antialiased", "eps2d": 0.1}  # the splatter's defaults
-    assert {"poses", "init", "fit", "lift_learning_free", "lift_langsplat"} <= set(meta["timings_s"])
-    assert meta["lifting"]["mb_at_100k_gaussians"] < 500
+    assert "frame_00003" not in meta.frames_used and len(meta.frames_used) == 9
+    assert meta.frames_excluded[0]["name"] == "frame_00003"
+    assert meta.n_gaussians == len(s.model) and len(meta.T_E_C) == 9
+    assert {"gautoao", "torch", "numpy"} <= set(meta.versions)
+    assert meta.rasterizer is not None  # the splatter's defaults:
+    assert meta.rasterizer.model_dump() == {"rasterize_mode": "antialiased", "eps2d": 0.1}
+    assert {"poses", "init", "fit", "lift_learning_free", "lift_langsplat"} <= set(meta.timings_s)
+    assert meta.lifting["mb_at_100k_gaussians"] < 500
     assert (scene_dir / "ckpt.pt").exists()
     hist = load_fit_history(scene_dir)  # every 10 steps, for report.html's curves
     assert [h["step"] for h in hist] == list(range(10, 81, 10))

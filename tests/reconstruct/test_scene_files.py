@@ -188,17 +188,19 @@ def test_a_scene_is_rendered_the_way_it_was_fitted(registry):
     import torch
 
     from gautoao_core.components import SplatterRef
+    from gautoao_core.reconstruct.meta import SceneMeta
 
     ref = SplatterRef(plugin="cpu", threads=1)  # the config: the splatter's defaults
     fitted_classic = {"rasterizer": {"rasterize_mode": "classic", "eps2d": 0.3}}
     for meta, mode, eps in ((fitted_classic, "classic", 0.3), ({}, "classic", 0.3),
                             ({"rasterizer": {"rasterize_mode": "antialiased", "eps2d": 0.1}}, "antialiased", 0.1)):
-        o = splatter_for_scene(ref, registry, meta).options
+        o = splatter_for_scene(ref, registry, SceneMeta.model_validate(meta)).options
         assert (o.rasterize_mode, o.eps2d, o.threads) == (mode, eps, 1)
     # and the two modes do render one model differently (small Gaussians, 8 px from the camera)
     args = (torch.tensor([[0.0, 0.0, 1.0], [0.01, 0.0, 1.0]]), torch.tensor([[1.0, 0, 0, 0]] * 2),
             torch.full((2, 3), 1e-3), torch.full((2,), 0.9), torch.ones(2, 1), torch.eye(4)[None],
             torch.tensor([[[300.0, 0, 16], [0, 300.0, 16], [0, 0, 1]]]), 32, 32)
-    a = splatter_for_scene(ref, registry, {"rasterizer": {"rasterize_mode": "antialiased", "eps2d": 0.1}})
-    c = splatter_for_scene(ref, registry, fitted_classic)
+    a = splatter_for_scene(ref, registry, SceneMeta.model_validate({"rasterizer": {"rasterize_mode": "antialiased",
+                                                                                    "eps2d": 0.1}}))
+    c = splatter_for_scene(ref, registry, SceneMeta.model_validate(fitted_classic))
     assert float(c.rasterize(*args).alphas.sum()) > 1.5 * float(a.rasterize(*args).alphas.sum())

@@ -1,0 +1,47 @@
+"""What the 3D query computes, in memory: :class:`QueryResult` (the object and part sets and their
+scores) and :class:`DinoForeground` (the DINO foreground of the virtual view, step 2 of the
+two-stage query in :mod:`.engine`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass
+class QueryResult:
+    """Gaussian index sets and per-Gaussian scores of one query."""
+
+    mode: str
+    object_set: np.ndarray        # int indices (all Gaussians in langsplat mode)
+    part_set: np.ndarray          # int indices
+    part_relevancy: np.ndarray    # (N,) float32, relevancy used to pick the part
+    object_relevancy: np.ndarray  # (N,) float32 (zeros in langsplat mode)
+    level: str                    # level of the part query
+    seed: int = -1
+    info: dict[str, Any] = field(default_factory=dict)
+    #: (K, D) the negatives ``part_relevancy`` was computed against (the canonical ones, plus the
+    #: object phrase in GauTOAO mode with ``object_as_negative``); renders of the part map use them too
+    part_negatives: np.ndarray | None = None
+
+    @property
+    def confidence(self) -> float:
+        """Mean part relevancy over the part set (0..1)."""
+        return float(self.part_relevancy[self.part_set].mean()) if len(self.part_set) else 0.0
+
+
+@dataclass(frozen=True)
+class DinoForeground:
+    """The DINO foreground of a virtual view (S x S pixels): its camera, renders and PCA-1 mask."""
+
+    view: np.ndarray       # (4, 4) T_V_E, the view's world-to-camera transform
+    K: np.ndarray          # (3, 3) its intrinsics (gsplat pixel centres)
+    mask: np.ndarray       # (S, S) bool foreground pixels
+    relevancy: np.ndarray  # (S, S) rendered object relevancy
+    depth: np.ndarray      # (S, S) rendered depth, metres
+    dino: np.ndarray       # (S, S, D) rendered DINO features (0 where uncovered)
+    alpha: np.ndarray      # (S, S) rendered opacity
+    sign: int              # +1 / -1: the side of the first principal component taken as foreground
+    coverage: float        # the mask's share of the covered pixels
