@@ -34,8 +34,8 @@ class AnswerSource(BaseModel):
 
     path: str | None = Field(description="The capture folder the views came from (None: the scene alone).")
     frames: int = Field(description="Capture views known to the query (heat maps are rendered at some of them).")
-    T_E_object: Matrix | None = Field(default=None, description=(
-        "The held object's pose in E from the capture's labels.json ``grasp`` (ground truth), when it has one."))
+    T_E_object: Any = Field(default=None, description=(
+        "The capture's labels.json ``grasp`` (the held object's labelled pose in E) as given, when it has one."))
 
 
 class ResultRecord(StageRecord):
