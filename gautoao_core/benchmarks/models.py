@@ -1,7 +1,8 @@
 """Per-frame preprocessing time of CLIP, DINO and SAM (hf-* plugins) at the real models' sizes.
 
-Random weights with the architectures of CLIP ViT-B/16, DINOv2-S/14 and SAM ViT-B (see
-gautoao_plugins.models.hf_bench), one 640x480 frame, on the CPU (and on the GPU too when torch
+Random weights with the architectures of CLIP ViT-B/16, DINOv2-S/14 and a SAM-family encoder
+(``--sam``: ``vit-b``, SAM ViT-B, the default and the quality choice; ``slimsam-50`` or
+``slimsam-77``, pruned SAM ViT-B, the speed choices; see gautoao_plugins.models.hf_bench), one 640x480 frame, on the CPU (and on the GPU too when torch
 sees one). Two totals: ``prompted`` is what the preprocess stage runs per frame (one SAM
 embedding, the decoder on the projected object centre, CLIP on its three masks, DINO);
 ``automatic`` replaces the prompt by the 32x32-point automatic mask generator and CLIP on
@@ -10,6 +11,7 @@ embedding, the decoder on the projected object centre, CLIP on its three masks, 
 
 from __future__ import annotations
 
+import argparse
 import os
 
 import numpy as np
@@ -25,8 +27,23 @@ def frame(height: int = 480, width: int = 640, seed: int = 0) -> np.ndarray:
     return np.clip(127 + 100 * base + rng.normal(0, 10, base.shape), 0, 255).astype(np.uint8)
 
 
-def run(json: bool = False, quick: bool = False, n_masks: int = 120, points_per_side: int = 32) -> list[dict]:
-    """Time one frame per device; ``quick``: tiny models, 4x4 grid, 6 masks (a smoke run)."""
+#: the SAM encoders --sam offers (keys of gautoao_plugins.models.hf_bench.SAM_ARCHS; kept here so
+#: the CLI parser is built without importing the hf extra)
+SAM_CHOICES = ("vit-b", "slimsam-50", "slimsam-77")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``gautoao bench models`` beyond --json and --quick."""
+    parser.add_argument("--sam", choices=SAM_CHOICES, default="vit-b",
+                        help="SAM image encoder to build: vit-b (SAM ViT-B, the quality choice), slimsam-50 or "
+                             "slimsam-77 (SlimSAM, SAM ViT-B pruned to half / a quarter of its width: the speed "
+                             "choices); default vit-b")
+
+
+def run(json: bool = False, quick: bool = False, n_masks: int = 120, points_per_side: int = 32,
+        sam: str = "vit-b") -> list[dict]:
+    """Time one frame per device; ``quick``: tiny models, 4x4 grid, 6 masks (a smoke run); ``sam``:
+    the SAM encoder (one of :data:`SAM_CHOICES`)."""
     try:
         import torch
         from gautoao_plugins.models import hf_bench
@@ -43,12 +60,13 @@ def run(json: bool = False, quick: bool = False, n_masks: int = 120, points_per_
     devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
     rows: list[dict] = []
     for device in devices:
-        clip, dino, sam = hf_bench.build(quick, device, AmgOptions(points_per_side=points_per_side))
-        t = hf_bench.bench_frame(image, masks, clip, dino, sam)
+        clip, dino, seg = hf_bench.build(quick, device, AmgOptions(points_per_side=points_per_side), sam)
+        t = hf_bench.bench_frame(image, masks, clip, dino, seg)
         for suffix in ("", "_cpu"):
             t["prompted_total" + suffix] = sum(t[k + suffix] for k in ("sam_embed", "sam_prompted", "clip_3_masks", "dino"))
             t["automatic_total" + suffix] = sum(t[k + suffix] for k in ("sam_embed", "sam_amg", "clip_masks", "dino"))
-        rows.append({"benchmark": "models", "device": device, "size": "640x480", "quick": quick, "n_masks": n_masks,
+        rows.append({"benchmark": "models", "device": device, "sam": sam, "sam_checkpoint": hf_bench.SAM_ARCHS[sam][0],
+                     "size": "640x480", "quick": quick, "n_masks": n_masks,
                      "points_per_side": points_per_side, "cpus": os.cpu_count(),
                      "torch_threads": torch.get_num_threads(), "load_avg_1m": round(os.getloadavg()[0], 2),
                      **{k: round(v, 3) for k, v in t.items()}})
@@ -58,7 +76,7 @@ def run(json: bool = False, quick: bool = False, n_masks: int = 120, points_per_
         print(f"{'stage (s/frame)':<18}" + "".join(f"{r['device'] + ' wall':>11}{'CPU':>9}" for r in rows))
         for k in keys:
             print(f"{k:<18}" + "".join(f"{r[k]:>11.3f}{r[k + '_cpu']:>9.3f}" for r in rows))
-        print(f"masks for CLIP: {n_masks}; AMG grid {points_per_side}x{points_per_side}; AMG masks kept "
+        print(f"SAM encoder: {sam} ({rows[0]['sam_checkpoint']} sizes); masks for CLIP: {n_masks}; AMG grid {points_per_side}x{points_per_side}; AMG masks kept "
               f"(random weights): {', '.join(str(int(r['amg_masks_kept'])) for r in rows)}; "
               f"load average {rows[0]['load_avg_1m']} on {rows[0]['cpus']} CPUs")
     return rows

@@ -6,8 +6,10 @@
   ``register_fn(subparsers)`` adds its parser with ``set_defaults(func=handler)`` exactly like a
   top-level command (``handler(args) -> int``);
 * a module ``gautoao_core/benchmarks/<name>.py`` exposing ``run(json: bool) -> rows`` (and
-  optionally ``quick``): it becomes ``gautoao bench <name> [--json] [--quick]`` automatically,
-  imported only when run.
+  optionally ``quick``): it becomes ``gautoao bench <name> [--json] [--quick]`` automatically.
+  It may add options with ``add_arguments(parser)``; ``run`` receives every parsed option its
+  signature names. Such modules keep their heavy imports inside ``run``: they are imported when
+  the parser is built.
 """
 
 from __future__ import annotations
@@ -51,6 +53,11 @@ def _register_module(bsub: argparse._SubParsersAction, name: str) -> None:
     p = bsub.add_parser(name, help=f"benchmark gautoao_core.benchmarks.{name}")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     p.add_argument("--quick", action="store_true", help="small sizes (a smoke run), if the benchmark supports it")
+    import importlib
+
+    add = getattr(importlib.import_module(f"gautoao_core.benchmarks.{name}"), "add_arguments", None)
+    if add is not None:
+        add(p)
     p.set_defaults(func=lambda args: _run_module(name, args))
 
 
@@ -58,9 +65,7 @@ def _run_module(name: str, args: argparse.Namespace) -> int:
     import importlib
 
     mod = importlib.import_module(f"gautoao_core.benchmarks.{name}")
-    kwargs = {"json": args.json}
-    if "quick" in inspect.signature(mod.run).parameters:
-        kwargs["quick"] = args.quick
+    kwargs = {k: getattr(args, k) for k in inspect.signature(mod.run).parameters if k != "func" and hasattr(args, k)}
     rows = mod.run(**kwargs)
     if args.json and rows is not None:
         print(json.dumps(rows, indent=2))

@@ -2,8 +2,10 @@
 
 The models are built from transformers configs with the sizes of the recommended checkpoints and
 random weights (the same layers, widths and input sizes, hence the same FLOPs): CLIP ViT-B/16
-(224 px input), DINOv2-S/14 (640x480 resized to a long side of 448) and SAM ViT-B (1024 px).
-One 640x480 frame is timed, stage by stage, the way the preprocess stage runs it:
+(224 px input), DINOv2-S/14 (640x480 resized to a long side of 448) and a SAM-family image encoder
+at 1024 px, chosen from :data:`SAM_ARCHS`: SAM ViT-B (the quality choice) or one of the SlimSAM
+checkpoints (SAM ViT-B pruned to a narrower width in the same ``SamModel`` layout; the speed
+choice). One 640x480 frame is timed, stage by stage, the way the preprocess stage runs it:
 
 * ``sam_embed``: the image embedding, once per frame;
 * ``sam_prompted``: the mask decoder on the frame's one point prompt (the projected object
@@ -26,13 +28,29 @@ from typing import Any
 
 import numpy as np
 
+from gautoao_core.errors import ConfigError
 from gautoao_core.masks import AmgOptions
 from gautoao_core.types import ImageInput, Prompts
 
+#: SAM image encoders ``gautoao bench models --sam`` builds: name -> (checkpoint whose size it has,
+#: vision width, vision MLP width). All have SAM ViT-B's 12 layers, 12 heads, 16 px patches, 14 px
+#: windows, global attention in layers 2, 5, 8, 11 and the same prompt encoder and mask decoder; the
+#: SlimSAM checkpoints' config.json files change only the two widths.
+SAM_ARCHS: dict[str, tuple[str, int, int]] = {
+    "vit-b": ("facebook/sam-vit-base", 768, 3072),
+    "slimsam-50": ("nielsr/slimsam-50-uniform", 384, 1536),
+    "slimsam-77": ("nielsr/slimsam-77-uniform", 168, 696),
+}
 
-def real_configs(quick: bool = False) -> dict[str, Any]:
-    """transformers configs of CLIP ViT-B/16, DINOv2-S/14 and SAM ViT-B (tiny ones if ``quick``)."""
+
+def real_configs(quick: bool = False, sam: str = "vit-b") -> dict[str, Any]:
+    """transformers configs of CLIP ViT-B/16, DINOv2-S/14 and the SAM encoder ``sam`` (a key of
+    :data:`SAM_ARCHS`); tiny ones if ``quick`` (whatever ``sam``)."""
     import transformers as tf
+
+    if sam not in SAM_ARCHS:
+        raise ConfigError(f"bench models: unknown SAM architecture '{sam}'; choose one of {sorted(SAM_ARCHS)}")
+    _, sam_width, sam_mlp = SAM_ARCHS[sam]
 
     if quick:
         vit = dict(hidden_size=32, intermediate_size=64, num_hidden_layers=2, num_attention_heads=2)
@@ -51,15 +69,16 @@ def real_configs(quick: bool = False) -> dict[str, Any]:
         # facebook/dinov2-small
         "dino": tf.Dinov2Config(hidden_size=384, num_hidden_layers=12, num_attention_heads=6, mlp_ratio=4,
                                 patch_size=14, image_size=518),
-        # facebook/sam-vit-base
-        "sam": tf.SamConfig(vision_config=dict(hidden_size=768, num_hidden_layers=12, num_attention_heads=12,
-                                               mlp_dim=3072, global_attn_indexes=[2, 5, 8, 11], window_size=14,
+        # facebook/sam-vit-base, or a SlimSAM checkpoint (the same but for the two widths)
+        "sam": tf.SamConfig(vision_config=dict(hidden_size=sam_width, num_hidden_layers=12, num_attention_heads=12,
+                                               mlp_dim=sam_mlp, global_attn_indexes=[2, 5, 8, 11], window_size=14,
                                                image_size=1024, patch_size=16, output_channels=256)),
     }
 
 
-def build(quick: bool = False, device: str = "cpu", amg: AmgOptions | None = None):
-    """(hf-clip extractor, hf-dino extractor, hf-sam segmenter) on random weights of the real sizes."""
+def build(quick: bool = False, device: str = "cpu", amg: AmgOptions | None = None, sam_arch: str = "vit-b"):
+    """(hf-clip extractor, hf-dino extractor, hf-sam segmenter) on random weights of the real sizes
+    (``sam_arch``: a key of :data:`SAM_ARCHS`)."""
     import torch
     import transformers as tf
 
@@ -67,7 +86,7 @@ def build(quick: bool = False, device: str = "cpu", amg: AmgOptions | None = Non
     from .hf_dino import HfDinoExtractor
     from .hf_sam import HfSamSegmenter
 
-    cfg = real_configs(quick)
+    cfg = real_configs(quick, sam_arch)
     torch.manual_seed(0)
     clip = tf.CLIPModel(cfg["clip"]).eval().to(device)
     dino = tf.Dinov2Model(cfg["dino"]).eval().to(device)

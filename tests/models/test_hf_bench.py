@@ -32,3 +32,36 @@ def test_real_configs_have_the_real_sizes():
     s = cfg["sam"].vision_config
     assert (s.hidden_size, s.num_hidden_layers, s.image_size, list(s.global_attn_indexes), s.output_channels) == (
         768, 12, 1024, [2, 5, 8, 11], 256)
+
+
+@pytest.mark.parametrize("arch, width, mlp", [("slimsam-50", 384, 1536), ("slimsam-77", 168, 696)])
+def test_slimsam_configs_change_only_the_widths(arch, width, mlp):
+    from gautoao_plugins.models.hf_bench import real_configs
+
+    base, slim = real_configs()["sam"].vision_config, real_configs(sam=arch)["sam"].vision_config
+    assert (slim.hidden_size, slim.mlp_dim) == (width, mlp)
+    same = ("num_hidden_layers", "num_attention_heads", "image_size", "patch_size", "window_size", "output_channels",
+            "global_attn_indexes")
+    assert [getattr(slim, k) for k in same] == [getattr(base, k) for k in same]
+
+
+def test_unknown_sam_architecture_is_a_config_error():
+    from gautoao_plugins.models.hf_bench import real_configs
+
+    from gautoao_core.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="slimsam-77"):
+        real_configs(sam="vit-h")
+
+
+def test_bench_models_sam_option_reaches_run(monkeypatch, capsys):
+    import gautoao_core.benchmarks.models as bench
+
+    seen = {}
+    monkeypatch.setattr(bench, "run", lambda json=False, quick=False, sam="vit-b": seen.update(sam=sam, quick=quick) or [])
+    assert main(["bench", "models", "--quick", "--sam", "slimsam-77"]) == 0
+    assert seen == {"sam": "slimsam-77", "quick": True}
+    assert set(bench.SAM_CHOICES) == set(__import__("gautoao_plugins.models.hf_bench", fromlist=["x"]).SAM_ARCHS)
+    with pytest.raises(SystemExit):
+        main(["bench", "models", "--sam", "vit-h"])
+    assert "invalid choice" in capsys.readouterr().err
