@@ -65,7 +65,10 @@ class TwoStageOptions(BaseModel):
 
     object_level: str = Field("whole", description="CLIP level of the object query (coarse).")
     part_level: str = Field("subpart", description="CLIP level of the part query (finest).")
-    view_size: int = Field(128, ge=16, description="Width and height (px) of the virtual view for the DINO mask.")
+    view_size: int = Field(64, ge=16, description=(
+        "Width and height (px) of the virtual view for the DINO mask. The view only picks the seed pixel, and the "
+        "fill then takes the seed's whole connected piece: 64 px gave the same object and part sets as 128 px on "
+        "every task of the simulated evaluation scenes, at a third less render time (docs/results.md)."))
     knn: int = Field(32, ge=2, description=(
         "Neighbours per Gaussian in the flood-fill graph (densification leaves clumps of near-identical clones: "
         "with too few neighbours the graph falls apart into islands)."))
@@ -258,6 +261,11 @@ def largest_component(nodes: np.ndarray, graph: Any, min_fraction: float = 1.0) 
     return np.sort(nodes[np.isin(lab[nodes], big)])
 
 
+def _row_norms(x: np.ndarray) -> np.ndarray:
+    """(M,) L2 norms of the rows of (M, 3) points; np.linalg.norm(axis=1) reduces along the short axis, 7x slower."""
+    return np.sqrt(np.einsum("ij,ij->i", x, x))
+
+
 def _normalise(x: np.ndarray) -> np.ndarray:
     lo, hi = float(x.min()), float(x.max())
     return (x - lo) / (hi - lo) if hi > lo else np.zeros_like(x)
@@ -279,7 +287,7 @@ def virtual_view(means: np.ndarray, size: int, fov_margin: float = 1.15) -> tupl
     up = evecs[:, 2] - (evecs[:, 2] @ fwd) * fwd
     right = np.cross(fwd, _unit(up))
     R_wc = np.stack([right, np.cross(fwd, right), fwd], axis=1)  # columns: camera x, y (down), z in E
-    radius = float(np.percentile(np.linalg.norm(means - c, axis=1), 99)) * fov_margin + 1e-3
+    radius = float(np.percentile(_row_norms(means - c), 99)) * fov_margin + 1e-3
     f = size * 0.5 / np.tan(np.radians(25))
     dist = radius / np.tan(np.radians(25)) + radius
     eye = c - fwd * dist
@@ -466,7 +474,7 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
     p_cam = np.array([(u + 0.5 - K[0, 2]) / K[0, 0] * z, (v + 0.5 - K[1, 2]) / K[1, 1] * z, z])
     T_E_V = np.linalg.inv(fg["view"])
     p_E = T_E_V[:3, :3] @ p_cam + T_E_V[:3, 3]
-    d = np.linalg.norm(scene.means[solid] - p_E, axis=1)
+    d = _row_norms(scene.means[solid] - p_E)
     near = solid[d <= max(opts.fill_radius_m, float(d.min()) + 1e-6)]
     seed = int(near[np.argmax(obj_rel[near])])
     gripper: dict[str, Any] = {"used": False}

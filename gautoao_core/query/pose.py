@@ -131,7 +131,7 @@ def part_pose(
             "part phrase, or lower the part threshold")
     pts, w = pts[keep], w[keep]
     # Canonical order: sums become independent of the input order, to the last bit.
-    order = np.lexsort((w, pts[:, 2], pts[:, 1], pts[:, 0]))
+    order = _canonical_order(pts, w)
     pts, w = pts[order], w[order]
 
     total = float(w.sum())
@@ -158,6 +158,18 @@ def part_pose(
     variances = np.array([R[:, i] @ cov @ R[:, i] for i in range(3)])
     return PartPose(T_E_O=T_E_O, T_W_O=T_W_O, bounds=bounds, extents=bounds[:, 1] - bounds[:, 0],
                     variances=variances, n_points=int(len(pts)), total_weight=total, degenerate=degenerate)
+
+
+def _canonical_order(pts: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The lexicographic order of the rows (x, y, z, weight), as ``np.lexsort`` gives it.
+
+    A stable sort on x alone gives the same permutation when no two x are equal (Gaussian centres
+    almost never share one), at a quarter of the cost; ties fall back to the full lexsort."""
+    order = np.argsort(pts[:, 0], kind="stable")
+    x = pts[order, 0]
+    if len(x) > 1 and not (x[1:] > x[:-1]).all():
+        order = np.lexsort((w, pts[:, 2], pts[:, 1], pts[:, 0]))
+    return order
 
 
 def _references(c: np.ndarray) -> list[np.ndarray]:

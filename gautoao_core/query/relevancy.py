@@ -125,7 +125,9 @@ def relevancy(
         else:
             norm = f.norm(dim=-1) if torch_mode else np.sqrt(np.einsum("ij,ij->i", f, f))
         sims = (f @ texts) / (norm.clamp_min(1e-12) if torch_mode else np.maximum(norm, 1e-12))[:, None]
-        s_neg = sims[:, p:].amax(-1) if torch_mode else sims[:, p:].max(-1)  # hardest negative decides the min
+        # hardest negative decides the min; in numpy a running maximum over the K columns, as a
+        # reduction along the short last axis is ten times slower
+        s_neg = sims[:, p:].amax(-1) if torch_mode else np.maximum.reduce([sims[:, p + j] for j in range(n.shape[0])])
         z = temperature * (sims[:, :p] - s_neg[:, None])
         r = torch.sigmoid(z) if torch_mode else _sigmoid(z)
         r[norm <= 0] = 0.0
