@@ -12,9 +12,12 @@ from numba import njit
 
 
 @njit(cache=True)
-def _grow(indptr, indices, mask, lab, queue, seed, k):
-    """Breadth-first from ``seed``: give label ``k`` to every unlabelled node of ``mask`` it reaches."""
-    lab[seed] = k
+def _walk(indptr, indices, mask, seen, queue, seed):
+    """Breadth-first from ``seed`` through the unseen nodes of ``mask``, marking them seen; returns
+    how many nodes it reached (they are ``queue[:count]``). A bool ``seen`` and an int32 ``queue``
+    take a quarter of the memory of int64 labels, so more of the walk's random reads hit the cache
+    (about a fifth less time at 100k Gaussians)."""
+    seen[seed] = True
     queue[0] = seed
     head, tail = 0, 1
     while head < tail:
@@ -22,19 +25,20 @@ def _grow(indptr, indices, mask, lab, queue, seed, k):
         head += 1
         for e in range(indptr[u], indptr[u + 1]):
             v = indices[e]
-            if mask[v] and lab[v] < 0:
-                lab[v] = k
+            if mask[v] and not seen[v]:
+                seen[v] = True
                 queue[tail] = v
                 tail += 1
+    return tail
 
 
 @njit(cache=True)
 def masked_bfs(indptr, indices, mask, seed):
     """bool (N,): the nodes reachable from ``seed`` through nodes of ``mask`` (the seed included)."""
     n = indptr.shape[0] - 1
-    lab = np.full(n, -1, np.int64)
-    _grow(indptr, indices, mask, lab, np.empty(n, np.int64), seed, 0)
-    return lab == 0
+    seen = np.zeros(n, np.bool_)
+    _walk(indptr, indices, mask, seen, np.empty(n, np.int32), seed)
+    return seen
 
 
 @njit(cache=True)
@@ -43,10 +47,12 @@ def masked_labels(indptr, indices, mask):
     first node of each piece), -1 outside the mask."""
     n = indptr.shape[0] - 1
     lab = np.full(n, -1, np.int64)
-    queue = np.empty(n, np.int64)
+    seen = np.zeros(n, np.bool_)
+    queue = np.empty(n, np.int32)
     k = 0
     for s in range(n):
-        if mask[s] and lab[s] < 0:
-            _grow(indptr, indices, mask, lab, queue, s, k)
+        if mask[s] and not seen[s]:
+            for i in range(_walk(indptr, indices, mask, seen, queue, s)):
+                lab[queue[i]] = k
             k += 1
     return lab

@@ -33,3 +33,42 @@ def test_the_small_virtual_view_gives_the_same_object_and_part():
         assert a.part == b.part and len(a.indices) > 0
         assert np.array_equal(a.object_indices, b.object_indices) and np.array_equal(a.indices, b.indices)
         assert len(a.object_indices) < len(scene)  # the fill separated the knife from the gripper
+
+
+def test_masked_bfs_reaches_the_seeds_piece_of_the_masked_graph():
+    from scipy.sparse.csgraph import connected_components
+
+    from gautoao_core.query._graph_kernels import masked_bfs
+    from gautoao_core.query.engine import knn_graph
+
+    rng = np.random.default_rng(5)
+    pts = rng.uniform(0, 1, (3000, 3))
+    graph = knn_graph(pts, 6, 0.08)
+    mask = rng.random(3000) < 0.6
+    seed = int(np.flatnonzero(~mask)[0])  # a seed outside the mask still starts the walk
+    inside = mask.copy()
+    inside[seed] = True
+    sub = graph[inside][:, inside]
+    _, lab = connected_components(sub, directed=False)
+    want = np.flatnonzero(inside)[lab == lab[np.flatnonzero(inside).searchsorted(seed)]]
+    got = np.flatnonzero(masked_bfs(graph.indptr, graph.indices, mask, seed))
+    assert np.array_equal(got, want) and len(got) > 1
+
+
+def test_masked_labels_number_the_pieces_of_the_masked_graph_in_order():
+    from scipy.sparse.csgraph import connected_components
+
+    from gautoao_core.query._graph_kernels import masked_labels
+    from gautoao_core.query.engine import knn_graph
+
+    rng = np.random.default_rng(6)
+    graph = knn_graph(rng.uniform(0, 1, (3000, 3)), 6, 0.08)
+    mask = rng.random(3000) < 0.5
+    lab = masked_labels(graph.indptr, graph.indices, mask)
+    assert (lab[~mask] == -1).all()
+    _, ref = connected_components(graph[mask][:, mask], directed=False)
+    got = lab[mask]
+    # the same partition, numbered 0, 1, ... in order of each piece's first node
+    assert len(set(zip(got.tolist(), ref.tolist(), strict=True))) == got.max() + 1 == ref.max() + 1 > 5
+    first = [int(np.flatnonzero(got == k)[0]) for k in range(got.max() + 1)]
+    assert first == sorted(first)
