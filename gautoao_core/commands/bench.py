@@ -19,6 +19,8 @@ import pkgutil
 import sys
 from collections.abc import Callable
 
+from gautoao_core.benchmarks.e2e import register as register_e2e
+
 #: name -> register_fn(subparsers). Explicit entries win over auto-discovered benchmark modules.
 BENCH_SUBCOMMANDS: dict[str, Callable[[argparse._SubParsersAction], None]] = {}
 
@@ -98,3 +100,4 @@ def _run_splat(args: argparse.Namespace) -> int:
 
 
 add_bench_subcommand("splat", _register_splat)
+add_bench_subcommand("e2e", register_e2e)  # stdlib-only module: its heavy imports run with the benchmark
