@@ -7,6 +7,7 @@ called, and :class:`Scene`, :class:`Answer` and :func:`run` (gautoao_core.api) i
 
 from typing import TYPE_CHECKING, Any
 
+from . import kernel_cache
 from .errors import GautoaoError
 from .hookspec import hookimpl
 from .registry import ComponentSpec, PluginOptions, Registry, load_registry
@@ -19,6 +20,8 @@ __all__ = ["Answer", "ComponentSpec", "GautoaoError", "PluginOptions", "Registry
            "load_registry", "run"]
 
 _API = ("Answer", "Scene", "run")
+
+kernel_cache.configure()  # before any kernel module imports numba: the cache outside the package
 
 
 def __getattr__(name: str) -> Any:

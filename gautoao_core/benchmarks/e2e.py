@@ -198,13 +198,13 @@ class CompileRecorder:
         return sum(r[1] for r in self.records)
 
     def summary(self) -> dict[str, Any]:
-        import numba
+        from gautoao_core.kernel_cache import cache_dir
 
         by_module: dict[str, float] = {}
         for name, s, _ in self.records:
             mod = name.rsplit(".", 1)[0]
             by_module[mod] = by_module.get(mod, 0.0) + s
-        return {"cache": "warm" if not self.records else "cold", "cache_dir": numba.config.CACHE_DIR or "next to the sources",
+        return {"cache": "warm" if not self.records else "cold", "cache_dir": str(cache_dir()),
                 "compiled": len(self.records), "compile_s": round(self.seconds, 3),
                 "compile_cpu_s": round(sum(r[2] for r in self.records), 3),
                 "compile_s_by_module": {k: round(v, 3) for k, v in sorted(by_module.items(), key=lambda kv: -kv[1])}}

@@ -15,9 +15,9 @@ and accumulates gradients into per-thread buffers that are summed afterwards (no
 Compiled with ``cache=True``: the first use in a fresh environment compiles these kernels and the
 projection kernels (:mod:`._numba_projection`) in about 10-20 s on 2 cores (18.6 s measured on a
 busy 2-core machine; ``gautoao bench splat`` measures it again into an empty cache); later
-processes load the cache in about 0.5 s. When the package folder is not
-writable numba uses ``NUMBA_CACHE_DIR`` or its user-wide cache; when no cache location works the
-kernels are compiled without caching (every process pays the compile cost once).
+processes load the cache in about 0.5 s. The cache is under ``~/.cache/gautoao/numba`` or
+``NUMBA_CACHE_DIR`` (:mod:`gautoao_core.kernel_cache`); when no cache location works the kernels
+are compiled without caching (every process pays the compile cost once).
 """
 
 from __future__ import annotations
