@@ -201,10 +201,16 @@ class CompileRecorder:
         from gautoao_core.kernel_cache import cache_dir
 
         by_module: dict[str, float] = {}
+        by_function: dict[str, float] = {}
         for name, s, _ in self.records:
             mod = name.rsplit(".", 1)[0]
             by_module[mod] = by_module.get(mod, 0.0) + s
+            by_function[name] = by_function.get(name, 0.0) + s  # a function compiled for two signatures sums
         return {"cache": "warm" if not self.records else "cold", "cache_dir": str(cache_dir()),
                 "compiled": len(self.records), "compile_s": round(self.seconds, 3),
                 "compile_cpu_s": round(sum(r[2] for r in self.records), 3),
-                "compile_s_by_module": {k: round(v, 3) for k, v in sorted(by_module.items(), key=lambda kv: -kv[1])}}
+                "compile_s_by_module": _rounded_desc(by_module), "compile_s_by_function": _rounded_desc(by_function)}
+
+
+def _rounded_desc(d: dict[str, float]) -> dict[str, float]:
+    return {k: round(v, 3) for k, v in sorted(d.items(), key=lambda kv: -kv[1])}

@@ -59,6 +59,8 @@ def test_compile_recorder_sees_a_fresh_compilation_once():
     assert n == 1 and len(rec.records) == 1
     name, wall, cpu = rec.records[0]
     assert name.endswith("_triple") and wall > 0 and cpu > 0
-    assert rec.summary()["cache"] == "cold" and rec.summary()["compiled"] == 1
+    summary = rec.summary()
+    assert summary["cache"] == "cold" and summary["compiled"] == 1
+    assert list(summary["compile_s_by_function"]) == [name] and summary["compile_s"] == pytest.approx(wall, abs=1e-3)
     assert _triple(1.5) == 4.5  # after the block: no longer recorded
     assert len(rec.records) == 1
