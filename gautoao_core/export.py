@@ -30,7 +30,7 @@ import numpy as np
 
 from .capture import atomic_write_bytes, atomic_write_json
 from .errors import GautoaoError
-from .reconstruct.fit import C0, GaussianModel
+from .reconstruct.gaussians import C0, GaussianModel
 from .reconstruct.scene import PLY_NAME, load_scene, ply_bytes
 
 FORMATS = ("inria", "splat")

@@ -1,5 +1,5 @@
 """Numba kernels of the fit's per-Gaussian graph: the extrinsic correction's rigid move and the
-colour model, forward and analytic backward (see :mod:`.colour`).
+colour model, forward and analytic backward (see :mod:`.appearance`).
 
 Per Gaussian, with the move (R, t, qa = quaternion of R), the camera centre c and the light
 direction L_E in E (shared by all Gaussians):
@@ -12,8 +12,8 @@ direction L_E in E (shared by all Gaussians):
     base += sum_j Y_j(d) rest_j                                  (SH degree 1: Y = C1 (-d_y, d_z, -d_x))
     colour = max(base, 0)
 
-the same as :func:`.fit.moved_params` followed by :func:`.fit.rgb_of`, whose torch ops and autograd
-cost as much as the rasteriser's forward pass at 18k Gaussians on the 2-core VM (about 25 ms a
+the same as :func:`.appearance.moved_params` followed by :func:`.appearance.rgb_of`, whose torch ops
+and autograd cost as much as the rasteriser's forward pass at 18k Gaussians on the 2-core VM (about 25 ms a
 step). The backward writes each Gaussian's share of the shared gradients (R, t, qa, L_E,
 ambient, diffuse) into a row of ``shared`` (N, 21); the caller sums them.
 """

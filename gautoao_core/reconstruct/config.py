@@ -77,7 +77,7 @@ class FitConfig(BaseModel):
         "of a turning object changes a lot between views)."))
     fused_cpu: bool = Field(True, description=(
         "On the CPU, compute the image loss (L1, SSIM, depth, alpha; gautoao_core.reconstruct.losses) and the "
-        "per-Gaussian colour model with the extrinsic correction's move (gautoao_core.reconstruct.colour) in numba "
+        "per-Gaussian colour model with the extrinsic correction's move (gautoao_core.reconstruct.appearance) in numba "
         "with hand-written gradients; false: torch ops and autograd, as on a GPU. Same results up to float "
         "rounding; on the 2-core VM the torch versions made each fit step about 1.5x as long."))
     ssim_weight: float = Field(0.2, ge=0, le=1, description="Loss = (1-w) L1 + w (1-SSIM) on masked pixels (3DGS: 0.2).")

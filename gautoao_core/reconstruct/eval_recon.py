@@ -37,8 +37,9 @@ from ..capture import read_capture
 from ..errors import GautoaoError
 from .config import ReconstructConfig
 from .data import used_indices
-from .fit import masked_psnr, render
+from .losses import masked_psnr
 from .stage import correction_summary, fit_views, prepare_views
+from .views import dilate_masks, render
 
 
 def error_regions(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray,
@@ -73,8 +74,6 @@ def outside_rim(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray,
                 background_known: np.ndarray | None) -> dict[str, float] | None:
     """{pixels, psnr (dB)} of ``pred`` (V, H, W, 3) against ``gt`` on the one-pixel ring outside
     each mask (V, H, W), where ``background_known`` (H, W) is true when given; None without pixels."""
-    from .fit import dilate_masks
-
     m = mask.astype(bool)
     ring = dilate_masks(m, 1) & ~m
     if background_known is not None:

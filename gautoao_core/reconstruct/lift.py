@@ -38,7 +38,8 @@ from ..errors import GautoaoError
 from ..progress import progress
 from ..types import LEVELS, Intrinsics
 from .config import LiftConfig
-from .fit import GaussianModel, activated, camera_tensors, mask_boxes
+from .gaussians import GaussianModel, activated
+from .views import camera_tensors, crop_view, view_boxes
 
 #: Below this weight sum a Gaussian counts as unobserved (feature left at zero).
 MIN_WEIGHT = 1e-6
@@ -165,13 +166,6 @@ class Lifted:
     renders: int
 
 
-def _crop(inputs: LiftInputs, k: int, crop: bool, margin: float) -> tuple[int, int, int, int]:
-    h, w = inputs.masks.shape[1:]
-    if not crop:
-        return 0, 0, w, h
-    return tuple(int(x) for x in mask_boxes(inputs.masks[k:k + 1], margin)[0])  # type: ignore[return-value]
-
-
 def lift_learning_free(splatter: Any, model: GaussianModel, inputs: LiftInputs, sets: list[str] | None = None, *,
                        crop: bool = True, margin: float = 0.25, log: Callable[[str], None] = print) -> Lifted:
     """Blending-weight average of the 2D features of every set over all views (module docstring)."""
@@ -186,10 +180,11 @@ def lift_learning_free(splatter: Any, model: GaussianModel, inputs: LiftInputs, 
     num = {s: torch.zeros(n, dims[s]) for s in sets}
     den = {s: torch.zeros(n) for s in sets}
     vm, Ks = camera_tensors(inputs.T_E_C, inputs.intrinsics.K)
+    boxes = view_boxes(inputs.masks, crop, margin)
     renders = 0
     for k in progress(range(len(inputs.names)), desc="lift", unit="view"):
         vf = inputs.features[k]
-        x0, y0, x1, y1 = _crop(inputs, k, crop, margin)
+        x0, y0, x1, y1 = (int(v) for v in boxes[k])
         # Target channels of this view: per set, [one-hot masks | dense features] + a validity channel.
         blocks, layout = [], []
         for s in sets:
@@ -202,10 +197,7 @@ def lift_learning_free(splatter: Any, model: GaussianModel, inputs: LiftInputs, 
                 blocks.append(np.concatenate([d, valid], -1))
                 layout.append((s, "dense", d.shape[-1]))
         target = torch.from_numpy(np.ascontiguousarray(np.concatenate(blocks, -1)))[None]
-        K = Ks[k:k + 1].clone()
-        K[:, 0, 2] -= x0
-        K[:, 1, 2] -= y0
-        g = splatter.weighted_sums(means, quats, scales, opac, target, vm[k:k + 1], K, x1 - x0, y1 - y0)
+        g = splatter.weighted_sums(means, quats, scales, opac, target, *crop_view(vm, Ks, k, boxes[k]))
         renders += 1
         c = 0
         for s, kind, m in layout:
@@ -377,17 +369,14 @@ def lift_langsplat(splatter: Any, model: GaussianModel, inputs: LiftInputs, cfg:
     lat = torch.zeros(n, 3 * len(levels), requires_grad=True)
     lopt = torch.optim.Adam([lat], lr=cfg.latent_lr)
     vm, Ks = camera_tensors(inputs.T_E_C, inputs.intrinsics.K)
-    boxes = [_crop(inputs, k, crop, margin) for k in range(len(inputs.names))]
+    boxes = view_boxes(inputs.masks, crop, margin)
     order: list[int] = []
     for _ in progress(range(cfg.latent_iterations), desc="langsplat", unit="step"):
         if not order:
             order = rng.permutation(len(inputs.names)).tolist()
         k = order.pop()
-        x0, y0, x1, y1 = boxes[k]
-        K = Ks[k:k + 1].clone()
-        K[:, 0, 2] -= x0
-        K[:, 1, 2] -= y0
-        out = splatter.rasterize(means, quats, scales, opac, lat, vm[k:k + 1], K, x1 - x0, y1 - y0)
+        x0, y0, x1, y1 = (int(v) for v in boxes[k])
+        out = splatter.rasterize(means, quats, scales, opac, lat, *crop_view(vm, Ks, k, boxes[k]))
         tgt = torch.from_numpy(targets[k][y0:y1, x0:x1])[None]
         val = torch.from_numpy(valids[k][y0:y1, x0:x1])[None]
         loss = ((out.colors - tgt).abs() * val).sum() / val.sum().clamp_min(1.0)

@@ -1,5 +1,5 @@
 """The fit's image loss: L1 + SSIM on the compared pixels, depth L1, alpha loss; in torch, and the
-same in one numba pass with a hand-written gradient.
+same in one numba pass with a hand-written gradient; and the masked PSNR the fit is measured by.
 
 The loss of one cropped view, all images (1, H, W, C):
 
@@ -22,6 +22,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from ..errors import GautoaoError
 
 
 @dataclass(frozen=True)
@@ -164,3 +166,12 @@ def image_loss(colors: Any, alphas: Any, depths: Any, gt: Any, mask: Any, band: 
         return image_loss_fused(colors, alphas, depths, gt, mask, band, bg, gt_depth, w)
     stats = ssim_stats() if callable(ssim_stats) and w.ssim > 0 else ssim_stats
     return image_loss_torch(colors, alphas, depths, gt, mask, band, bg, gt_depth, w, stats)
+
+
+def masked_psnr(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray) -> float:
+    """PSNR (dB) over the mask's pixels of float images in [0, 1]: pred/gt (..., H, W, 3), mask (..., H, W)."""
+    m = mask.astype(bool)
+    if not m.any():
+        raise GautoaoError("masked PSNR of an empty mask")
+    mse = float(np.mean((np.clip(pred, 0, 1)[m] - gt[m]) ** 2))
+    return float(10 * np.log10(1.0 / max(mse, 1e-12)))

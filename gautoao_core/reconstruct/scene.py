@@ -46,7 +46,7 @@ import numpy as np
 
 from ..capture import atomic_write_bytes, atomic_write_json
 from ..errors import GautoaoError
-from .fit import GaussianModel
+from .gaussians import GaussianModel
 
 PLY_NAME = "point_cloud.ply"
 FEATURES_NAME = "features.npz"

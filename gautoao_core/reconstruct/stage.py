@@ -22,10 +22,11 @@ from ..errors import GautoaoError
 from ..geometry import ORTHONORMAL_TOL
 from .config import ReconstructConfig
 from .data import Views, load_views, preprocess_frames, used_indices
-from .fit import FitResult, Fitter, GaussianModel, torch_threads
+from .gaussians import GaussianModel
 from .init import fused_cloud
 from .poses import PoseCorrection, correction_of, poses_from_capture, refine_icp
 from .scene import CKPT_NAME, bytes_per_gaussian, feature_arrays, rasterizer_of, save_fit_history, save_scene
+from .trainer import FitResult, Fitter, torch_threads
 
 SCENE_FORMAT = 1
 

@@ -12,12 +12,9 @@ from .projection import antialias, check_inputs, project
 if TYPE_CHECKING:
     import torch
 
-#: 2D blending functions by backend name: ``fn(proj, colors (N,D), width, height) ->
-#: (raw colours (C,H,W,D), raw depth sum (C,H,W), final transmittance (C,H,W))``.
-BLENDERS: dict[str, Callable] = {}
-
-
 def _blender(name: str) -> Callable:
+    """The 2D blending function of a backend: ``fn(proj, colors (N,D), width, height) -> (raw colours
+    (C,H,W,D), raw depth sum (C,H,W), final transmittance (C,H,W))``."""
     if name == "torch-ref":
         from .reference import rasterize_2d
     elif name == "cpu":
@@ -67,7 +64,7 @@ def rasterize(
         proj = antialias(proj, eps2d)
     elif rasterize_mode != "classic":
         raise ValueError(f"rasterize_mode must be 'classic' or 'antialiased', got {rasterize_mode!r}")
-    blend = BLENDERS.get(backend) or _blender(backend)
+    blend = _blender(backend)
     raw, depth_sum, T = blend(proj, colors, width, height, tile_size=tile_size)
     alphas = (1.0 - T)[..., None]
     out = raw

@@ -48,7 +48,7 @@ def test_not_a_capture_nor_a_run(tmp_path, capsys):
 
 
 def _tiny_scene(scene_dir, n_gaussians_in_meta, frames_used):
-    from gautoao_core.reconstruct.fit import GaussianModel
+    from gautoao_core.reconstruct.gaussians import GaussianModel
     from gautoao_core.reconstruct.scene import save_scene
 
     n = 4

@@ -64,8 +64,9 @@ def _fit_and_score(root, optimise: bool, splatter, **fit):
     from gautoao_core.capture import read_capture
     from gautoao_core.config import load_config
     from gautoao_core.reconstruct.data import load_views
-    from gautoao_core.reconstruct.fit import masked_psnr, render
+    from gautoao_core.reconstruct.losses import masked_psnr
     from gautoao_core.reconstruct.stage import fit_views
+    from gautoao_core.reconstruct.views import render
 
     cap = read_capture(root)
     views = load_views(cap, [i for i in range(len(cap)) if i not in HELD])
@@ -103,7 +104,8 @@ def test_extrinsic_correction_undoes_a_calibration_error(miscalibrated, splatter
 def test_phong_highlight_where_the_normal_bisects_light_and_view():
     import torch
 
-    from gautoao_core.reconstruct.fit import SPECULAR_INIT, rgb_of
+    from gautoao_core.reconstruct.appearance import rgb_of
+    from gautoao_core.reconstruct.gaussians import SPECULAR_INIT
 
     L = np.array([0.0, 0.0, 1.0])
     cam = torch.tensor([0.0, 0.0, 1.0])  # camera on +z, looking at the origin: view direction +z too
@@ -120,7 +122,7 @@ def test_phong_highlight_where_the_normal_bisects_light_and_view():
 
 
 def test_specular_parameters_survive_the_scene_files(tmp_path):
-    from gautoao_core.reconstruct.fit import GaussianModel
+    from gautoao_core.reconstruct.gaussians import GaussianModel
     from gautoao_core.reconstruct.scene import load_scene, save_scene
 
     rng = np.random.default_rng(0)
@@ -148,8 +150,9 @@ def _glossy_fit(root, splatter, smoothness: float):
     from gautoao_core.capture import read_capture
     from gautoao_core.config import load_config
     from gautoao_core.reconstruct.data import load_views
-    from gautoao_core.reconstruct.fit import masked_psnr, render
+    from gautoao_core.reconstruct.losses import masked_psnr
     from gautoao_core.reconstruct.stage import fit_views
+    from gautoao_core.reconstruct.views import render
 
     cap = read_capture(root)
     held_idx = list(range(1, len(cap), 4))
@@ -189,8 +192,9 @@ def test_specular_prior_gradient_matches_autograd_and_follows_the_model(tiny_cap
     from gautoao_core.capture import read_capture
     from gautoao_core.config import load_config
     from gautoao_core.reconstruct.data import load_views
-    from gautoao_core.reconstruct.fit import Fitter, GaussianModel
+    from gautoao_core.reconstruct.gaussians import GaussianModel
     from gautoao_core.reconstruct.init import fused_cloud
+    from gautoao_core.reconstruct.trainer import Fitter
 
     cap = read_capture(tiny_capture)
     views = load_views(cap, list(range(len(cap))))

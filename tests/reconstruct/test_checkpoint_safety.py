@@ -66,8 +66,9 @@ def test_a_truncated_checkpoint_is_named_not_a_traceback(tmp_path, tiny_capture,
 def test_a_checkpoint_of_this_fit_missing_entries_is_named(tiny_views, splatter, tmp_path):
     from gautoao_core.errors import GautoaoError
     from gautoao_core.reconstruct.config import ReconstructConfig
-    from gautoao_core.reconstruct.fit import Fitter, GaussianModel
+    from gautoao_core.reconstruct.gaussians import GaussianModel
     from gautoao_core.reconstruct.init import fused_cloud
+    from gautoao_core.reconstruct.trainer import Fitter
 
     views = tiny_views.subset([1, 2])
     cfg = ReconstructConfig(iterations=4, fit={"checkpoint_every": 2, "init_max_points": 100})

@@ -6,8 +6,13 @@ from __future__ import annotations
 import pytest
 import torch
 
-from gautoao_core.reconstruct.colour import fused_supported, moved_colours, moved_colours_fused, moved_colours_torch
-from gautoao_core.reconstruct.fit import se3_exp
+from gautoao_core.reconstruct.appearance import (
+    fused_supported,
+    moved_colours,
+    moved_colours_fused,
+    moved_colours_torch,
+    se3_exp,
+)
 
 
 def _case(N, shading_model, n_rest, seed=0):

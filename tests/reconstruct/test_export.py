@@ -11,7 +11,7 @@ import pytest
 
 from gautoao_core.cli import main
 from gautoao_core.query.answer import OBJECT_RGB, OTHER_RGB, PART_RGB, write_points_ply
-from gautoao_core.reconstruct.fit import C0, GaussianModel
+from gautoao_core.reconstruct.gaussians import C0, GaussianModel
 from gautoao_core.reconstruct.scene import save_scene
 
 N = 300

@@ -5,9 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from gautoao_core.reconstruct.background import StaticBackground
 from gautoao_core.reconstruct.config import ReconstructConfig
-from gautoao_core.reconstruct.fit import Fitter, GaussianModel, StaticBackground, dilate_masks, masked_psnr, render
+from gautoao_core.reconstruct.gaussians import GaussianModel
 from gautoao_core.reconstruct.init import fused_cloud
+from gautoao_core.reconstruct.losses import masked_psnr
+from gautoao_core.reconstruct.trainer import Fitter
+from gautoao_core.reconstruct.views import dilate_masks, render
 
 pytestmark = pytest.mark.filterwarnings("ignore:.*The TBB threading layer:numba.core.errors.NumbaWarning")
 
@@ -150,7 +154,7 @@ def test_static_background_explains_mixed_edge_pixels_better_than_black(blended_
 
 
 def test_background_median_in_chunks_equals_one_pass(monkeypatch):
-    import gautoao_core.reconstruct.fit as fit_module
+    import gautoao_core.reconstruct.background as background_module
 
     rng = np.random.default_rng(2)
     rgb = rng.uniform(0, 1, (9, 30, 40, 3)).astype(np.float32)
@@ -158,7 +162,7 @@ def test_background_median_in_chunks_equals_one_pass(monkeypatch):
     mask = np.zeros((9, 30, 40), bool)
     mask[::2, 5:10, 5:12] = True
     whole = StaticBackground.estimate(rgb, mask, clearance_px=1)
-    monkeypatch.setattr(fit_module, "PIXEL_CHUNK", 9 * 7)  # 7 pixels per chunk, boundaries inside rows
+    monkeypatch.setattr(background_module, "PIXEL_CHUNK", 9 * 7)  # 7 pixels per chunk, boundaries inside rows
     chunked = StaticBackground.estimate(rgb, mask, clearance_px=1)
     assert whole.valid.any() and not whole.valid.all()
     assert np.array_equal(whole.valid, chunked.valid) and np.array_equal(whole.rgb, chunked.rgb)
@@ -169,7 +173,7 @@ def test_background_median_in_chunks_equals_one_pass(monkeypatch):
 def test_the_median_over_the_clear_frames_is_numpys_nanmedian(frames):
     import warnings
 
-    from gautoao_core.reconstruct.fit import nan_median_frames
+    from gautoao_core.reconstruct.background import nan_median_frames
 
     rng = np.random.default_rng(frames)
     vals = rng.uniform(0, 1, (frames, 200, 3)).astype(np.float32)

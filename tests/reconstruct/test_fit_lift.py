@@ -9,10 +9,13 @@ import pytest
 import torch
 
 from gautoao_core.reconstruct.config import ReconstructConfig
-from gautoao_core.reconstruct.fit import Fitter, GaussianModel, masked_psnr, render
+from gautoao_core.reconstruct.gaussians import GaussianModel
 from gautoao_core.reconstruct.init import fused_cloud
 from gautoao_core.reconstruct.lift import LiftInputs, ViewFeatures, lift_learning_free
+from gautoao_core.reconstruct.losses import masked_psnr
 from gautoao_core.reconstruct.synthetic import SPHERES
+from gautoao_core.reconstruct.trainer import Fitter
+from gautoao_core.reconstruct.views import render
 
 # numba warns once per process when it finds an old TBB and falls back to another threading layer
 # (an environment matter, not a fault of the code under test).

@@ -7,11 +7,12 @@ import math
 import numpy as np
 import torch
 
-import gautoao_core.reconstruct.fit as fitmod
+import gautoao_core.reconstruct.trainer as trainer_module
 from gautoao_core.reconstruct.config import ReconstructConfig
-from gautoao_core.reconstruct.fit import Fitter, GaussianModel
+from gautoao_core.reconstruct.gaussians import GaussianModel
 from gautoao_core.reconstruct.init import fused_cloud
 from gautoao_core.reconstruct.losses import ssim_map, ssim_target_stats
+from gautoao_core.reconstruct.trainer import Fitter
 
 
 def test_ssim_with_kept_target_stats_equals_the_full_computation():
@@ -41,7 +42,7 @@ def _fit(views, splatter, steps=30):
 def test_kept_ssim_stats_leave_the_fit_unchanged_and_respect_the_budget(tiny_views, splatter, monkeypatch):
     kept, res = _fit(tiny_views, splatter)
     assert len(kept._ssim_targets) == len(tiny_views)  # every view came up and was kept
-    monkeypatch.setattr(fitmod, "SSIM_CACHE_BYTES", 0)
+    monkeypatch.setattr(trainer_module, "SSIM_CACHE_BYTES", 0)
     none, res0 = _fit(tiny_views, splatter)
     assert not none._ssim_targets
     for k, v in res.model.arrays().items():

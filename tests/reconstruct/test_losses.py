@@ -9,9 +9,10 @@ import torch
 
 from gautoao_core.reconstruct import _numba_loss as nl
 from gautoao_core.reconstruct.config import ReconstructConfig
-from gautoao_core.reconstruct.fit import Fitter, GaussianModel
+from gautoao_core.reconstruct.gaussians import GaussianModel
 from gautoao_core.reconstruct.init import fused_cloud
 from gautoao_core.reconstruct.losses import LossWeights, _gauss_window, image_loss, image_loss_fused, image_loss_torch
+from gautoao_core.reconstruct.trainer import Fitter
 
 
 def _inputs(H, W, *, band=True, bg=True, depth=True, seed=0):

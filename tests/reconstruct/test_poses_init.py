@@ -44,7 +44,7 @@ def test_small_captures_start_with_gaussians_a_pixel_can_see(tiny_views):
     """With fewer masked points than max_points the voxel used to fall to 1e-4 of the extent and the
     initial scales to a hundredth of a pixel, which the antialiased rasteriser renders almost
     transparent: the voxel is at least half a pixel's footprint at the median depth."""
-    from gautoao_core.reconstruct.fit import GaussianModel
+    from gautoao_core.reconstruct.gaussians import GaussianModel
 
     views = tiny_views
     m = views.mask.astype(bool) & (views.depth > 0)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gautoao_core.errors import GautoaoError
-from gautoao_core.reconstruct.fit import GaussianModel
+from gautoao_core.reconstruct.gaussians import GaussianModel
 from gautoao_core.reconstruct.scene import (
     PLY_FIELDS,
     SPEC_FIELDS,

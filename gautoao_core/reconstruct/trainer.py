@@ -1,18 +1,12 @@
-"""RGB-D fit of the Gaussians in E: Adam on means, quaternions, log-scales, logit-opacities and SH0
-colours, with masked L1 + SSIM, depth L1, an alpha loss outside the mask, densification/pruning,
-a progress bar (loss, PSNR) and checkpoints that ``--resume`` continues from.
+"""The RGB-D fit of the Gaussians in E: Adam on means, quaternions, log-scales, logit-opacities and
+SH colours, with masked L1 + SSIM, depth L1, an alpha loss outside the mask (:mod:`.losses`),
+densification and pruning (:class:`~gautoao_core.splat.strategy.DensifyStrategy`), a progress bar
+(loss, PSNR) and checkpoints that ``--resume`` continues from.
 
-With ``fit.background: static`` (default) the renders are composited over the scene behind the
-object, estimated per pixel from the frames (:class:`StaticBackground`; the camera does not move),
-and the photometric loss also covers a band around each mask: a silhouette pixel mixes object
-and scene, and only a composited render can match it.
-
-Densification is our own simple clone/split/prune in the spirit of 3DGS (no shared strategy
-exists in ``gautoao_core.splat``): every ``densify_every`` steps between ``densify_from`` and
-``densify_until_frac * iterations``, Gaussians whose mean view-space gradient (NDC units, as
-3DGS/gsplat measure it) exceeds ``densify_grad`` are cloned when small (max scale <=
-``dense_frac`` x extent) or split in two (scales / 1.6, positions sampled from the Gaussian) when
-large; Gaussians with opacity below ``prune_opacity`` or larger than 0.3 x extent are pruned.
+With the background 'static' (default) the renders are composited over the scene behind the
+object, estimated per pixel from the frames (:class:`.background.StaticBackground`; the camera does
+not move), and the photometric loss also covers a band around each mask: a silhouette pixel mixes
+object and scene, and only a composited render can match it.
 """
 
 from __future__ import annotations
@@ -30,117 +24,14 @@ import numpy as np
 
 from ..errors import GautoaoError
 from ..progress import progress
-from .colour import moved_colours
+from .appearance import moved_colours, se3_exp
+from .background import StaticBackground
 from .config import ReconstructConfig
 from .data import Views
-from .init import InitCloud
+from .gaussians import PARAM_NAMES, STRATEGY_NAMES, GaussianModel
 from .losses import LossWeights, image_loss, ssim_target_stats
 from .poses import world_to_camera
-
-#: Zeroth-order SH basis constant: colour = 0.5 + C0 * f_dc (the 3DGS PLY convention).
-C0 = 0.28209479177387814
-#: First- and second-order real SH constants (the 3DGS convention).
-C1 = 0.4886025119029199
-C2 = (1.0925484305920792, -1.0925484305920792, 0.31539156525252005, -1.0925484305920792, 0.5462742152960396)
-PARAM_NAMES = ("means", "quats", "log_scales", "logit_opacities", "sh0", "sh_rest", "normals", "specular")
-#: GaussianModel field -> name in :mod:`gautoao_core.splat.strategy` (log-scales, logit-opacities).
-STRATEGY_NAMES = {"means": "means", "quats": "quats", "log_scales": "scales", "logit_opacities": "opacities",
-                  "sh0": "sh0", "sh_rest": "sh_rest", "normals": "normals", "specular": "specular"}
-#: Initial highlight of a Gaussian under shading 'phong': strength sigmoid(-4) ~ 0.02, shininess 20.
-SPECULAR_INIT = (-4.0, math.log(20.0))
-
-
-@dataclass
-class GaussianModel:
-    """N Gaussians in E, float32 numpy arrays (the 3DGS PLY parametrisation).
-
-    means (N, 3); quats (N, 4) wxyz (not necessarily normalised); log_scales (N, 3);
-    logit_opacities (N,); sh0 (N, 3) zeroth-order SH coefficients (colour = 0.5 + C0 * sh0);
-    sh_rest (N, K - 1, 3) higher-order SH coefficients, K = (degree + 1)^2 (K - 1 = 0 for degree 0).
-
-    View-dependent colour matters here beyond specularity: the light is fixed in W while the object
-    turns in E, so a surface's shading changes with the frame, and with a static camera the
-    viewing direction in E is tied to the object's rotation, which SH in E can represent.
-    """
-
-    means: np.ndarray
-    quats: np.ndarray
-    log_scales: np.ndarray
-    logit_opacities: np.ndarray
-    sh0: np.ndarray
-    sh_rest: np.ndarray | None = None
-    #: (N, 3) surface normals in E used by the shading model (zeros = none; the PLY's nx ny nz).
-    normals: np.ndarray | None = None
-    #: (N, 2) Blinn-Phong highlight of shading 'phong': (logit strength, log shininess); unused otherwise.
-    specular: np.ndarray | None = None
-
-    def __post_init__(self) -> None:
-        n = self.means.shape[0]
-        if self.sh_rest is None:
-            self.sh_rest = np.zeros((n, 0, 3), np.float32)
-        if self.normals is None:
-            self.normals = np.zeros((n, 3), np.float32)
-        if self.specular is None:
-            self.specular = np.tile(np.asarray(SPECULAR_INIT, np.float32), (n, 1))
-
-    @property
-    def sh_degree(self) -> int:
-        return int(round(math.sqrt(self.sh_rest.shape[1] + 1))) - 1
-
-    def __len__(self) -> int:
-        return int(self.means.shape[0])
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        return {k: getattr(self, k) for k in PARAM_NAMES}
-
-    def validate(self) -> GaussianModel:
-        from ..types import check_shape
-
-        n = len(self)
-        for name, shape in (("means", (n, 3)), ("quats", (n, 4)), ("log_scales", (n, 3)),
-                            ("logit_opacities", (n,)), ("sh0", (n, 3)), ("sh_rest", (n, None, 3)), ("normals", (n, 3)),
-                            ("specular", (n, 2))):
-            check_shape(f"GaussianModel.{name}", getattr(self, name), shape, np.float32)
-        return self
-
-    def torch_params(self) -> dict[str, Any]:
-        import torch
-
-        return {k: torch.from_numpy(np.ascontiguousarray(v)).clone() for k, v in self.arrays().items()}
-
-    @classmethod
-    def from_torch(cls, params: dict[str, Any]) -> GaussianModel:
-        return cls(**{k: params[k].detach().cpu().numpy().astype(np.float32) for k in PARAM_NAMES})
-
-    @classmethod
-    def from_cloud(cls, cloud: InitCloud, opacity: float = 0.5, sh_degree: int = 0) -> GaussianModel:
-        """Isotropic Gaussians on the fused points, scale = mean distance to the 3 nearest neighbours."""
-        from scipy.spatial import cKDTree
-
-        pts = cloud.points.astype(np.float64)
-        k = min(4, len(pts))
-        d, _ = cKDTree(pts).query(pts, k=k)
-        dist = d[:, 1:].mean(1) if k > 1 else np.full(len(pts), cloud.voxel)
-        dist = np.clip(dist, cloud.voxel * 0.1, cloud.voxel * 4)
-        n = len(pts)
-        quats = np.zeros((n, 4), np.float32)
-        quats[:, 0] = 1
-        return cls(cloud.points.astype(np.float32), quats, np.repeat(np.log(dist)[:, None], 3, 1).astype(np.float32),
-                   np.full(n, math.log(opacity / (1 - opacity)), np.float32),
-                   ((cloud.colors - 0.5) / C0).astype(np.float32), np.zeros((n, (sh_degree + 1) ** 2 - 1, 3), np.float32),
-                   cloud_normals(pts, cloud.voxel))
-
-
-def cloud_normals(points: np.ndarray, voxel: float) -> np.ndarray:
-    """float32 (P, 3) unit normals of a point cloud (open3d PCA over neighbours; sign arbitrary)."""
-    import open3d as o3d
-
-    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, np.float64)))
-    pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=4 * max(voxel, 1e-4), max_nn=20))
-    n = np.asarray(pc.normals, np.float32)
-    if len(n) != len(points):  # pragma: no cover - open3d always returns one per point
-        n = np.zeros((len(points), 3), np.float32)
-    return n
+from .views import camera_tensors, crop_view, dilate_masks, view_boxes
 
 
 @contextmanager
@@ -161,239 +52,6 @@ def torch_threads(n: int) -> Iterator[None]:
         torch.set_num_threads(old)
 
 
-def activated(params: dict[str, Any]) -> tuple[Any, Any, Any, Any]:
-    """(means, quats, scales, opacities) the splatter takes, from the raw parameters."""
-    import torch
-
-    return params["means"], params["quats"], torch.exp(params["log_scales"]), torch.sigmoid(params["logit_opacities"])
-
-
-def sh_basis(dirs: Any, n_coef: int) -> Any:
-    """(N, n_coef) real SH basis without the constant term, at unit directions (N, 3); degree <= 2."""
-    import torch
-
-    x, y, z = dirs.unbind(-1)
-    cols = []
-    if n_coef >= 3:
-        cols += [-C1 * y, C1 * z, -C1 * x]
-    if n_coef >= 8:
-        cols += [C2[0] * x * y, C2[1] * y * z, C2[2] * (2 * z * z - x * x - y * y), C2[3] * x * z,
-                 C2[4] * (x * x - y * y)]
-    if n_coef not in (0, 3, 8):
-        raise GautoaoError(f"SH with {n_coef + 1} coefficients is not supported (degree 0, 1 or 2)")
-    return torch.stack(cols, -1) if cols else dirs[:, :0]
-
-
-def rgb_of(params: dict[str, Any], cam_centre: Any = None, shading: dict[str, Any] | None = None,
-           R_E_W: Any = None) -> Any:
-    """(N, 3) colours seen from a camera at ``cam_centre`` (E): SH0 colour (the albedo when shaded),
-    times the Lambertian factor ``ambient + diffuse * max(0, n . L_E)`` when ``shading`` is given
-    (light direction ``light_W`` fixed in W, ``L_E = R_E_W @ light_W``; two-sided normals facing the
-    camera), plus a white Blinn-Phong highlight ``k_s * max(0, n . h)^shininess`` (h = half vector
-    of light and view) when the shading model is 'phong', plus the higher-order SH term."""
-    base = 0.5 + C0 * params["sh0"]
-    d = None
-    if cam_centre is not None:
-        d = params["means"] - cam_centre[None]
-        d = d / d.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-    if shading is not None and R_E_W is not None and d is not None:
-        n = params["normals"]
-        n = n / n.norm(dim=-1, keepdim=True).clamp_min(1e-8)
-        n = n * -((n * d).sum(-1, keepdim=True).sign() + 0.5).sign()  # face the camera (d points away)
-        L = shading["light_W"] / shading["light_W"].norm().clamp_min(1e-8)
-        L_E = R_E_W @ L
-        ndl = n @ L_E
-        base = base * (shading["ambient"] + shading["diffuse"] * ndl.clamp_min(0.0))[:, None]
-        if shading.get("model") == "phong":
-            import torch
-
-            h = L_E[None] - d  # light + view (d points from the camera to the Gaussian)
-            h = h / h.norm(dim=-1, keepdim=True).clamp_min(1e-8)
-            ndh = (n * h).sum(-1).clamp(1e-6, 1.0)
-            spec = params["specular"]
-            hl = torch.sigmoid(spec[:, 0]) * torch.exp(torch.exp(spec[:, 1]) * torch.log(ndh)) * (ndl > 0)
-            base = base + hl[:, None]
-    rest = params.get("sh_rest")
-    if rest is not None and rest.shape[1] > 0 and d is not None:
-        base = base + (sh_basis(d, rest.shape[1])[:, :, None] * rest).sum(1)
-    return base.clamp_min(0.0)
-
-
-def shading_tensors(shading: dict[str, Any] | None) -> dict[str, Any] | None:
-    """Shading parameters (lists/floats from meta.json) as tensors."""
-    import torch
-
-    if not shading:
-        return None
-    return {"light_W": torch.tensor(shading["light_W"], dtype=torch.float32),
-            "ambient": torch.tensor(float(shading["ambient"])), "diffuse": torch.tensor(float(shading["diffuse"])),
-            "model": shading.get("model", "lambert")}
-
-
-def camera_tensors(T_E_C: np.ndarray, K: np.ndarray) -> tuple[Any, Any]:
-    """viewmats (C, 4, 4) and Ks (C, 3, 3) float32 tensors for the splatter, from poses and a capture's
-    K (converted to the rasteriser's pixel-centre convention, :func:`~gautoao_core.geometry.raster_K`)."""
-    import torch
-
-    from ..geometry import raster_K
-
-    vm = torch.from_numpy(world_to_camera(np.asarray(T_E_C).reshape(-1, 4, 4)).astype(np.float32))
-    Ks = torch.from_numpy(np.repeat(raster_K(K).astype(np.float32)[None], vm.shape[0], 0))
-    return vm, Ks
-
-
-def render(splatter: Any, model: GaussianModel | dict[str, Any], T_E_C: np.ndarray, K: np.ndarray, width: int,
-           height: int, colors: Any = None, shading: dict[str, Any] | None = None,
-           R_W_C: np.ndarray | None = None) -> Any:
-    """Render C views (no grad unless ``colors`` requires it). Returns the RasterOutput.
-
-    With view-dependent colour (SH degree > 0) and no ``colors`` given, each view is rendered on its
-    own with its colours and the outputs are stacked.
-    """
-    import torch
-
-    from ..interfaces import RasterOutput
-
-    params = model.torch_params() if isinstance(model, GaussianModel) else model
-    vm, Ks = camera_tensors(T_E_C, K)
-    means, quats, scales, opac = (t.detach() for t in activated(params))
-    if colors is not None:
-        ctx = torch.enable_grad() if colors.requires_grad else torch.no_grad()
-        with ctx:
-            return splatter.rasterize(means, quats, scales, opac, colors, vm, Ks, width, height)
-    T = np.asarray(T_E_C).reshape(-1, 4, 4)
-    outs = []
-    with torch.no_grad():
-        for c in range(len(T)):
-            centre = torch.from_numpy(T[c, :3, 3].astype(np.float32))
-            sh = shading_tensors(shading) if R_W_C is not None else None
-            R = torch.from_numpy((T[c, :3, :3] @ np.asarray(R_W_C).T).astype(np.float32)) if sh is not None else None
-            outs.append(splatter.rasterize(means, quats, scales, opac, rgb_of(params, centre, sh, R).detach(),
-                                           vm[c:c + 1],
-                                           Ks[c:c + 1], width, height))
-    return RasterOutput(torch.cat([o.colors for o in outs]), torch.cat([o.depths for o in outs]),
-                        torch.cat([o.alphas for o in outs]), outs[0].meta if len(outs) == 1 else {})
-
-
-# ----------------------------------------------------------------------------- losses
-def masked_psnr(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray) -> float:
-    """PSNR (dB) over the mask's pixels of float images in [0, 1]: pred/gt (..., H, W, 3), mask (..., H, W)."""
-    m = mask.astype(bool)
-    if not m.any():
-        raise GautoaoError("masked PSNR of an empty mask")
-    mse = float(np.mean((np.clip(pred, 0, 1)[m] - gt[m]) ** 2))
-    return float(10 * np.log10(1.0 / max(mse, 1e-12)))
-
-
-def mask_boxes(mask: np.ndarray, margin: float) -> np.ndarray:
-    """int (V, 4) boxes ``(x0, y0, x1, y1)`` (half-open) around each mask, grown by ``margin`` x the
-    box size plus 8 px, clipped to the image; the full image for an empty mask."""
-    V, H, W = mask.shape
-    out = np.zeros((V, 4), np.int64)
-    for k in range(V):
-        ys, xs = np.nonzero(mask[k])
-        if len(xs) == 0:
-            out[k] = (0, 0, W, H)
-            continue
-        mx = int(margin * (xs.max() - xs.min() + 1)) + 8
-        my = int(margin * (ys.max() - ys.min() + 1)) + 8
-        out[k] = (max(xs.min() - mx, 0), max(ys.min() - my, 0), min(xs.max() + 1 + mx, W), min(ys.max() + 1 + my, H))
-    return out
-
-
-def union_box(boxes: np.ndarray) -> tuple[int, int, int, int]:
-    b = np.asarray(boxes).reshape(-1, 4)
-    return int(b[:, 0].min()), int(b[:, 1].min()), int(b[:, 2].max()), int(b[:, 3].max())
-
-
-def dilate_masks(mask: np.ndarray, px: int) -> np.ndarray:
-    """bool (V, H, W): each mask grown by ``px`` pixels (square structuring element)."""
-    if px <= 0:
-        return mask.astype(bool)
-    import cv2
-
-    ker = np.ones((2 * px + 1, 2 * px + 1), np.uint8)
-    return np.stack([cv2.dilate(m.astype(np.uint8), ker) > 0 for m in mask])
-
-
-#: Frame-pixel values per chunk of the background median (x 3 channels, float32: about 100 MB).
-PIXEL_CHUNK = 8_000_000
-
-
-def nan_median_frames(vals: np.ndarray, count: np.ndarray) -> np.ndarray:
-    """np.nanmedian(vals, axis=0) for (V, P, C) values whose NaNs mark missing frames, given the
-    (P,) number of frames present (>= 1, the same for every channel). One sort along the frames
-    (NaN sorts last) and the middle one or two values: nanmedian's generic path masks and
-    re-sorts and took most of the fit's setup time."""
-    s = np.sort(vals, axis=0)
-    lo = ((count - 1) // 2)[None, :, None]
-    hi = (count // 2)[None, :, None]
-    lo, hi = (np.broadcast_to(i, (1, *vals.shape[1:])) for i in (lo, hi))
-    return 0.5 * (np.take_along_axis(s, lo, 0)[0] + np.take_along_axis(s, hi, 0)[0])
-
-
-@dataclass
-class StaticBackground:
-    """The scene behind the held object as a static camera sees it: rgb (H, W, 3) float32 and
-    valid (H, W) bool (pixels seen clear of the object in enough frames to take a median).
-
-    agreement: the fraction of the pixels clear in enough frames whose frames agree; static: False
-    when that fraction is below the capture-level bar (the camera moved), and then nothing is valid."""
-
-    rgb: np.ndarray
-    valid: np.ndarray
-    n_frames: int
-    agreement: float = 1.0
-    static: bool = True
-    #: (H, W) bool: pixels whose colour the fit learned (reconstruct.fit.background_learn_unseen), or None
-    learned: np.ndarray | None = None
-
-    @classmethod
-    def estimate(cls, rgb: np.ndarray, mask: np.ndarray, clearance_px: int, min_frames: int = 3,
-                 max_spread: float = 0.04, min_agreement: float = 0.0) -> StaticBackground:
-        """Per-pixel median of ``rgb`` (V, H, W, 3) over the frames whose mask, grown by
-        ``clearance_px``, leaves the pixel clear; valid where at least ``min_frames`` frames do and
-        those frames agree (median absolute deviation <= ``max_spread``, mean over
-        the channels). The object moves and the camera does not, so each pixel of the scene behind
-        it is clear in most frames; where the frames disagree (a camera that moved, as in captures
-        converted from a moving-camera data set) the background is not static and stays unknown.
-        When fewer than ``min_agreement`` of the clear pixels agree, that is taken as the whole
-        camera having moved (a pixel-wise check alone keeps the regions that merely look alike in
-        every frame), and no pixel is valid."""
-        clear = ~dilate_masks(mask, clearance_px)
-        n = clear.sum(0)
-        valid = n >= max(1, int(min_frames))
-        bg = np.zeros(rgb.shape[1:], np.float32)
-        if valid.any():
-            idx = np.flatnonzero(valid)
-            med = np.zeros((len(idx), rgb.shape[-1]), np.float32)
-            spread = np.zeros(len(idx), np.float32)
-            flat_rgb, flat_clear = rgb.reshape(len(rgb), -1, rgb.shape[-1]), clear.reshape(len(rgb), -1)
-            step = max(1, PIXEL_CHUNK // len(rgb))  # pixels per chunk: bounds the NaN-padded copy's memory
-            for a in range(0, len(idx), step):
-                sel = idx[a:a + step]
-                # NaN = the frames in which the pixel is not clear
-                vals = np.where(flat_clear[:, sel, None], flat_rgb[:, sel], np.nan).astype(np.float32)
-                count = n.reshape(-1)[sel]
-                med[a:a + step] = nan_median_frames(vals, count)
-                spread[a:a + step] = nan_median_frames(np.abs(vals - med[None, a:a + step]), count).mean(-1)
-            agree = spread <= max_spread
-            agreement = float(agree.mean())
-            if agreement < min_agreement:
-                return cls(bg, np.zeros_like(valid), len(rgb), agreement, static=False)
-            valid.flat[idx[~agree]] = False
-            bg[valid] = med[agree]
-            return cls(bg, valid, len(rgb), agreement)
-        return cls(bg, valid, len(rgb))
-
-    def composite(self, colors: np.ndarray, alphas: np.ndarray) -> np.ndarray:
-        """Renders over black (..., H, W, 3) with alphas (..., H, W, 1) composited over the
-        background where it is known (unchanged elsewhere)."""
-        v = self.valid[..., None]
-        return np.where(v, colors + (1.0 - alphas) * self.rgb, colors)
-
-
-# ----------------------------------------------------------------------------- optimiser
 @dataclass
 class FitResult:
     model: GaussianModel
@@ -408,48 +66,6 @@ class FitResult:
     camera_correction: np.ndarray | None = None
     #: the static background the renders were composited over in the loss (fit.background 'static') or None
     background: StaticBackground | None = None
-
-
-def se3_exp(xi: Any) -> Any:
-    """4x4 rigid transform (torch) of a 6-vector (rotation vector, translation): Rodrigues for the
-    rotation, the translation taken as it is (a parametrisation, not SE(3)'s exponential map)."""
-    import torch
-
-    w, t = xi[:3], xi[3:]
-    th = w.norm().clamp_min(1e-12)
-    k = w / th
-    Kx = torch.zeros(3, 3, dtype=xi.dtype)
-    Kx[0, 1], Kx[0, 2], Kx[1, 0], Kx[1, 2], Kx[2, 0], Kx[2, 1] = -k[2], k[1], k[2], -k[0], -k[1], k[0]
-    R = torch.eye(3, dtype=xi.dtype) + torch.sin(th) * Kx + (1 - torch.cos(th)) * (Kx @ Kx)
-    return torch.cat([torch.cat([R, t[:, None]], 1), torch.eye(4, dtype=xi.dtype)[3:]], 0)
-
-
-def _quat_of_matrix(R: Any) -> Any:
-    """wxyz quaternion (torch) of a rotation matrix close to the identity."""
-    import torch
-
-    w = torch.sqrt((1 + R[0, 0] + R[1, 1] + R[2, 2]).clamp_min(1e-12)) / 2
-    return torch.stack([w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w)])
-
-
-def _quat_mul(a: Any, b: Any) -> Any:
-    """Hamilton product a * b (a (4,), b (N, 4), wxyz)."""
-    import torch
-
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b.unbind(-1)
-    return torch.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                        aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
-
-
-def moved_params(params: dict[str, Any], M: Any) -> dict[str, Any]:
-    """The parameters of the Gaussians moved by the rigid transform M (4x4 torch, in E)."""
-    R, t = M[:3, :3], M[:3, 3]
-    out = dict(params)
-    out["means"] = params["means"] @ R.T + t
-    out["quats"] = _quat_mul(_quat_of_matrix(R), params["quats"])
-    out["normals"] = params["normals"] @ R.T
-    return out
 
 
 #: Memory the fit may spend on the SSIM statistics of its targets (kept per view).
@@ -497,7 +113,7 @@ class Fitter:
         self.depth = torch.from_numpy(views.depth)[..., None]
         self.mask = torch.from_numpy(views.mask)[..., None].float()
         self.vm, self.Ks = camera_tensors(views.T_E_C, views.intrinsics.K)
-        self.boxes = mask_boxes(views.mask, self.fc.crop_margin) if self.fc.crop else None
+        self.boxes = view_boxes(views.mask, self.fc.crop, self.fc.crop_margin)
         # Static background: edge pixels mix object and scene, so the loss composites renders over
         # the scene and also covers a band around the mask (where the alpha loss is lifted).
         self.background: StaticBackground | None = None
@@ -588,10 +204,8 @@ class Fitter:
         import torch
 
         mp = self.model_params()
-        x0, y0, x1, y1 = (0, 0, self.views.width, self.views.height) if self.boxes is None else (int(v) for v in self.boxes[k])
-        Ks = self.Ks[k:k + 1].clone()
-        Ks[:, 0, 2] -= x0
-        Ks[:, 1, 2] -= y0
+        x0, y0, x1, y1 = (int(v) for v in self.boxes[k])
+        vm, Ks, w, h = crop_view(self.vm, self.Ks, k, self.boxes[k])
         shading = None if self.shading is None else {**self.shading, "model": self.fc.shading}
         R_E_W = None if self.R_E_W is None else self.R_E_W[k]
         M = None
@@ -601,7 +215,7 @@ class Fitter:
             M = self.T_E_C[k] @ torch.linalg.inv(se3_exp(xi)) @ self.T_C_E[k]
         means, quats, colors = moved_colours(mp, self.centres[k], shading, R_E_W, M, fused=self.fc.fused_cpu)
         scales, opac = torch.exp(mp["log_scales"]), torch.sigmoid(mp["logit_opacities"])
-        out = self.splatter.rasterize(means, quats, scales, opac, colors, self.vm[k:k + 1], Ks, x1 - x0, y1 - y0)
+        out = self.splatter.rasterize(means, quats, scales, opac, colors, vm, Ks, w, h)
         gt, m, dgt = (t[k:k + 1, y0:y1, x0:x1] for t in (self.rgb, self.mask, self.depth))
         band = bg = None
         if self.bg is not None:
