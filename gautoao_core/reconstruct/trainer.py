@@ -29,6 +29,7 @@ from .background import StaticBackground
 from .config import ReconstructConfig
 from .data import Views
 from .gaussians import PARAM_NAMES, STRATEGY_NAMES, GaussianModel
+from .groups import ParamGroup
 from .losses import LossWeights, image_loss, ssim_target_stats
 from .poses import world_to_camera
 from .views import camera_tensors, crop_view, dilate_masks, view_boxes
@@ -70,6 +71,8 @@ class FitResult:
 
 #: Memory the fit may spend on the SSIM statistics of its targets (kept per view).
 SSIM_CACHE_BYTES = 512 * 2**20
+#: Layout of the checkpoint; one of another layout is from another fit (started over).
+CHECKPOINT_FORMAT = 2
 
 
 class Fitter:
@@ -96,6 +99,7 @@ class Fitter:
         self.order: list[int] = []
         self.history: list[dict] = []
         self.densify_log: list[dict] = []
+        self.groups: dict[str, ParamGroup] = {}  # the optional parameter groups, by name
         self._set_params({STRATEGY_NAMES[k]: v for k, v in init.validate().torch_params().items()})
         f = self.fc
         self.strategy = DensifyStrategy(DensifyOptions(
@@ -132,7 +136,13 @@ class Fitter:
                     # one colour per unseen pixel, shared by all frames; starts black (= the 'black' fit)
                     self.bg_seen = torch.from_numpy(background.valid)[None, ..., None]
                     self.bg_unseen = torch.nn.Parameter(torch.zeros_like(self.bg))
-                    self.bgopt = torch.optim.Adam([self.bg_unseen], lr=self.fc.lr_background)
+                    unseen = self.bg_unseen
+
+                    def clamp() -> None:
+                        with torch.no_grad():
+                            unseen.clamp_(0, 1)
+
+                    self.register(ParamGroup.adam("background", {"unseen": unseen}, self.fc.lr_background, clamp))
                 else:
                     band &= background.valid[None]
                 self.band = torch.from_numpy(band)[..., None].float()
@@ -156,7 +166,7 @@ class Fitter:
                                                                        dtype=torch.float32)),
                             "ambient": torch.nn.Parameter(torch.tensor(0.5)),
                             "diffuse": torch.nn.Parameter(torch.tensor(0.5))}
-            self.sopt = torch.optim.Adam(list(self.shading.values()), lr=self.fc.lr_shading)
+            self.register(ParamGroup.adam("shading", self.shading, self.fc.lr_shading))
         # One correction of the camera extrinsic shared by all frames: a hand-eye (T_W_C) error moves
         # every T_E_C = inv(T_W_E) @ T_W_C by the same camera-frame transform, which SfM-free poses
         # cannot see but the photometric fit can. Applied to the Gaussians per view (the splatters
@@ -164,11 +174,17 @@ class Fitter:
         self.cam_xi = None
         if self.cfg.poses.optimise_extrinsic and len(views) >= 3:
             self.cam_xi = torch.nn.Parameter(torch.zeros(6, dtype=torch.float32))
-            self.copt = torch.optim.Adam([self.cam_xi], lr=self.cfg.poses.extrinsic_lr)
+            self.register(ParamGroup.adam("extrinsic", {"xi": self.cam_xi}, self.cfg.poses.extrinsic_lr))
             self.T_C_E = torch.from_numpy(world_to_camera(views.T_E_C).astype(np.float32))
             self.T_E_C = torch.from_numpy(np.asarray(views.T_E_C, np.float32))
 
-    # -- parameters and optimisers (one Adam per parameter, the strategy's convention)
+    def register(self, group: ParamGroup) -> None:
+        """Optimise ``group`` with the Gaussians: stepped after them every step, and checkpointed."""
+        if group.name in self.groups:
+            raise ValueError(f"a parameter group named {group.name!r} is registered already")
+        self.groups[group.name] = group
+
+    # -- the Gaussians' parameters and optimisers (one Adam per parameter, the strategy's convention)
     def _lrs(self) -> dict[str, float]:
         f = self.fc
         return {"means": f.lr_means * self.extent, "quats": f.lr_quats, "scales": f.lr_scales,
@@ -282,7 +298,7 @@ class Fitter:
 
     # -- checkpoints
     def _fingerprint(self) -> dict:
-        return {"names": list(self.views.names), "iterations": self.iterations,
+        return {"format": CHECKPOINT_FORMAT, "names": list(self.views.names), "iterations": self.iterations,
                 "size": [self.views.width, self.views.height]}
 
     def save_checkpoint(self) -> None:
@@ -293,12 +309,7 @@ class Fitter:
         state = {"step": self.step, "fingerprint": self._fingerprint(), "extent": self.extent,
                  "params": {k: v.detach().clone() for k, v in self.params.items()},
                  "opts": {k: o.state_dict() for k, o in self.opts.items()}, "strategy": self.sstate,
-                 "shading": None if self.shading is None else {k: v.detach().clone() for k, v in self.shading.items()},
-                 "sopt": None if self.shading is None else self.sopt.state_dict(),
-                 "cam_xi": None if self.cam_xi is None else self.cam_xi.detach().clone(),
-                 "copt": None if self.cam_xi is None else self.copt.state_dict(),
-                 "bg_unseen": None if self.bg_unseen is None else self.bg_unseen.detach().clone(),
-                 "bgopt": None if self.bg_unseen is None else self.bgopt.state_dict(),
+                 "groups": {name: g.state_dict() for name, g in self.groups.items()},
                  "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "order": list(self.order),
                  "history": self.history, "densify_log": self.densify_log}
         self.ckpt_path.parent.mkdir(parents=True, exist_ok=True)
@@ -321,8 +332,8 @@ class Fitter:
             self.log(f"[reconstruct] checkpoint {self.ckpt_path} is from another fit (frames or iterations differ); "
                      "starting over")
             return False
-        missing = sorted({"step", "extent", "params", "opts", "strategy", "rng", "torch_rng", "order", "history",
-                          "densify_log"} - set(state))
+        missing = sorted({"step", "extent", "params", "opts", "strategy", "groups", "rng", "torch_rng", "order",
+                          "history", "densify_log"} - set(state))
         if missing:
             raise GautoaoError(f"checkpoint {self.ckpt_path} lacks {', '.join(missing)}; delete it, or rerun without "
                                "--resume to start the fit over")
@@ -330,19 +341,9 @@ class Fitter:
         self._set_params(state["params"])
         for k, o in self.opts.items():
             o.load_state_dict(state["opts"][k])
-        if self.shading is not None and state.get("shading") is not None:
-            with torch.no_grad():
-                for k, v in self.shading.items():
-                    v.copy_(state["shading"][k])
-            self.sopt.load_state_dict(state["sopt"])
-        if self.cam_xi is not None and state.get("cam_xi") is not None:
-            with torch.no_grad():
-                self.cam_xi.copy_(state["cam_xi"])
-            self.copt.load_state_dict(state["copt"])
-        if self.bg_unseen is not None and state.get("bg_unseen") is not None:
-            with torch.no_grad():
-                self.bg_unseen.copy_(state["bg_unseen"])
-            self.bgopt.load_state_dict(state["bgopt"])
+        for name, g in self.groups.items():
+            if name in state["groups"]:
+                g.load_state_dict(state["groups"][name])
         self.step = int(state["step"])
         self.sstate = state["strategy"]
         self.rng.bit_generator.state = state["rng"]
@@ -401,17 +402,8 @@ class Fitter:
             for o in self.opts.values():
                 o.step()
                 o.zero_grad(set_to_none=True)
-            if self.shading is not None:
-                self.sopt.step()
-                self.sopt.zero_grad(set_to_none=True)
-            if self.cam_xi is not None:
-                self.copt.step()
-                self.copt.zero_grad(set_to_none=True)
-            if self.bg_unseen is not None:
-                self.bgopt.step()
-                self.bgopt.zero_grad(set_to_none=True)
-                with torch.no_grad():
-                    self.bg_unseen.clamp_(0, 1)
+            for g in self.groups.values():
+                g.step()
             self.step += 1
             if self.step % 10 == 0 or self.step == end:
                 n = int(self.params["means"].shape[0])
