@@ -52,8 +52,8 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from ..errors import GautoaoError
-from ..types import LEVELS
+from ..errors import GautoaoError, ShapeError
+from ..types import LEVELS, check_shape
 from .gripper import ToolModel
 from .relevancy import relevancy
 
@@ -424,7 +424,12 @@ def snap_seed(seed: int, means: np.ndarray, members: np.ndarray) -> int:
 
 
 def text_embeddings(clip: Any, phrases: list[str], negatives: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """(phrases (P, D), negatives (K, D)) embedded by a clip-family FeatureExtractor in one call, as
+    :func:`.relevancy.relevancy` takes them (it normalises them itself)."""
+    if not phrases or not negatives:
+        raise ShapeError("text embeddings: give at least one phrase and one negative")
     emb = clip.embed_text(list(phrases) + list(negatives))
+    check_shape("text embeddings", emb, (len(phrases) + len(negatives), None))
     return emb[: len(phrases)], emb[len(phrases):]
 
 

@@ -38,7 +38,6 @@ from typing import Any
 import numpy as np
 
 from ..errors import ShapeError
-from ..types import check_shape
 
 #: The canonical negative phrases of LERF and LangSplat.
 CANONICAL_NEGATIVES: tuple[str, ...] = ("object", "things", "stuff", "texture")
@@ -132,22 +131,6 @@ def relevancy(
         out[start:start + chunk] = r
     out = out.reshape(*lead, q.shape[0])
     return out[..., 0] if single else out
-
-
-def encode_query(extractor: Any, phrases: str | Sequence[str],
-                 negatives: Sequence[str] = CANONICAL_NEGATIVES) -> tuple[np.ndarray, np.ndarray]:
-    """Text embeddings for :func:`relevancy` from a clip-family FeatureExtractor.
-
-    Returns (positives (D,) for one phrase or (P, D) for a list, negatives (K, D)), L2-normalised.
-    """
-    single = isinstance(phrases, str)
-    texts = [phrases] if single else list(phrases)
-    if not texts or not negatives:
-        raise ShapeError("encode_query: give at least one phrase and one negative")
-    emb = l2_normalise(np.asarray(extractor.embed_text([*texts, *negatives]), dtype=np.float32))
-    check_shape("encode_query embeddings", emb, (len(texts) + len(negatives), None))
-    pos, neg = emb[: len(texts)], emb[len(texts):]
-    return (pos[0] if single else pos), neg
 
 
 def _sigmoid(z: np.ndarray) -> np.ndarray:

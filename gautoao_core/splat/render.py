@@ -12,6 +12,11 @@ from .projection import antialias, check_inputs, project
 if TYPE_CHECKING:
     import torch
 
+#: Default low-pass (px^2) and mode of every rasteriser here and of the splatter plugins: the
+#: antialiased 0.1 (Mip-Splatting's 2D filter, about a one-pixel box; gsplat's 0.3 classic blurs more).
+RASTER_EPS2D = 0.1
+RASTER_MODE = "antialiased"
+
 def _blender(name: str) -> Callable:
     """The 2D blending function of a backend: ``fn(proj, colors (N,D), width, height) -> (raw colours
     (C,H,W,D), raw depth sum (C,H,W), final transmittance (C,H,W))``."""
@@ -39,10 +44,10 @@ def rasterize(
     far_plane: float = 1e10,
     backgrounds: torch.Tensor | None = None,
     backend: str = "cpu",
-    eps2d: float = 0.3,
+    eps2d: float = RASTER_EPS2D,
     tile_size: int = 16,
     projection: str = "auto",
-    rasterize_mode: str = "classic",
+    rasterize_mode: str = RASTER_MODE,
 ) -> RasterOutput:
     """gsplat-like rasterisation on the CPU; shapes as in :class:`gautoao_core.interfaces.Splatter`.
 
@@ -83,21 +88,3 @@ def rasterize(
         "tile_size": tile_size,
     }
     return RasterOutput(colors=out, depths=depths, alphas=alphas, meta=meta)
-
-
-def lift_features(splatter, means, quats, scales, opacities, features, viewmats, Ks, width, height, *,
-                  near_plane: float = 0.01, far_plane: float = 1e10):
-    """Learning-free feature lifting: per-Gaussian blending-weighted sums of 2D features.
-
-    features: (C, H, W, F) float32 per-pixel features of the C views. Returns ``(sums (N, F),
-    weights (N,))`` with ``sums[g] = sum_{c,p} w_gcp F_c(p)`` and ``weights[g] = sum w_gcp``; the
-    lifted feature is ``sums / weights.clamp_min(eps)``. Computed by the splatter's
-    :meth:`~gautoao_core.interfaces.Splatter.weighted_sums` with a channel of ones appended.
-    """
-    import torch
-
-    ones = torch.ones(features.shape[:-1] + (1,), dtype=features.dtype, device=features.device)
-    full = splatter.weighted_sums(means, quats, scales, opacities, torch.cat([features, ones], dim=-1), viewmats,
-                                  Ks, width, height, near_plane=near_plane, far_plane=far_plane)
-    f = features.shape[-1]
-    return full[:, :f], full[:, f]

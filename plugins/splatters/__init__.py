@@ -36,8 +36,8 @@ Gaussian, ``sum_p w_gp F(p)``, the blending-weight-weighted sum of 2D features F
 the pixels it touches (with F = 1, the weight sum). The interface's default gets it from any
 backend as the gradient of ``sum(render * F)`` w.r.t. ``colors`` (one render and its backward per
 512 channels); the ``cpu`` backend overrides it with one forward pass that adds ``w * F(p)`` where
-it blends (the same pixels and weights), deterministic for any thread count.
-:func:`gautoao_core.splat.render.lift_features` wraps it.
+it blends (the same pixels and weights), deterministic for any thread count. The reconstruct
+stage's lifting (:func:`gautoao_core.reconstruct.lift.lift_learning_free`) calls it once per view.
 """
 
 from __future__ import annotations
@@ -50,14 +50,15 @@ from pydantic import Field
 
 from gautoao_core.hookspec import hookimpl
 from gautoao_core.registry import ComponentSpec, PluginOptions
+from gautoao_core.splat.render import RASTER_EPS2D, RASTER_MODE
 
 
 class _CommonOptions(PluginOptions):
-    eps2d: float = Field(0.1, ge=0.0, description=(
+    eps2d: float = Field(RASTER_EPS2D, ge=0.0, description=(
         "low-pass added to the 2D covariance diagonal, px^2. 0.1 (Mip-Splatting's 2D filter, about a "
         "one-pixel box) with rasterize_mode 'antialiased'; gsplat's own default is 0.3 classic, which "
         "blurs every Gaussian by 0.55 px and cost 1.7 dB of held-out PSNR on the sim demo"))
-    rasterize_mode: Literal["classic", "antialiased"] = Field("antialiased", description=(
+    rasterize_mode: Literal["classic", "antialiased"] = Field(RASTER_MODE, description=(
         "'antialiased' scales each opacity by sqrt(det(S) / det(S + eps2d I)) so the low-pass spreads a "
         "Gaussian's mass instead of adding to it (gsplat's rasterize_mode; Mip-Splatting); 'classic' "
         "adds eps2d without that (the original 3DGS)"))

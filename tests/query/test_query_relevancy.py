@@ -203,14 +203,24 @@ class _ToyTextEncoder:
         return np.array([self.vectors[t] for t in texts], dtype=np.float32)
 
 
-def test_encode_query_splits_and_normalises():
-    q, n = rel.encode_query(_ToyTextEncoder(), "stem")
-    np.testing.assert_allclose(q, [1, 0, 0, 0])
-    assert n.shape == (4, 4)
-    np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1, atol=1e-6)
-    qs, _ = rel.encode_query(_ToyTextEncoder(), ["stem", "stuff"])
+def test_text_embeddings_split_phrases_from_negatives():
+    from gautoao_core.query.engine import text_embeddings
+
+    (q,), n = text_embeddings(_ToyTextEncoder(), ["stem"], rel.CANONICAL_NEGATIVES)
+    np.testing.assert_array_equal(q, [3, 0, 0, 0])
+    np.testing.assert_array_equal(n, np.eye(4)[1:].tolist() + [[0, 1, 1, 0]])
+    qs, _ = text_embeddings(_ToyTextEncoder(), ["stem", "stuff"], rel.CANONICAL_NEGATIVES)
     assert qs.shape == (2, 4)
-    assert rel.relevancy(np.array([[1.0, 0, 0, 0]]), q, n)[0] > 0.99
+    assert rel.relevancy(np.array([[1.0, 0, 0, 0]]), q, n)[0] > 0.99  # relevancy normalises the embeddings
+    with pytest.raises(ShapeError, match="at least one phrase"):
+        text_embeddings(_ToyTextEncoder(), [], rel.CANONICAL_NEGATIVES)
+
+    class _Short(_ToyTextEncoder):
+        def embed_text(self, texts):
+            return super().embed_text(texts)[:-1]
+
+    with pytest.raises(ShapeError, match="text embeddings: expected shape 5x"):
+        text_embeddings(_Short(), ["stem"], rel.CANONICAL_NEGATIVES)
 
 
 def test_gautoao_map_is_normalised_inside_the_object():

@@ -94,23 +94,39 @@ def test_rasterize_returns_raster_output(reg):
     assert out.alphas.max() > 0.3
 
 
-def test_lift_features_equals_weighted_sums(reg):
-    """lift_features' sums equal sum_p w_gp F(p) computed from torch-ref's autograd."""
-    from gautoao_core.splat.render import lift_features
+def test_the_functional_core_defaults_to_the_plugins_rasteriser(reg):
+    """splat.render.rasterize with its defaults renders what every splatter plugin does with its own
+    (antialiased, eps2d 0.1), not the classic 0.3 low-pass."""
+    from gautoao_core.splat.render import rasterize
 
+    sc = random_scene(300, 3, seed=2)
+    V, K = ring_cameras(2, 24, 20)
+    args = (sc["means"], sc["quats"], sc["scales"], sc["opacities"], sc["colors"], V, K, 24, 20)
+    core = rasterize(*args, near_plane=0.01, far_plane=100.0, backend="cpu")
+    for name in ("cpu", "torch-ref"):
+        plugin = reg.create("splatter", name).rasterize(*args, near_plane=0.01, far_plane=100.0)
+        torch.testing.assert_close(core.colors, plugin.colors, rtol=1e-4, atol=1e-4)
+    classic = rasterize(*args, near_plane=0.01, far_plane=100.0, backend="cpu", rasterize_mode="classic", eps2d=0.3)
+    assert float((classic.colors - core.colors).abs().max()) > 1e-3
+
+
+def test_weighted_sums_of_cpu_and_torch_ref_agree(reg):
+    """The cpu splatter's one-pass weighted sums equal torch-ref's (the interface's default, from
+    autograd, in chunks); a channel of ones gives the blending weights, which sum to the total alpha."""
     cpu, ref = reg.create("splatter", "cpu"), reg.create("splatter", "torch-ref")
     sc = random_scene(200, 3, seed=4)
     V, K = ring_cameras(2, 20, 20)
     F = torch.rand(2, 20, 20, 70, generator=torch.Generator().manual_seed(0))
+    F = torch.cat([F, torch.ones(2, 20, 20, 1)], dim=-1)
     args = (sc["means"], sc["quats"], sc["scales"], sc["opacities"], F, V, K, 20, 20)
-    s_cpu, w_cpu = lift_features(cpu, *args)  # the cpu splatter's own one-pass kernel
+    s_cpu = cpu.weighted_sums(*args)  # the cpu splatter's own one-pass kernel
     ref.weighted_sums_chunk = 16  # the interface's default, render + backward per 16 channels (5 chunks)
-    s_ref, w_ref = lift_features(ref, *args)
+    s_ref = ref.weighted_sums(*args)
+    assert s_cpu.shape == s_ref.shape == (200, 71)
     torch.testing.assert_close(s_cpu, s_ref, rtol=1e-4, atol=1e-5)
-    torch.testing.assert_close(w_cpu, w_ref, rtol=1e-4, atol=1e-5)
-    # weights are the blending weights: their sum over Gaussians is the total alpha of the views
     out = ref.rasterize(sc["means"], sc["quats"], sc["scales"], sc["opacities"], torch.ones(200, 1), V, K, 20, 20)
-    assert abs(float(w_ref.sum()) - float(out.alphas.sum())) < 1e-3 * float(out.alphas.sum())
+    w = s_ref[:, -1]
+    assert abs(float(w.sum()) - float(out.alphas.sum())) < 1e-3 * float(out.alphas.sum())
 
 
 def test_numba_cache_fallback_when_no_cache_location(monkeypatch):

@@ -96,7 +96,8 @@ def test_tile_rasteriser_equals_brute_force(seed):
     img, alp = _brute_force(sc)
     for backend in ("torch-ref", "cpu"):
         out = rasterize(sc["means"], sc["quats"], sc["scales"], sc["opacities"], sc["colors"], sc["viewmats"],
-                        sc["Ks"], W, H, near_plane=NEAR, far_plane=50.0, backend=backend)
+                        sc["Ks"], W, H, near_plane=NEAR, far_plane=50.0, backend=backend,
+                        rasterize_mode="classic", eps2d=0.3)  # what the brute force computes
         assert np.abs(out.colors.detach().double().numpy() - img).max() < 1e-4, backend
         assert np.abs(out.alphas[..., 0].detach().double().numpy() - alp).max() < 1e-4, backend
 
