@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 OBJECTS = ("mug", "hammer", "knife", "screwdriver", "spray_bottle", "sunflowers")
-SMALL = ["reconstruct.iterations=10", "reconstruct.fit.init_max_points=800", "reconstruct.fit.shading=none",
+SMALL = ["reconstruct.iterations=10", "reconstruct.fit.init_max_points=800", "reconstruct.fit.shading.model=none",
          "query.heatmap_views=0", "reconstruct.splatter={plugin: cpu, threads: 1}"]
 
 

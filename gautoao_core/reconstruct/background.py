@@ -38,7 +38,7 @@ class StaticBackground:
     n_frames: int
     agreement: float = 1.0
     static: bool = True
-    #: (H, W) bool: pixels whose colour the fit learned (reconstruct.fit.background_learn_unseen), or None
+    #: (H, W) bool: pixels whose colour the fit learned (reconstruct.fit.background.learn_unseen), or None
     learned: np.ndarray | None = None
 
     @classmethod

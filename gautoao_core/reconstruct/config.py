@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..components import SplatterRef
+from ..errors import ConfigError
+from ..splat.strategy import DensifyOptions
 
 
 class PoseConfig(BaseModel):
@@ -29,6 +31,115 @@ class PoseConfig(BaseModel):
     extrinsic_from: int = Field(100, ge=0, description="First fit step that optimises the extrinsic (the Gaussians settle first).")
 
 
+#: Flat keys of reconstruct.fit that moved into its sections: old key -> new path under reconstruct.fit.
+RENAMED_FIT_KEYS = {
+    **{k: f"optim.{k}" for k in ("lr_means", "lr_scales", "lr_quats", "lr_opacities", "lr_colors", "lr_sh")},
+    **{k: f"loss.{k}" for k in ("ssim_weight", "depth_weight", "alpha_weight")},
+    "lr_shading": "shading.lr", "lr_normals": "shading.lr_normals", "lr_specular": "shading.lr_specular",
+    "specular_smoothness": "shading.specular_smoothness", "specular_neighbours": "shading.specular_neighbours",
+    **{f"background_{k}": f"background.{k}" for k in ("band_px", "clearance_px", "min_frames", "min_agreement",
+                                                      "learn_unseen")},
+    "lr_background": "background.lr",
+    "densify_from": "densify.refine_start_iter", "densify_until_frac": "densify.stop_frac",
+    "densify_every": "densify.refine_every", "densify_grad": "densify.grow_grad2d", "dense_frac": "densify.grow_scale3d",
+    "prune_opacity": "densify.prune_opa", "max_gaussians": "densify.max_gaussians",
+}
+#: Flat keys of reconstruct.fit that became sections: key -> the section's option that takes the old value.
+SECTION_KEYS = {"shading": "model", "background": "mode"}
+
+
+class FitOptimConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    lr_means: float = Field(1.6e-4, gt=0, description=(
+        "Adam step of the means, in units of the object's extent (3DGS default); decays 100x over the fit."))
+    lr_scales: float = Field(4e-2, gt=0, description=(
+        "Adam step of the log-scales (8x the 3DGS default, which is made for 30k steps)."))
+    lr_quats: float = Field(1e-3, gt=0, description="Adam step of the quaternions (3DGS default).")
+    lr_opacities: float = Field(5e-2, gt=0, description="Adam step of the logit-opacities (3DGS default).")
+    lr_colors: float = Field(1e-2, gt=0, description="Adam step of the SH0 colours (4x the 3DGS default: short fits).")
+    lr_sh: float = Field(2.5e-3, gt=0, description=(
+        "Adam step of the higher-order SH coefficients (3DGS: colour step / 20; larger here, as a turning "
+        "object's shading changes a lot between views)."))
+
+
+class FitLossConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    ssim_weight: float = Field(0.2, ge=0, le=1, description=(
+        "Photometric loss = (1-w) L1 + w (1-SSIM) on the compared pixels (3DGS: 0.2)."))
+    depth_weight: float = Field(0.2, ge=0, description=(
+        "Weight of the depth L1 on masked pixels with valid depth (depth in units of the object's extent)."))
+    alpha_weight: float = Field(0.2, ge=0, description=(
+        "Weight of |alpha - mask| outside the background band: pushes pixels outside the mask to transparency."))
+
+
+class FitShadingConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    model: Literal["none", "lambert", "phong"] = Field("phong", description=(
+        "Light fixed in W: 'lambert' learns its direction, ambient and diffuse terms and a normal per Gaussian; "
+        "'phong' adds a white Blinn-Phong highlight per Gaussian. Needs T_W_C; 'none': light moving with E."))
+    lr: float = Field(1e-2, gt=0, description="Adam step of the light direction, ambient and diffuse terms.")
+    lr_normals: float = Field(5e-3, gt=0, description="Adam step of the per-Gaussian normals.")
+    lr_specular: float = Field(5e-2, gt=0, description=(
+        "Adam step of the per-Gaussian highlight (logit strength, log shininess; model 'phong')."))
+    specular_smoothness: float = Field(0.1, ge=0, description=(
+        "Weight of a prior that each Gaussian's highlight match those of its specular_neighbours nearest "
+        "Gaussians (a highlight belongs to the material, shared by neighbours); 0 = off."))
+    specular_neighbours: int = Field(8, ge=1, le=32, description=(
+        "Nearest Gaussians (in E) each highlight is compared with; recomputed every 50 steps and whenever the "
+        "number of Gaussians changes."))
+
+
+class FitBackgroundConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    mode: Literal["static", "black"] = Field("static", description=(
+        "What renders are composited over in the loss: 'static' the scene behind the object, estimated per pixel "
+        "from the frames, the loss covering a band around the mask too; 'black' over black, mask pixels only."))
+    band_px: int = Field(2, ge=0, le=16, description=(
+        "Width of the band around each mask that mode 'static' compares (pixels at fit resolution); the alpha "
+        "loss leaves the band alone."))
+    clearance_px: int = Field(1, ge=0, le=32, description=(
+        "A frame counts towards a pixel's background when its mask, grown by this many pixels (fit resolution), "
+        "leaves the pixel clear."))
+    min_frames: int = Field(3, ge=1, description=(
+        "A pixel's background (the median of its clear frames) is estimated when at least this many frames are clear."))
+    min_agreement: float = Field(0.8, ge=0, le=1, description=(
+        "Fraction of the clear pixels whose frames must agree for the camera to count as still; below it the fit "
+        "runs as mode 'black' and logs why."))
+    learn_unseen: bool = Field(False, description=(
+        "Learn a colour, shared by all frames, for each pixel without an estimate; false: those pixels are "
+        "composited over black and left out of the band."))
+    lr: float = Field(1e-2, gt=0, description="Adam step of the learned unseen-background colours (learn_unseen).")
+
+
+class FitDensifyConfig(DensifyOptions):
+    """The density control's options (:class:`~gautoao_core.splat.strategy.DensifyOptions`) with the
+    fit's defaults, plus when it stops and how many Gaussians it may make."""
+
+    prune_opa: float = Field(0.01, gt=0, lt=1, description="Prune Gaussians whose opacity is below this.")
+    refine_start_iter: int = Field(100, ge=0, description="First fit step that densifies.")
+    # None is the fit's own default: the stop follows the iterations (stop_frac)
+    refine_stop_iter: int | None = Field(None, ge=0, description=(  # type: ignore[assignment]
+        "No densification from this step on; null: stop_frac x the fit's iterations."))
+    reset_every: int = Field(10 ** 9, ge=1, description=(
+        "Steps between opacity resets (and the step from which prune_scale3d applies); the default never comes."))
+    stop_frac: float = Field(0.75, ge=0, le=1, description=(
+        "With refine_stop_iter null, densification stops at this fraction of the fit's iterations."))
+    max_gaussians: int = Field(100_000, ge=100, description="Densification never grows the model beyond this many Gaussians.")
+
+    def stop_step(self, iterations: int) -> int:
+        """The first step without densification in a fit of ``iterations`` steps."""
+        return int(self.stop_frac * iterations) if self.refine_stop_iter is None else int(self.refine_stop_iter)
+
+    def strategy_options(self, iterations: int) -> DensifyOptions:
+        """The options :class:`~gautoao_core.splat.strategy.DensifyStrategy` takes, for a fit of ``iterations`` steps."""
+        own = {"refine_stop_iter", "stop_frac", "max_gaussians"}
+        return DensifyOptions(**self.model_dump(exclude=own), refine_stop_iter=self.stop_step(iterations))
+
+
 class FitConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
@@ -36,107 +147,39 @@ class FitConfig(BaseModel):
     init_max_points: int = Field(12000, ge=100, description=(
         "Initial Gaussians: the fused depth cloud is voxel-downsampled with the smallest voxel that keeps at "
         "most this many points."))
-    sh_degree: int = Field(1, ge=0, le=2, description=(
-        "Degree of the view-dependent colour (spherical harmonics; 0 = one colour per Gaussian). The light is "
-        "fixed in W while the object turns, so shading changes with the view; degree 1 models most of it."))
-    shading: Literal["none", "lambert", "phong"] = Field("phong", description=(
-        "Shading under one light fixed in W: the object turns under it, so its shading changes with the frame. "
-        "'lambert': learned light direction, ambient and diffuse terms, a normal per Gaussian (initialised from "
-        "the depth cloud); 'phong': lambert plus a white Blinn-Phong highlight with a learned strength and "
-        "shininess per Gaussian (metal, glaze, anodised parts). Needs T_W_C (arm captures); 'none' for scenes "
-        "whose light moves with E."))
-    lr_normals: float = Field(5e-3, gt=0, description="Adam step of the per-Gaussian normals (shading 'lambert', 'phong').")
-    lr_specular: float = Field(5e-2, gt=0, description="Adam step of the per-Gaussian highlight strength and shininess (shading 'phong').")
-    specular_smoothness: float = Field(0.1, ge=0, description=(
-        "shading 'phong': weight of a prior that each Gaussian's highlight (logit strength, log shininess) "
-        "match those of its specular_neighbours nearest Gaussians. A surface's highlight is a property of "
-        "its material, shared by its neighbours, but any one Gaussian sees a highlight in few views: fitted "
-        "alone, the strengths scatter (sim demo gripper, 10-90 %: 0.005 to 0.85; true 0.4) and petals that have none grow "
-        "narrow highlights that explain one training view each. With the prior the gripper's strength is 0.45 "
-        "and the petals' 0.02. Held-out PSNR 24.9 -> 25.8 dB (sim sunflowers), 25.5 -> 27.1 (mug), 26.0 -> 27.0 "
-        "(hammer); docs/results.md. 0 = off."))
-    specular_neighbours: int = Field(8, ge=1, le=32, description=(
-        "Nearest Gaussians (in E) each Gaussian's highlight is compared with by specular_smoothness; the "
-        "neighbourhoods are recomputed every 50 steps and whenever the model grows or shrinks."))
-    lr_shading: float = Field(1e-2, gt=0, description="Adam step of the light direction, ambient and diffuse terms.")
     init_opacity: float = Field(0.5, gt=0, lt=1, description="Initial opacity of every Gaussian.")
-    lr_means: float = Field(1.6e-4, gt=0, description="Adam step of the means, times the object's extent (3DGS default); decays 100x over the fit.")
-    lr_scales: float = Field(4e-2, gt=0, description=(
-        "Adam step of the log-scales: 8x the 3DGS default 5e-3, which is made for 30k steps; in 1200 the "
-        "scales of the split and cloned Gaussians lag behind (sim demo held out: 5e-3 27.4 dB, 1e-2 27.8, "
-        "2e-2 28.1, 4e-2 28.3, 8e-2 27.8)."))
-    lr_quats: float = Field(1e-3, gt=0, description="Adam step of the quaternions (3DGS default).")
-    lr_opacities: float = Field(5e-2, gt=0, description="Adam step of the logit-opacities (3DGS default).")
-    lr_colors: float = Field(1e-2, gt=0, description="Adam step of the SH0 colours (4x the 3DGS default: short fits).")
+    sh_degree: int = Field(1, ge=0, le=2, description=(
+        "Degree of the view-dependent colour (spherical harmonics; 0 = one colour per Gaussian)."))
     crop: bool = Field(True, description=(
         "Render only a box around each view's mask (grown by crop_margin): the held object covers a small part "
-        "of the image, so this saves most of the cost; pixels outside the box are far from the object."))
+        "of the image, so this saves most of the cost."))
     crop_margin: float = Field(0.25, ge=0, description="Growth of the crop box, as a fraction of the mask box size (+8 px).")
-    lr_sh: float = Field(2.5e-3, gt=0, description=(
-        "Adam step of the higher-order SH coefficients (3DGS uses colour lr / 20; larger here because the shading "
-        "of a turning object changes a lot between views)."))
     fused_cpu: bool = Field(True, description=(
-        "On the CPU, compute the image loss (L1, SSIM, depth, alpha; gautoao_core.reconstruct.losses) and the "
-        "per-Gaussian colour model with the extrinsic correction's move (gautoao_core.reconstruct.appearance) in numba "
-        "with hand-written gradients; false: torch ops and autograd, as on a GPU. Same results up to float "
-        "rounding; on the 2-core VM the torch versions made each fit step about 1.5x as long."))
-    ssim_weight: float = Field(0.2, ge=0, le=1, description="Loss = (1-w) L1 + w (1-SSIM) on masked pixels (3DGS: 0.2).")
-    depth_weight: float = Field(0.2, ge=0, description="Weight of the depth L1 on masked pixels with valid depth (depth in units of the object extent).")
-    alpha_weight: float = Field(0.2, ge=0, description="Weight of |alpha - mask|: pushes pixels outside the mask to transparency.")
-    background: Literal["static", "black"] = Field("static", description=(
-        "What the renders are composited over in the loss. 'static': the camera does not move, so the scene "
-        "behind the object is the same in every frame; it is estimated per pixel (median over the frames in "
-        "which the mask grown by background_clearance_px leaves the pixel clear) and the loss also covers a band "
-        "of background_band_px around the mask, so edge pixels that mix object and background are explained "
-        "instead of fought. "
-        "Pixels the object covers in most frames, or whose clear frames disagree (a camera that moved), have no "
-        "estimate (see background_learn_unseen); a capture whose pixels mostly disagree falls back to 'black' (see "
-        "background_min_agreement). 'black': renders over black, compared on mask pixels only (captures whose "
-        "camera moved, e.g. converted moving-camera data sets such as the APC frames)."))
-    background_band_px: int = Field(2, ge=0, le=16, description=(
-        "Width of the band around each mask that the loss compares with background 'static' (pixels at fit "
-        "resolution); the alpha loss leaves the band alone."))
-    background_clearance_px: int = Field(1, ge=0, le=32, description=(
-        "background 'static': a frame counts towards a pixel's background estimate when the frame's mask, grown by "
-        "this many pixels (fit resolution), leaves the pixel clear. A pixel touching the mask mixes in light of "
-        "the object's edge; one pixel of clearance keeps it out on the sim camera, and each pixel more leaves "
-        "more of the scene just around the object, which the edge pixels need, unknown. The earlier rule "
-        "(background_band_px + 2 = 4) knew the background behind 58 % of the held-out rim pixels of the sim "
-        "demo, 1 behind 93 %: held-out PSNR 24.3 -> 24.9 dB (sunflowers), 25.35 -> 25.52 (mug), 25.96 -> 26.00 "
-        "(hammer); with a 1 deg / 3 mm hand-eye error 24.3 -> 24.9 dB, but with 2.5 deg / 4.5 mm 17.3 -> 16.4 dB "
-        "(the band then lifts the alpha loss that the extrinsic correction follows: recalibrate such a rig). Raise "
-        "it for a camera with a blurrier edge or masks looser than a pixel."))
-    background_min_frames: int = Field(3, ge=1, description=(
-        "background 'static': a pixel's background is the median of the frames in which it is clear of the "
-        "object; it is estimated when at least this many frames are. The pixels just around the object are "
-        "covered in most frames, and they are the ones whose edge pixels need a background (the earlier rule, a "
-        "quarter of the frames, left 8 % of the sim demo frame unknown and cost 0.3 dB of held-out PSNR)."))
-    background_min_agreement: float = Field(0.8, ge=0, le=1, description=(
-        "background 'static': whether the camera stood still is decided for the capture as a whole. Of the pixels "
-        "clear of the object in enough frames, at least this fraction must look the same in those frames; "
-        "otherwise the camera moved, no background is used (as with 'black') and the log says so. A static "
-        "camera agrees almost everywhere (simulated captures: 100 %); the moving-camera APC frames: 52 %."))
-    background_learn_unseen: bool = Field(False, description=(
-        "background 'static': the pixels without an estimate (covered by the object in nearly every frame, e.g. "
-        "around the gripper and the wrist axis) get a background colour of their own, optimised with the "
-        "Gaussians; it is the same in every frame (the camera does not move), so it can only take what the "
-        "frames share: the scene behind their edge pixels, not the turning object. The band around the mask "
-        "then covers them too. Sim demo, measured with a background_clearance_px of 4: held-out PSNR 24.3 -> "
-        "24.6 dB, but the bare renders over black 23.2 -> 22.3 dB, it takes over part of what the extrinsic correction fixes, and it cost the part queries 1.2 mIoU "
-        "points on the development scenes (docs/results.md), hence off. false: those pixels are composited over "
-        "black and left out of the band."))
-    lr_background: float = Field(1e-2, gt=0, description="Adam step of the learned unseen-background colours.")
-    densify_from: int = Field(100, ge=0, description="First step of densification.")
-    densify_until_frac: float = Field(0.75, ge=0, le=1, description="Densification stops at this fraction of the iterations.")
-    densify_every: int = Field(100, ge=1, description="Steps between densification rounds.")
-    densify_grad: float = Field(2e-4, gt=0, description="Mean view-space gradient (NDC units, as 3DGS) above which a Gaussian is cloned or split.")
-    dense_frac: float = Field(0.01, gt=0, description="A Gaussian larger than this fraction of the extent is split, smaller ones are cloned.")
-    prune_opacity: float = Field(0.01, gt=0, lt=1, description="Gaussians whose opacity falls below this are pruned.")
-    max_gaussians: int = Field(100_000, ge=100, description="Densification never grows the model beyond this many Gaussians.")
+        "On the CPU, compute the image loss and the colour model in numba with hand-written gradients; false: "
+        "torch ops and autograd (the reference, as on a GPU). Same results up to float rounding."))
     torch_threads: int = Field(1, ge=0, description=(
-        "torch intra-op threads during fitting and lifting (0 = torch's default). 1 is fastest with the cpu "
-        "splatter, whose numba kernels use the cores; raise it for the gsplat backend."))
+        "torch intra-op threads during fitting and lifting (0 = torch's default); 1 suits the cpu splatter, "
+        "whose numba kernels use the cores."))
     checkpoint_every: int = Field(200, ge=1, description="Steps between checkpoints (RUN/scene/ckpt.pt, used by --resume).")
+    optim: FitOptimConfig = Field(default_factory=FitOptimConfig, description="Adam steps of the Gaussians.")
+    loss: FitLossConfig = Field(default_factory=FitLossConfig, description="Weights of the image loss terms.")
+    shading: FitShadingConfig = Field(default_factory=FitShadingConfig, description="The light fixed in W.")
+    background: FitBackgroundConfig = Field(default_factory=FitBackgroundConfig, description=(
+        "What the renders are composited over in the loss."))
+    densify: FitDensifyConfig = Field(default_factory=FitDensifyConfig, description="Densification and pruning.")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _renamed(cls, data: Any) -> Any:
+        """Flat keys of the earlier layout fail with the key to set instead (a ConfigError: exit 2)."""
+        if not isinstance(data, dict):
+            return data
+        hints = [f"{k} -> reconstruct.fit.{v}" for k, v in RENAMED_FIT_KEYS.items() if k in data]
+        hints += [f"{k}: {data[k]} -> reconstruct.fit.{k}.{leaf}: {data[k]}" for k, leaf in SECTION_KEYS.items()
+                  if isinstance(data.get(k), str)]
+        if hints:
+            raise ConfigError("reconstruct.fit: options moved into sections; set " + "; ".join(hints))
+        return data
 
 
 class LiftConfig(BaseModel):

@@ -5,7 +5,7 @@ fitted on the others exactly as the reconstruct stage does (no lifting), the hel
 rendered at the fit resolution from their (unrefined) arm poses, and we report:
 
 * ``psnr``: PSNR in dB over the pixels of the held-out masks (object + gripper), all views pooled,
-  of the renders composited over the fit's static background (``fit.background: static``; it is
+  of the renders composited over the fit's static background (``reconstruct.fit.background.mode: static``; it is
   estimated from the training frames only, and only changes pixels the render leaves partly
   transparent, i.e. edges); ``psnr_over_black`` is the same for the bare renders;
 * ``depth_abs_err_m``: mean |rendered expected depth - sensor depth| over masked pixels that have a

@@ -65,7 +65,7 @@ class FitResult:
     shading: dict[str, Any] | None = None
     #: learned camera correction (4x4, T_E_C corrected = T_E_C @ this, the same for every frame) or None
     camera_correction: np.ndarray | None = None
-    #: the static background the renders were composited over in the loss (fit.background 'static') or None
+    #: the static background the renders were composited over in the loss (background mode 'static') or None
     background: StaticBackground | None = None
 
 
@@ -87,7 +87,7 @@ class Fitter:
                  iterations: int | None = None, R_W_C: np.ndarray | None = None) -> None:
         import torch
 
-        from ..splat.strategy import DensifyOptions, DensifyStrategy
+        from ..splat.strategy import DensifyStrategy
 
         self.views, self.splatter, self.cfg, self.fc = views, splatter, cfg, cfg.fit
         self.iterations = iterations or cfg.iterations
@@ -101,11 +101,7 @@ class Fitter:
         self.densify_log: list[dict] = []
         self.groups: dict[str, ParamGroup] = {}  # the optional parameter groups, by name
         self._set_params({STRATEGY_NAMES[k]: v for k, v in init.validate().torch_params().items()})
-        f = self.fc
-        self.strategy = DensifyStrategy(DensifyOptions(
-            prune_opa=f.prune_opacity, grow_grad2d=f.densify_grad, grow_scale3d=f.dense_frac,
-            prune_scale3d=0.3, refine_start_iter=f.densify_from, refine_stop_iter=self.densify_until,
-            refine_every=f.densify_every, reset_every=10 ** 9), scene_scale=self.extent)
+        self.strategy = DensifyStrategy(self.fc.densify.strategy_options(self.iterations), scene_scale=self.extent)
         self.sstate = self.strategy.initialize_state()
         self._ssim_targets: dict[int, tuple[Any, Any]] = {}  # view -> ssim_target_stats of its loss target
         self._ssim_bytes = 0
@@ -123,16 +119,15 @@ class Fitter:
         self.background: StaticBackground | None = None
         self.bg = self.band = None
         self.bg_unseen = self.bg_seen = None  # learned colours of the pixels without an estimate
-        if self.fc.background == "static" and len(views) >= 3:
-            band_px = self.fc.background_band_px
-            background = StaticBackground.estimate(views.rgb, views.mask, self.fc.background_clearance_px,
-                                                   self.fc.background_min_frames,
-                                                   min_agreement=self.fc.background_min_agreement)
+        bc = self.fc.background
+        if bc.mode == "static" and len(views) >= 3:
+            background = StaticBackground.estimate(views.rgb, views.mask, bc.clearance_px, bc.min_frames,
+                                                   min_agreement=bc.min_agreement)
             if background.static:
                 self.background = background
                 self.bg = torch.from_numpy(background.rgb)[None]
-                band = dilate_masks(views.mask, band_px) & ~views.mask.astype(bool)
-                if self.fc.background_learn_unseen and not background.valid.all():
+                band = dilate_masks(views.mask, bc.band_px) & ~views.mask.astype(bool)
+                if bc.learn_unseen and not background.valid.all():
                     # one colour per unseen pixel, shared by all frames; starts black (= the 'black' fit)
                     self.bg_seen = torch.from_numpy(background.valid)[None, ..., None]
                     self.bg_unseen = torch.nn.Parameter(torch.zeros_like(self.bg))
@@ -142,7 +137,7 @@ class Fitter:
                         with torch.no_grad():
                             unseen.clamp_(0, 1)
 
-                    self.register(ParamGroup.adam("background", {"unseen": unseen}, self.fc.lr_background, clamp))
+                    self.register(ParamGroup.adam("background", {"unseen": unseen}, bc.lr, clamp))
                 else:
                     band &= background.valid[None]
                 self.band = torch.from_numpy(band)[..., None].float()
@@ -151,14 +146,14 @@ class Fitter:
                     f"pixels (median of {len(views)} frames){learned}")
             else:
                 log(f"[reconstruct] the camera seems to have moved: only {100 * background.agreement:.0f} % of "
-                    f"the pixels clear of the object look the same across frames (reconstruct.fit."
-                    f"background_min_agreement {self.fc.background_min_agreement}); fitting over black as with "
-                    "reconstruct.fit.background: black")
+                    f"the pixels clear of the object look the same across frames (reconstruct.fit.background."
+                    f"min_agreement {bc.min_agreement}); fitting over black as with reconstruct.fit.background.mode: "
+                    "black")
         self.centres = torch.from_numpy(views.T_E_C[:, :3, 3].astype(np.float32))
         # Shading with a light fixed in W needs the camera's rotation in W (static camera captures).
         self.R_E_W = None
         self.shading: dict[str, Any] | None = None
-        if self.fc.shading in ("lambert", "phong") and R_W_C is not None:
+        if self.fc.shading.model in ("lambert", "phong") and R_W_C is not None:
             R_W_C = np.asarray(R_W_C, np.float64)[:3, :3]
             self.R_E_W = torch.from_numpy((views.T_E_C[:, :3, :3] @ R_W_C.T).astype(np.float32))
             toward_cam = R_W_C @ np.array([0.0, -0.5, -1.0])  # initial guess: from the camera, a little above
@@ -166,7 +161,7 @@ class Fitter:
                                                                        dtype=torch.float32)),
                             "ambient": torch.nn.Parameter(torch.tensor(0.5)),
                             "diffuse": torch.nn.Parameter(torch.tensor(0.5))}
-            self.register(ParamGroup.adam("shading", self.shading, self.fc.lr_shading))
+            self.register(ParamGroup.adam("shading", self.shading, self.fc.shading.lr))
         # One correction of the camera extrinsic shared by all frames: a hand-eye (T_W_C) error moves
         # every T_E_C = inv(T_W_E) @ T_W_C by the same camera-frame transform, which SfM-free poses
         # cannot see but the photometric fit can. Applied to the Gaussians per view (the splatters
@@ -186,9 +181,10 @@ class Fitter:
 
     # -- the Gaussians' parameters and optimisers (one Adam per parameter, the strategy's convention)
     def _lrs(self) -> dict[str, float]:
-        f = self.fc
-        return {"means": f.lr_means * self.extent, "quats": f.lr_quats, "scales": f.lr_scales,
-                "opacities": f.lr_opacities, "sh0": f.lr_colors, "sh_rest": f.lr_sh, "normals": f.lr_normals, "specular": f.lr_specular}
+        o, sh = self.fc.optim, self.fc.shading
+        return {"means": o.lr_means * self.extent, "quats": o.lr_quats, "scales": o.lr_scales,
+                "opacities": o.lr_opacities, "sh0": o.lr_colors, "sh_rest": o.lr_sh, "normals": sh.lr_normals,
+                "specular": sh.lr_specular}
 
     def _set_params(self, tensors: dict[str, Any]) -> None:
         import torch
@@ -207,11 +203,11 @@ class Fitter:
         # Means: exponential decay to 1% over the fit (3DGS), the rest constant.
         frac = min(self.step / max(self.iterations, 1), 1.0)
         for g in self.opts["means"].param_groups:
-            g["lr"] = self.fc.lr_means * self.extent * (0.01 ** frac)
+            g["lr"] = self.fc.optim.lr_means * self.extent * (0.01 ** frac)
 
     @property
     def densify_until(self) -> int:
-        return int(self.fc.densify_until_frac * self.iterations)
+        return self.fc.densify.stop_step(self.iterations)
 
     # -- one step
     def _loss(self, k: int, with_psnr: bool = True) -> tuple[Any, float, dict, float]:
@@ -222,7 +218,7 @@ class Fitter:
         mp = self.model_params()
         x0, y0, x1, y1 = (int(v) for v in self.boxes[k])
         vm, Ks, w, h = crop_view(self.vm, self.Ks, k, self.boxes[k])
-        shading = None if self.shading is None else {**self.shading, "model": self.fc.shading}
+        shading = None if self.shading is None else {**self.shading, "model": self.fc.shading.model}
         R_E_W = None if self.R_E_W is None else self.R_E_W[k]
         M = None
         if self.cam_xi is not None and self.step >= self.cfg.poses.extrinsic_from:
@@ -239,7 +235,8 @@ class Fitter:
             bg = self.bg[:, y0:y1, x0:x1]
             if self.bg_unseen is not None:
                 bg = torch.where(self.bg_seen[:, y0:y1, x0:x1], bg, self.bg_unseen[:, y0:y1, x0:x1])
-        weights = LossWeights(self.fc.ssim_weight, self.fc.depth_weight, self.fc.alpha_weight, self.extent)
+        lc = self.fc.loss
+        weights = LossWeights(lc.ssim_weight, lc.depth_weight, lc.alpha_weight, self.extent)
         loss, mse = image_loss(out.colors, out.alphas, out.depths, gt, m, band, bg, dgt, weights,
                                fused=self.fc.fused_cpu, ssim_stats=lambda: self._ssim_stats(k, gt, m, band))
         psnr = 10 * math.log10(1.0 / max(float(mse), 1e-12)) if with_psnr else float("nan")
@@ -263,12 +260,12 @@ class Fitter:
 
     @property
     def _specular_prior_on(self) -> bool:
-        return self.shading is not None and self.fc.shading == "phong" and self.fc.specular_smoothness > 0
+        return self.shading is not None and self.fc.shading.model == "phong" and self.fc.shading.specular_smoothness > 0
 
     def _specular_prior(self) -> tuple[float, np.ndarray] | None:
         """Value and gradient (float64 (N, 2), w.r.t. ``params['specular']``) of the mean squared
         difference of each Gaussian's highlight (logit strength, log shininess) from those of its nearest
-        neighbours (reconstruct.fit.specular_smoothness, before its weight); None below two Gaussians.
+        neighbours (reconstruct.fit.shading.specular_smoothness, before its weight); None below two Gaussians.
 
         With A the directed neighbour graph and L = D - (A + A^T) its Laplacian, the sum over the edges
         of |s_i - s_j|^2 is trace(s^T L s) and its gradient 2 L s: one sparse product, where autograd
@@ -277,7 +274,7 @@ class Fitter:
         from scipy.spatial import cKDTree
 
         n = self.params["means"].shape[0]
-        k = min(self.fc.specular_neighbours, n - 1)
+        k = min(self.fc.shading.specular_neighbours, n - 1)
         if k < 1:
             return None
         if self._laplacian is None or self._laplacian.shape[0] != n or self.step % 50 == 0:
@@ -377,8 +374,8 @@ class Fitter:
             loss_f = float(loss.detach())
             if not math.isfinite(loss_f):
                 raise GautoaoError(f"the fit diverged at step {self.step} (loss {loss_f}); lower the learning rates "
-                                   "(reconstruct.fit.lr_*)")
-            densify = self.step < self.densify_until and len(self.params["means"]) < self.fc.max_gaussians
+                                   "(reconstruct.fit.optim)")
+            densify = self.step < self.densify_until and len(self.params["means"]) < self.fc.densify.max_gaussians
             if densify:
                 self.strategy.step_pre_backward(meta)
             loss.backward()
@@ -386,7 +383,7 @@ class Fitter:
                 # its gradient is added by hand (see _specular_prior), before densification changes N
                 prior = self._specular_prior()
                 if prior is not None:
-                    w = self.fc.specular_smoothness
+                    w = self.fc.shading.specular_smoothness
                     sp = self.params["specular"]
                     g = torch.from_numpy((w * prior[1]).astype(np.float32)).to(sp.device)
                     sp.grad = g if sp.grad is None else sp.grad + g
@@ -448,5 +445,5 @@ class Fitter:
         if self.shading is None:
             return None
         L = self.shading["light_W"].detach()
-        return {"model": self.fc.shading, "light_W": (L / L.norm()).tolist(),
+        return {"model": self.fc.shading.model, "light_W": (L / L.norm()).tolist(),
                 "ambient": float(self.shading["ambient"].detach()), "diffuse": float(self.shading["diffuse"].detach())}

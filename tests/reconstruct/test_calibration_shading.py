@@ -88,15 +88,15 @@ def test_extrinsic_correction_undoes_a_calibration_error(miscalibrated, splatter
     off, psnr_off = _fit_and_score(root, False, splatter)
     on, psnr_on = _fit_and_score(root, True, splatter)
     assert off.camera_correction is None and on.camera_correction is not None
-    # Measured gain on the defaults: 0.90 dB (antialiased rasteriser, lr_scales 4e-2).
+    # Measured gain on the defaults: 0.90 dB (antialiased rasteriser, optim.lr_scales 4e-2).
     assert psnr_on > psnr_off + 0.6, (psnr_off, psnr_on)
     # The correction follows the silhouettes, which the alpha loss holds outside the mask. The
     # default one-pixel background clearance makes the background known on most of the band
     # around the mask, where that loss is lifted, so the correction gains less here than with a
     # 4 px clearance (measured 1.40 dB, bar 1.0 dB): the mechanism itself must keep its larger
     # effect where the alpha loss holds.
-    _, psnr_off4 = _fit_and_score(root, False, splatter, background_clearance_px=4)
-    _, psnr_on4 = _fit_and_score(root, True, splatter, background_clearance_px=4)
+    _, psnr_off4 = _fit_and_score(root, False, splatter, background={"clearance_px": 4})
+    _, psnr_on4 = _fit_and_score(root, True, splatter, background={"clearance_px": 4})
     assert psnr_on4 > psnr_off4 + 1.0, (psnr_off4, psnr_on4)
     assert psnr_on4 - psnr_off4 > psnr_on - psnr_off, (psnr_off, psnr_on, psnr_off4, psnr_on4)
 
@@ -159,7 +159,7 @@ def _glossy_fit(root, splatter, smoothness: float):
     views = load_views(cap, [i for i in range(len(cap)) if i not in held_idx])
     held = load_views(cap, held_idx)
     rc = load_config(data={"reconstruct": {"iterations": 300, "fit": {
-        "checkpoint_every": 10 ** 6, "specular_smoothness": smoothness}}}).reconstruct
+        "checkpoint_every": 10 ** 6, "shading": {"specular_smoothness": smoothness}}}}).reconstruct
     fit, _ = fit_views(views, rc, splatter, log=lambda s: None, T_W_C=cap.T_W_C)
     T = held.T_E_C @ fit.camera_correction
     out = render(splatter, fit.model, T, held.intrinsics.K, held.width, held.height, shading=fit.shading,
@@ -198,7 +198,7 @@ def test_specular_prior_gradient_matches_autograd_and_follows_the_model(tiny_cap
 
     cap = read_capture(tiny_capture)
     views = load_views(cap, list(range(len(cap))))
-    rc = load_config(data={"reconstruct": {"fit": {"specular_neighbours": 4}}}).reconstruct
+    rc = load_config(data={"reconstruct": {"fit": {"shading": {"specular_neighbours": 4}}}}).reconstruct
     cloud = fused_cloud(views, max_points=rc.fit.init_max_points)
     fitter = Fitter(views, splatter, rc, GaussianModel.from_cloud(cloud, sh_degree=1), cloud.extent,
                     log=lambda s: None, R_W_C=cap.T_W_C)

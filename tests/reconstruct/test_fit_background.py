@@ -1,4 +1,4 @@
-"""fit.background 'static': the scene behind the object, estimated from the frames, completes edge pixels."""
+"""The fit's background 'static': the scene behind the object, estimated from the frames, completes edge pixels."""
 
 from __future__ import annotations
 
@@ -105,7 +105,7 @@ def test_one_pixel_of_clearance_keeps_the_edge_light_out_and_knows_more_of_the_s
     assert err[1] < 0.02 and err[4] < 0.02
     assert est[1].valid.sum() > 1.2 * est[4].valid.sum()
     # the fit estimates with the configured clearance
-    cfg = ReconstructConfig(iterations=1, fit={"init_max_points": 300, "background_clearance_px": 1})
+    cfg = ReconstructConfig(iterations=1, fit={"init_max_points": 300, "background": {"clearance_px": 1}})
     cloud = fused_cloud(v, max_points=cfg.fit.init_max_points)
     init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)
     fitter = Fitter(v, splatter, cfg, init, cloud.extent, seed=0, log=lambda s: None)
@@ -115,8 +115,8 @@ def test_one_pixel_of_clearance_keeps_the_edge_light_out_and_knows_more_of_the_s
 def _fit(views, splatter, background):
     train = views.subset([i for i in range(len(views)) if i % 5])
     test = views.subset([0, 5])
-    cfg = ReconstructConfig(iterations=120, fit={"densify_from": 20, "densify_every": 20, "init_max_points": 600,
-                                                 "background": background})
+    cfg = ReconstructConfig(iterations=120, fit={"densify": {"refine_start_iter": 20, "refine_every": 20},
+                                                 "init_max_points": 600, "background": {"mode": background}})
     cloud = fused_cloud(train, max_points=cfg.fit.init_max_points)
     init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)
     res = Fitter(train, splatter, cfg, init, cloud.extent, seed=0, log=lambda s: None).run()
@@ -190,16 +190,17 @@ def test_the_unseen_background_is_learned_from_the_edge_pixels_the_frames_share(
     """Pixels clear in too few frames for a median get a colour of their own, fitted through the
     composited edge pixels; it moves from black towards the scene that is really there."""
     train = blended_views.subset([i for i in range(len(blended_views)) if i % 5])
-    cfg = ReconstructConfig(iterations=150, fit={"densify_from": 20, "densify_every": 20, "init_max_points": 600,
-                                                 "background_min_frames": len(train) - 1,
-                                                 "background_learn_unseen": True, "lr_background": 0.05})
+    cfg = ReconstructConfig(iterations=150, fit={"densify": {"refine_start_iter": 20, "refine_every": 20},
+                                                 "init_max_points": 600,
+                                                 "background": {"min_frames": len(train) - 1, "learn_unseen": True,
+                                                                "lr": 0.05}})
     cloud = fused_cloud(train, max_points=cfg.fit.init_max_points)
     init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)
     bg = Fitter(train, splatter, cfg, init, cloud.extent, seed=0, log=lambda s: None).run().background
     assert bg.learned is not None and bg.valid.all()
     # reference: the median wherever a pixel is clear at all (the fit was denied these pixels' medians)
-    ref = StaticBackground.estimate(train.rgb, train.mask, cfg.fit.background_clearance_px, min_frames=1)
-    band = dilate_masks(train.mask, cfg.fit.background_band_px) & ~train.mask.astype(bool)
+    ref = StaticBackground.estimate(train.rgb, train.mask, cfg.fit.background.clearance_px, min_frames=1)
+    band = dilate_masks(train.mask, cfg.fit.background.band_px) & ~train.mask.astype(bool)
     # learned pixels that the band of some frame covers, with a reference colour
     taught = bg.learned & band.any(0) & ref.valid
     assert taught.sum() >= 20

@@ -23,7 +23,7 @@ pytestmark = pytest.mark.filterwarnings("ignore:.*The TBB threading layer:numba.
 
 
 def _fit(views, splatter, iterations, tmp_path=None, stop_at=None, resume=False, **fit_opts):
-    cfg = ReconstructConfig(iterations=iterations, fit={"densify_from": 20, "densify_every": 20,
+    cfg = ReconstructConfig(iterations=iterations, fit={"densify": {"refine_start_iter": 20, "refine_every": 20},
                                                         "checkpoint_every": 10, **fit_opts})
     cloud = fused_cloud(views, max_points=cfg.fit.init_max_points)
     init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)

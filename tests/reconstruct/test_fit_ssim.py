@@ -31,7 +31,7 @@ def test_ssim_with_kept_target_stats_equals_the_full_computation():
 
 
 def _fit(views, splatter, steps=30):
-    cfg = ReconstructConfig(iterations=steps, fit={"densify_from": 10, "densify_every": 10, "init_max_points": 400,
+    cfg = ReconstructConfig(iterations=steps, fit={"densify": {"refine_start_iter": 10, "refine_every": 10}, "init_max_points": 400,
                                                    "fused_cpu": False})  # the kept stats serve the torch loss
     cloud = fused_cloud(views, max_points=cfg.fit.init_max_points)
     init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)

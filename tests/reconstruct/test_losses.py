@@ -119,8 +119,8 @@ def test_image_loss_picks_the_torch_loss_when_asked_and_for_batches():
 def test_a_fit_with_the_fused_loss_follows_the_torch_fit(tiny_views, splatter):
     res = {}
     for fused in (True, False):
-        cfg = ReconstructConfig(iterations=40, fit={"densify_from": 10, "densify_every": 10, "init_max_points": 400,
-                                                    "fused_cpu": fused})
+        cfg = ReconstructConfig(iterations=40, fit={"densify": {"refine_start_iter": 10, "refine_every": 10},
+                                                    "init_max_points": 400, "fused_cpu": fused})
         cloud = fused_cloud(tiny_views, max_points=cfg.fit.init_max_points)
         init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)
         res[fused] = Fitter(tiny_views, splatter, cfg, init, cloud.extent, seed=0, log=lambda s: None).run()
