@@ -1,13 +1,17 @@
-"""fit.background 'static': the scene behind the object, estimated from the frames, completes edge pixels."""
+"""The fit's background 'static': the scene behind the object, estimated from the frames, completes edge pixels."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from gautoao_core.reconstruct.background import StaticBackground
 from gautoao_core.reconstruct.config import ReconstructConfig
-from gautoao_core.reconstruct.fit import Fitter, GaussianModel, StaticBackground, dilate_masks, masked_psnr, render
+from gautoao_core.reconstruct.gaussians import GaussianModel
 from gautoao_core.reconstruct.init import fused_cloud
+from gautoao_core.reconstruct.losses import masked_psnr
+from gautoao_core.reconstruct.trainer import Fitter
+from gautoao_core.reconstruct.views import dilate_masks, render
 
 pytestmark = pytest.mark.filterwarnings("ignore:.*The TBB threading layer:numba.core.errors.NumbaWarning")
 
@@ -101,7 +105,7 @@ def test_one_pixel_of_clearance_keeps_the_edge_light_out_and_knows_more_of_the_s
     assert err[1] < 0.02 and err[4] < 0.02
     assert est[1].valid.sum() > 1.2 * est[4].valid.sum()
     # the fit estimates with the configured clearance
-    cfg = ReconstructConfig(iterations=1, fit={"init_max_points": 300, "background_clearance_px": 1})
+    cfg = ReconstructConfig(iterations=1, fit={"init_max_points": 300, "background": {"clearance_px": 1}})
     cloud = fused_cloud(v, max_points=cfg.fit.init_max_points)
     init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)
     fitter = Fitter(v, splatter, cfg, init, cloud.extent, seed=0, log=lambda s: None)
@@ -111,8 +115,8 @@ def test_one_pixel_of_clearance_keeps_the_edge_light_out_and_knows_more_of_the_s
 def _fit(views, splatter, background):
     train = views.subset([i for i in range(len(views)) if i % 5])
     test = views.subset([0, 5])
-    cfg = ReconstructConfig(iterations=120, fit={"densify_from": 20, "densify_every": 20, "init_max_points": 600,
-                                                 "background": background})
+    cfg = ReconstructConfig(iterations=120, fit={"densify": {"refine_start_iter": 20, "refine_every": 20},
+                                                 "init_max_points": 600, "background": {"mode": background}})
     cloud = fused_cloud(train, max_points=cfg.fit.init_max_points)
     init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)
     res = Fitter(train, splatter, cfg, init, cloud.extent, seed=0, log=lambda s: None).run()
@@ -150,7 +154,7 @@ def test_static_background_explains_mixed_edge_pixels_better_than_black(blended_
 
 
 def test_background_median_in_chunks_equals_one_pass(monkeypatch):
-    import gautoao_core.reconstruct.fit as fit_module
+    import gautoao_core.reconstruct.background as background_module
 
     rng = np.random.default_rng(2)
     rgb = rng.uniform(0, 1, (9, 30, 40, 3)).astype(np.float32)
@@ -158,7 +162,7 @@ def test_background_median_in_chunks_equals_one_pass(monkeypatch):
     mask = np.zeros((9, 30, 40), bool)
     mask[::2, 5:10, 5:12] = True
     whole = StaticBackground.estimate(rgb, mask, clearance_px=1)
-    monkeypatch.setattr(fit_module, "PIXEL_CHUNK", 9 * 7)  # 7 pixels per chunk, boundaries inside rows
+    monkeypatch.setattr(background_module, "PIXEL_CHUNK", 9 * 7)  # 7 pixels per chunk, boundaries inside rows
     chunked = StaticBackground.estimate(rgb, mask, clearance_px=1)
     assert whole.valid.any() and not whole.valid.all()
     assert np.array_equal(whole.valid, chunked.valid) and np.array_equal(whole.rgb, chunked.rgb)
@@ -169,7 +173,7 @@ def test_background_median_in_chunks_equals_one_pass(monkeypatch):
 def test_the_median_over_the_clear_frames_is_numpys_nanmedian(frames):
     import warnings
 
-    from gautoao_core.reconstruct.fit import nan_median_frames
+    from gautoao_core.reconstruct.background import nan_median_frames
 
     rng = np.random.default_rng(frames)
     vals = rng.uniform(0, 1, (frames, 200, 3)).astype(np.float32)
@@ -186,16 +190,17 @@ def test_the_unseen_background_is_learned_from_the_edge_pixels_the_frames_share(
     """Pixels clear in too few frames for a median get a colour of their own, fitted through the
     composited edge pixels; it moves from black towards the scene that is really there."""
     train = blended_views.subset([i for i in range(len(blended_views)) if i % 5])
-    cfg = ReconstructConfig(iterations=150, fit={"densify_from": 20, "densify_every": 20, "init_max_points": 600,
-                                                 "background_min_frames": len(train) - 1,
-                                                 "background_learn_unseen": True, "lr_background": 0.05})
+    cfg = ReconstructConfig(iterations=150, fit={"densify": {"refine_start_iter": 20, "refine_every": 20},
+                                                 "init_max_points": 600,
+                                                 "background": {"min_frames": len(train) - 1, "learn_unseen": True,
+                                                                "lr": 0.05}})
     cloud = fused_cloud(train, max_points=cfg.fit.init_max_points)
     init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)
     bg = Fitter(train, splatter, cfg, init, cloud.extent, seed=0, log=lambda s: None).run().background
     assert bg.learned is not None and bg.valid.all()
     # reference: the median wherever a pixel is clear at all (the fit was denied these pixels' medians)
-    ref = StaticBackground.estimate(train.rgb, train.mask, cfg.fit.background_clearance_px, min_frames=1)
-    band = dilate_masks(train.mask, cfg.fit.background_band_px) & ~train.mask.astype(bool)
+    ref = StaticBackground.estimate(train.rgb, train.mask, cfg.fit.background.clearance_px, min_frames=1)
+    band = dilate_masks(train.mask, cfg.fit.background.band_px) & ~train.mask.astype(bool)
     # learned pixels that the band of some frame covers, with a reference colour
     taught = bg.learned & band.any(0) & ref.valid
     assert taught.sum() >= 20

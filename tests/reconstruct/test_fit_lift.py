@@ -9,10 +9,13 @@ import pytest
 import torch
 
 from gautoao_core.reconstruct.config import ReconstructConfig
-from gautoao_core.reconstruct.fit import Fitter, GaussianModel, masked_psnr, render
+from gautoao_core.reconstruct.gaussians import GaussianModel
 from gautoao_core.reconstruct.init import fused_cloud
 from gautoao_core.reconstruct.lift import LiftInputs, ViewFeatures, lift_learning_free
+from gautoao_core.reconstruct.losses import masked_psnr
 from gautoao_core.reconstruct.synthetic import SPHERES
+from gautoao_core.reconstruct.trainer import Fitter
+from gautoao_core.reconstruct.views import render
 
 # numba warns once per process when it finds an old TBB and falls back to another threading layer
 # (an environment matter, not a fault of the code under test).
@@ -20,7 +23,7 @@ pytestmark = pytest.mark.filterwarnings("ignore:.*The TBB threading layer:numba.
 
 
 def _fit(views, splatter, iterations, tmp_path=None, stop_at=None, resume=False, **fit_opts):
-    cfg = ReconstructConfig(iterations=iterations, fit={"densify_from": 20, "densify_every": 20,
+    cfg = ReconstructConfig(iterations=iterations, fit={"densify": {"refine_start_iter": 20, "refine_every": 20},
                                                         "checkpoint_every": 10, **fit_opts})
     cloud = fused_cloud(views, max_points=cfg.fit.init_max_points)
     init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)

@@ -7,11 +7,12 @@ import math
 import numpy as np
 import torch
 
-import gautoao_core.reconstruct.fit as fitmod
+import gautoao_core.reconstruct.trainer as trainer_module
 from gautoao_core.reconstruct.config import ReconstructConfig
-from gautoao_core.reconstruct.fit import Fitter, GaussianModel
+from gautoao_core.reconstruct.gaussians import GaussianModel
 from gautoao_core.reconstruct.init import fused_cloud
 from gautoao_core.reconstruct.losses import ssim_map, ssim_target_stats
+from gautoao_core.reconstruct.trainer import Fitter
 
 
 def test_ssim_with_kept_target_stats_equals_the_full_computation():
@@ -30,7 +31,7 @@ def test_ssim_with_kept_target_stats_equals_the_full_computation():
 
 
 def _fit(views, splatter, steps=30):
-    cfg = ReconstructConfig(iterations=steps, fit={"densify_from": 10, "densify_every": 10, "init_max_points": 400,
+    cfg = ReconstructConfig(iterations=steps, fit={"densify": {"refine_start_iter": 10, "refine_every": 10}, "init_max_points": 400,
                                                    "fused_cpu": False})  # the kept stats serve the torch loss
     cloud = fused_cloud(views, max_points=cfg.fit.init_max_points)
     init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)
@@ -41,7 +42,7 @@ def _fit(views, splatter, steps=30):
 def test_kept_ssim_stats_leave_the_fit_unchanged_and_respect_the_budget(tiny_views, splatter, monkeypatch):
     kept, res = _fit(tiny_views, splatter)
     assert len(kept._ssim_targets) == len(tiny_views)  # every view came up and was kept
-    monkeypatch.setattr(fitmod, "SSIM_CACHE_BYTES", 0)
+    monkeypatch.setattr(trainer_module, "SSIM_CACHE_BYTES", 0)
     none, res0 = _fit(tiny_views, splatter)
     assert not none._ssim_targets
     for k, v in res.model.arrays().items():
