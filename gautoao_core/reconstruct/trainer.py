@@ -399,8 +399,8 @@ class Fitter:
             for o in self.opts.values():
                 o.step()
                 o.zero_grad(set_to_none=True)
-            for g in self.groups.values():
-                g.step()
+            for group in self.groups.values():
+                group.step()
             self.step += 1
             if self.step % 10 == 0 or self.step == end:
                 n = int(self.params["means"].shape[0])
