@@ -54,13 +54,26 @@ class SceneContext:
     tool: ToolModel | None = None
 
 
+def other_parts(sc: SceneContext, part: str) -> list[str]:
+    """The object's known parts other than ``part`` (its canonical name and synonyms resolved through
+    the scene's vocabulary); empty without a vocabulary or when ``part`` is not one of its parts."""
+    from ..selection import Vocabulary
+
+    vocab = Vocabulary.build(sc.vocabulary, sc.synonyms)
+    canonical, _ = vocab.match(part) if vocab else (None, "")
+    return [p for p in vocab.canonical if p != canonical] if canonical is not None else []
+
+
 def run_query(sc: SceneContext, object_phrase: str, part: str, cfg: QueryConfig, mode: str | None = None) -> QueryResult:
     """The 3D query for a known part phrase."""
     mode = mode or cfg.mode
-    (q_obj, q_part), neg = text_embeddings(sc.clip, [object_phrase, part], CANONICAL_NEGATIVES)
-    (q_obj, q_part), neg = sc.scene.text(np.stack([q_obj, q_part])), sc.scene.text(neg)
+    others = other_parts(sc, part) if mode == "gautoao" else []
+    emb, neg = text_embeddings(sc.clip, [object_phrase, part, *others], CANONICAL_NEGATIVES)
+    emb, neg = sc.scene.text(emb), sc.scene.text(neg)
+    q_obj, q_part = emb[0], emb[1]
     if mode == "gautoao":
-        return query_gautoao(sc.scene, sc.splatter, q_obj, q_part, neg, cfg.two_stage, tool=sc.tool)
+        return query_gautoao(sc.scene, sc.splatter, q_obj, q_part, neg, cfg.two_stage, tool=sc.tool,
+                             q_others=emb[2:])
     return query_langsplat(sc.scene, q_part, neg, cfg.two_stage)
 
 

@@ -34,10 +34,14 @@ GauTOAO mode, for an object phrase and a part phrase:
    Gaussian connected to the seed. What the fingers hold stays object, however much its DINO or
    CLIP features blur into the gripper's where they touch; ``fill_reference`` is then not used;
 5. part relevancy at the finest level (``part_level``, default ``subpart``) with the part phrase,
-   against the canonical negatives and the object phrase (``object_as_negative``: inside the object
-   the part must beat the object as a whole), min-max normalised inside the object and
-   thresholded at ``part_threshold``, restricted to the pieces of the graph that hold at least
-   ``part_min_piece`` of the largest one, gives the part.
+   min-max normalised inside the object and thresholded at ``part_threshold``, restricted to the
+   pieces of the graph that hold at least ``part_min_piece`` of the largest one, gives the part.
+   Inside the object every Gaussian also looks like the object, so the canonical negatives alone
+   say nothing about which part it is; the part phrase is compared with the object's *other parts*
+   as well (``other_parts_as_negatives``: the part must beat its neighbours, however much of the
+   object it is). Without other known parts (no vocabulary, or one part) the object phrase is the
+   extra negative (``object_as_negative``: the part must beat the object as a whole), which
+   suppresses a part that is most of the object.
 
 LangSplat mode: one relevancy query with the part phrase at each level; the level with the highest
 peak relevancy wins; the part is the set of Gaussians above the threshold of its normalised
@@ -100,13 +104,19 @@ class TwoStageOptions(BaseModel):
     fill_similarity: float = Field(0.0, ge=-1, le=1, description=(
         "seed fill: cosine similarity to the seed's DINO feature a Gaussian needs to join the object (0: not "
         "pointing away from it)."))
+    other_parts_as_negatives: bool = Field(True, description=(
+        "Stage 2 counts the object's other known parts (the capture's part vocabulary, less the asked part) as "
+        "negatives of the part query, in place of the object phrase: inside the object the part must beat its "
+        "neighbours, which holds however much of the object it is (the object phrase as negative suppressed a held "
+        "padlock body, most of the padlock: docs/results.md). Without other known parts, object_as_negative "
+        "applies."))
     object_as_negative: bool = Field(True, description=(
-        "Stage 2 counts the object phrase as one more negative of the part query. Inside the object every "
-        "Gaussian matches the object phrase, and the canonical negatives ('object', 'things', ...) say nothing "
-        "about the rest of the object, so the part must also beat the object itself: this separates the part from "
-        "the remainder of the object (development scenes: +4.3 mIoU points, docs/results.md). It can suppress a part "
-        "that most of the object looks like: at 160x120 the knife blade (docs/results.md, quick variant). false = "
-        "the canonical negatives only, as LangSplat's single query."))
+        "When no other parts are known (no vocabulary, or other_parts_as_negatives false), stage 2 counts the object "
+        "phrase as one more negative of the part query. Inside the object every Gaussian matches the object phrase, "
+        "and the canonical negatives ('object', 'things', ...) say nothing about the rest of the object, so the part "
+        "must also beat the object itself (development scenes: +4.3 mIoU points, docs/results.md). It suppresses a "
+        "part that most of the object looks like (a held padlock body; at 160x120 the knife blade). false = the "
+        "canonical negatives only, as LangSplat's single query."))
     part_threshold: float = Field(0.5, ge=0, le=1, description=(
         "Part = object Gaussians whose min-max normalised part relevancy (within the object) exceeds this."))
     part_min_piece: float = Field(0.2, gt=0, le=1, description=(
@@ -184,8 +194,8 @@ class QueryResult:
     level: str                    # level of the part query
     seed: int = -1
     info: dict[str, Any] = field(default_factory=dict)
-    #: (K, D) the negatives ``part_relevancy`` was computed against (the canonical ones, plus the
-    #: object phrase in GauTOAO mode with ``object_as_negative``); renders of the part map use them too
+    #: (K, D) the negatives ``part_relevancy`` was computed against (the canonical ones, plus in GauTOAO
+    #: mode the other parts' phrases or the object phrase, :func:`part_negatives`); renders of the part map use them too
     part_negatives: np.ndarray | None = None
 
     @property
@@ -445,9 +455,24 @@ def _solid(scene: QueryScene, graph: Any, opts: TwoStageOptions) -> tuple[np.nda
     return scene.cache[key]
 
 
+def part_negatives(negatives: np.ndarray, q_object: np.ndarray, q_others: np.ndarray | None,
+                   opts: TwoStageOptions) -> np.ndarray:
+    """(K', D) the negatives of the stage-2 part query: the canonical ones, plus the other parts' phrases
+    (q_others (P, D), ``other_parts_as_negatives``) or, when there are none, the object phrase
+    (``object_as_negative``)."""
+    neg = np.asarray(negatives, np.float32)
+    if opts.other_parts_as_negatives and q_others is not None and len(q_others):
+        return np.concatenate([neg, np.asarray(q_others, np.float32).reshape(-1, neg.shape[1])])
+    if opts.object_as_negative:
+        return np.concatenate([neg, np.asarray(q_object, np.float32)[None]])
+    return neg
+
+
 def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part: np.ndarray, negatives: np.ndarray,
-                  opts: TwoStageOptions, tool: ToolModel | None = None) -> QueryResult:
-    """The two-stage query (see the module docstring). tool: the gripper's geometry in E, or None."""
+                  opts: TwoStageOptions, tool: ToolModel | None = None, q_others: np.ndarray | None = None
+                  ) -> QueryResult:
+    """The two-stage query (see the module docstring). tool: the gripper's geometry in E, or None;
+    q_others: (P, D) embeddings of the object's other known parts (stage 2's negatives), or None."""
     for lv in (opts.object_level, opts.part_level):
         if lv not in scene.clip:
             raise GautoaoError(f"query: the scene has no CLIP features at level '{lv}' (has {sorted(scene.clip)})")
@@ -487,7 +512,7 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
     else:
         contrast = {"used": False}
         obj = flood_fill(seed, graph, scene.dino, opts.fill_similarity, allowed, reference=fg["dino"][v, u])
-    part_neg = np.concatenate([negatives, np.asarray(q_object, np.float32)[None]]) if opts.object_as_negative else negatives
+    part_neg = part_negatives(negatives, q_object, q_others, opts)
     part_rel = relevancy(scene.clip[opts.part_level], q_part, part_neg, norms=scene.norms(opts.part_level)
                          ).astype(np.float32)
     norm = _normalise(part_rel[obj])

@@ -16,6 +16,7 @@ from gautoao_core.query.engine import (
     flood_fill,
     knn_graph,
     largest_component,
+    part_negatives,
     query_gautoao,
     query_langsplat,
     snap_seed,
@@ -207,18 +208,25 @@ def test_a_seed_outside_the_fill_criterion_moves_to_the_nearest_member():
     assert snap_seed(0, means, np.array([], int)) == 0  # nothing to move to
 
 
+def _finest_level_scene(seed, tip, shaft):
+    """The rod scene with its finest-level features replaced: tip(c) on the tip, shaft(c) on the shaft
+    (c: the concept vectors), plus noise; and the canonical negatives."""
+    scene, is_rod, is_tip, c = _scene()
+    rng = np.random.default_rng(seed)
+    sub = scene.clip["subpart"].copy()
+    on_shaft = is_rod & ~is_tip
+    sub[is_tip] = tip(c) + rng.normal(0, 0.05, (is_tip.sum(), D))
+    sub[on_shaft] = shaft(c) + rng.normal(0, 0.05, (on_shaft.sum(), D))
+    scene.clip["subpart"] = sub.astype(np.float32)
+    return scene, is_rod, is_tip, c, np.stack([c[k] for k in ("object", "things", "stuff", "texture")])
+
+
 def test_the_object_phrase_as_a_negative_separates_the_part_from_the_rest_of_the_object(splatter):
     """At the finest level every piece of an object also looks like the object (its crop shows it), so
     against the canonical negatives alone the whole rod is relevant to 'tip'; the rod itself as one
     more negative leaves only the piece that is more tip than rod."""
-    scene, is_rod, is_tip, c = _scene()
-    rng = np.random.default_rng(5)
-    sub = scene.clip["subpart"].copy()
-    shaft = is_rod & ~is_tip
-    sub[is_tip] = c["tip"] + 0.9 * c["rod"] + rng.normal(0, 0.05, (is_tip.sum(), D))
-    sub[shaft] = c["rod"] + 0.5 * c["tip"] + rng.normal(0, 0.05, (shaft.sum(), D))
-    scene.clip["subpart"] = sub.astype(np.float32)
-    neg = np.stack([c[k] for k in ("object", "things", "stuff", "texture")])
+    scene, is_rod, is_tip, c, neg = _finest_level_scene(5, lambda c: c["tip"] + 0.9 * c["rod"],
+                                                        lambda c: c["rod"] + 0.5 * c["tip"])
     plain = query_gautoao(scene, splatter, c["rod"], c["tip"], neg, TwoStageOptions(object_as_negative=False))
     res = query_gautoao(scene, splatter, c["rod"], c["tip"], neg, TwoStageOptions())
     assert _iou(plain.object_set, is_rod) > 0.95 and _iou(res.object_set, is_rod) > 0.95  # stage 1 is the same
@@ -226,3 +234,30 @@ def test_the_object_phrase_as_a_negative_separates_the_part_from_the_rest_of_the
     assert _iou(res.part_set, is_tip) > 0.85
     assert len(res.part_negatives) == len(neg) + 1 and np.allclose(res.part_negatives[-1], c["rod"])
     assert len(plain.part_negatives) == len(neg)
+
+
+def test_the_other_parts_as_negatives_keep_a_part_that_is_most_of_the_object(splatter):
+    """A part that is most of the object (a held padlock's body) mostly looks like the object itself: its
+    crops cover most of the object. Against the object phrase it loses everywhere and the part found is
+    noise; against the object's other part it wins, and the other part's Gaussians lose."""
+    scene, is_rod, is_tip, c, neg = _finest_level_scene(7, lambda c: c["tip"] + 0.3 * c["rod"],
+                                                        lambda c: c["rod"] + 0.6 * c["shaft"])
+    shaft = is_rod & ~is_tip
+    as_object = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions())
+    res = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions(), q_others=c["tip"][None])
+    assert _iou(res.object_set, is_rod) > 0.95 and _iou(as_object.object_set, is_rod) > 0.95  # stage 1 is the same
+    assert _iou(as_object.part_set, shaft) < 0.6
+    assert _iou(res.part_set, shaft) > 0.85
+    assert len(res.part_negatives) == len(neg) + 1 and np.allclose(res.part_negatives[-1], c["tip"])
+    off = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions(other_parts_as_negatives=False),
+                        q_others=c["tip"][None])
+    assert np.allclose(off.part_negatives[-1], c["rod"])  # switched off: the object phrase, as without other parts
+
+
+def test_part_negatives_fall_back_to_the_object_phrase():
+    neg, obj, others = np.eye(4)[:2], np.eye(4)[2], np.eye(4)[3:]
+    opts = TwoStageOptions()
+    assert np.allclose(part_negatives(neg, obj, others, opts), np.eye(4)[[0, 1, 3]])
+    assert np.allclose(part_negatives(neg, obj, None, opts), np.eye(4)[:3])
+    assert np.allclose(part_negatives(neg, obj, np.zeros((0, 4)), opts), np.eye(4)[:3])
+    assert np.allclose(part_negatives(neg, obj, None, TwoStageOptions(object_as_negative=False)), neg)
