@@ -12,8 +12,11 @@ per-mask embeddings ``emb_<level>`` (M, Dc) (the lead's preprocess), or dense ``
 (h, w, Dc). With index maps the render carries one channel per mask (a one-hot map) and the
 embeddings are applied afterwards (``sum_p w F(p) = sum_m emb_m sum_{p in m} w``): exact, and much
 cheaper than 512 channels when a level has fewer masks than that. Index maps may be finer than the
-feature maps by an integer factor r (``preprocess.mask_stride``): a feature pixel's one-hot then
-holds each mask's share of its r x r index pixels, and the validity channel the covered share.
+feature maps by an integer factor r (``preprocess.mask_stride``): they are then lifted at their own
+resolution, in a second render of the view at r times the feature size, so a part a pixel or two
+wide keeps its own pixels instead of sharing a coarse pixel with what borders it (a 2 px band at the
+masks' resolution is one mixed pixel at half of it). Their weight sums are divided by r^2, in
+feature pixels like the dense sets'.
 
 Optimisation-based (the LangSplat baseline): an autoencoder 512-256-128-64-32-3 (mirrored decoder)
 is trained on the scene's 2D CLIP features; a 3-d latent per Gaussian per level is trained
@@ -66,10 +69,12 @@ class ViewFeatures:
             return seg.shape[0] // self.mask_factor, seg.shape[1] // self.mask_factor
         raise GautoaoError("a view with no features")
 
-    def coverage(self, name: str, box: tuple[int, int, int, int] | None = None) -> np.ndarray:
+    def coverage(self, name: str, box: tuple[int, int, int, int] | None = None, *, at_masks: bool = False
+                 ) -> np.ndarray:
         """(h, w, M + 1) float32 of an indexed set at the feature resolution, inside ``box`` (x0, y0,
         x1, y1 in feature pixels; default all): channel m = the share of the pixel that mask m
-        covers, the last channel = the share any mask covers."""
+        covers, the last channel = the share any mask covers. at_masks: at the index maps' own
+        resolution instead, (h r, w r, M + 1) of 0/1 (r = ``mask_factor``; ``box`` still in feature pixels)."""
         seg, emb = self.indexed[name]
         r = self.mask_factor
         h, w = self.size
@@ -80,7 +85,7 @@ class ViewFeatures:
         yy, xx = np.nonzero(seg >= 0)
         onehot[yy, xx, seg[yy, xx]] = 1.0
         onehot[yy, xx, m] = 1.0
-        if r > 1:
+        if r > 1 and not at_masks:
             onehot = onehot.reshape(y1 - y0, r, x1 - x0, r, m + 1).mean((1, 3))
         return onehot
 
@@ -172,6 +177,47 @@ def _crop(inputs: LiftInputs, k: int, crop: bool, margin: float) -> tuple[int, i
     return tuple(int(x) for x in mask_boxes(inputs.masks[k:k + 1], margin)[0])  # type: ignore[return-value]
 
 
+def _cameras_at(inputs: LiftInputs) -> Callable[[int], tuple[Any, Any]]:
+    """factor f -> (viewmats, Ks) of the views rendered at f times the feature size (built once per f)."""
+    h, w = inputs.masks.shape[1:]
+    made: dict[int, tuple[Any, Any]] = {}
+
+    def at(f: int) -> tuple[Any, Any]:
+        if f not in made:
+            intr = inputs.intrinsics if f == 1 else inputs.intrinsics.scaled(w * f, h * f)
+            made[f] = camera_tensors(inputs.T_E_C, intr.K)
+        return made[f]
+    return at
+
+
+def _passes(vf: ViewFeatures, sets: list[str]) -> dict[int, list[str]]:
+    """The renders of one view: resolution factor -> the sets lifted at it. Index maps finer than the
+    feature maps get a render of their own at their resolution; everything else shares one at factor 1."""
+    r = vf.mask_factor
+    out: dict[int, list[str]] = {}
+    for s in sets:
+        out.setdefault(r if (s in vf.indexed and r > 1) else 1, []).append(s)
+    return out
+
+
+def _targets(vf: ViewFeatures, group: list[str], box: tuple[int, int, int, int], f: int
+             ) -> tuple[np.ndarray, list[tuple[str, str, int]]]:
+    """(h', w', C) float32 target channels of ``group`` inside ``box`` (feature pixels) at factor ``f``:
+    per set [one-hot masks | dense features] + a validity channel; and their layout (set, kind, width)."""
+    x0, y0, x1, y1 = box
+    blocks, layout = [], []
+    for s in group:
+        if s in vf.indexed:
+            blocks.append(vf.coverage(s, box, at_masks=f > 1))
+            layout.append((s, "indexed", vf.indexed[s][1].shape[0]))
+        else:
+            d = vf.dense[s][y0:y1, x0:x1]
+            valid = (np.abs(d).sum(-1, keepdims=True) > 0).astype(np.float32)
+            blocks.append(np.concatenate([d, valid], -1))
+            layout.append((s, "dense", d.shape[-1]))
+    return np.ascontiguousarray(np.concatenate(blocks, -1)), layout
+
+
 def lift_learning_free(splatter: Any, model: GaussianModel, inputs: LiftInputs, sets: list[str] | None = None, *,
                        crop: bool = True, margin: float = 0.25, log: Callable[[str], None] = print) -> Lifted:
     """Blending-weight average of the 2D features of every set over all views (module docstring)."""
@@ -185,46 +231,39 @@ def lift_learning_free(splatter: Any, model: GaussianModel, inputs: LiftInputs, 
     dims = {s: inputs.features[0].dim(s) for s in sets}
     num = {s: torch.zeros(n, dims[s]) for s in sets}
     den = {s: torch.zeros(n) for s in sets}
-    vm, Ks = camera_tensors(inputs.T_E_C, inputs.intrinsics.K)
+    cams = _cameras_at(inputs)
+    vm = cams(1)[0]
     renders = 0
     for k in progress(range(len(inputs.names)), desc="lift", unit="view"):
         vf = inputs.features[k]
-        x0, y0, x1, y1 = _crop(inputs, k, crop, margin)
-        # Target channels of this view: per set, [one-hot masks | dense features] + a validity channel.
-        blocks, layout = [], []
-        for s in sets:
-            if s in vf.indexed:
-                blocks.append(vf.coverage(s, (x0, y0, x1, y1)))
-                layout.append((s, "indexed", vf.indexed[s][1].shape[0]))
-            else:
-                d = vf.dense[s][y0:y1, x0:x1]
-                valid = (np.abs(d).sum(-1, keepdims=True) > 0).astype(np.float32)
-                blocks.append(np.concatenate([d, valid], -1))
-                layout.append((s, "dense", d.shape[-1]))
-        target = torch.from_numpy(np.ascontiguousarray(np.concatenate(blocks, -1)))[None]
-        K = Ks[k:k + 1].clone()
-        K[:, 0, 2] -= x0
-        K[:, 1, 2] -= y0
-        g = splatter.weighted_sums(means, quats, scales, opac, target, vm[k:k + 1], K, x1 - x0, y1 - y0)
-        renders += 1
-        c = 0
-        for s, kind, m in layout:
-            block = g[:, c:c + m + 1]
-            c += m + 1
-            if kind == "indexed":
-                # only the Gaussians that touch a mask pixel here (a fraction of them) get a product
-                rows = torch.nonzero(block[:, m] > 0).squeeze(1)
-                if len(rows):
-                    num[s].index_add_(0, rows, block[rows, :m] @ torch.from_numpy(vf.indexed[s][1]))
-            else:
-                num[s] += block[:, :m]
-            den[s] += block[:, m]
+        box = _crop(inputs, k, crop, margin)
+        for f, group in _passes(vf, sets).items():
+            target, layout = _targets(vf, group, box, f)
+            x0, y0, x1, y1 = (v * f for v in box)
+            K = cams(f)[1][k:k + 1].clone()
+            K[:, 0, 2] -= x0
+            K[:, 1, 2] -= y0
+            g = splatter.weighted_sums(means, quats, scales, opac, torch.from_numpy(target)[None], vm[k:k + 1], K,
+                                       x1 - x0, y1 - y0)
+            renders += 1
+            c = 0
+            for s, kind, m in layout:
+                block = g[:, c:c + m + 1] / float(f * f)  # per feature pixel, as the dense sets
+                c += m + 1
+                if kind == "indexed":
+                    # only the Gaussians that touch a mask pixel here (a fraction of them) get a product
+                    rows = torch.nonzero(block[:, m] > 0).squeeze(1)
+                    if len(rows):
+                        num[s].index_add_(0, rows, block[rows, :m] @ torch.from_numpy(vf.indexed[s][1]))
+                else:
+                    num[s] += block[:, :m]
+                den[s] += block[:, m]
     feats, weights = {}, {}
     for s in sets:
         w = den[s]
-        f = num[s] / w.clamp_min(MIN_WEIGHT)[:, None]
-        f[w < MIN_WEIGHT] = 0
-        feats[s] = f.numpy().astype(np.float32)
+        mean = num[s] / w.clamp_min(MIN_WEIGHT)[:, None]
+        mean[w < MIN_WEIGHT] = 0
+        feats[s] = mean.numpy().astype(np.float32)
         weights[s] = w.numpy().astype(np.float32)
     secs = time.perf_counter() - t0
     log(f"[reconstruct] learning-free lifting of {', '.join(sets)}: {len(inputs.names)} views, {renders} renders, "

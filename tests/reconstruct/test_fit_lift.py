@@ -99,14 +99,16 @@ def test_learning_free_lifting_matches_the_blending_weight_oracle(tiny_views, sp
     np.testing.assert_allclose(got.features["dino"][seen], (num_d / den_d[:, None])[seen], rtol=1e-3, atol=1e-3)
 
 
-def test_finer_index_maps_lift_each_masks_share_of_a_pixel(tiny_views, splatter):
-    """Index maps at twice the feature resolution (preprocess.mask_stride 1, feature_stride 2): a feature
-    pixel contributes each mask's share of its 2 x 2 index pixels, and its covered share as weight."""
+def test_finer_index_maps_lift_at_their_own_resolution(tiny_views, splatter):
+    """Index maps at twice the feature resolution (preprocess.mask_stride 1, feature_stride 2) are lifted
+    by a render at that resolution: f_g = sum_p w_gp F(p) / sum_p w_gp over the fine pixels p, the weight
+    sum counted in feature pixels (a quarter per fine pixel); the dense set stays at the feature size."""
     views = tiny_views.subset([0, 4])
     model = GaussianModel.from_cloud(fused_cloud(views, max_points=40), 0.6)
     n = len(model)
     rng = np.random.default_rng(1)
     h, w = views.height, views.width
+    fine_K = views.intrinsics.scaled(2 * w, 2 * h).K
     feats, oracle = [], []
     for k in range(len(views)):
         fine_mask = np.repeat(np.repeat(views.mask[k], 2, 0), 2, 1)
@@ -115,24 +117,25 @@ def test_finer_index_maps_lift_each_masks_share_of_a_pixel(tiny_views, splatter)
         dense = np.ones((h, w, 2), np.float32)
         vf = ViewFeatures(indexed={"clip_part": (seg, emb)}, dense={"dino": dense}, mask_factor=2)
         feats.append(vf)
-        # independent: sum of the four index pixels' embeddings, and how many of them carry a mask
-        sub = np.where((seg >= 0)[..., None], emb[np.clip(seg, 0, None)], 0).reshape(h, 2, w, 2, 4).sum((1, 3))
-        cnt = (seg >= 0).reshape(h, 2, w, 2).sum((1, 3))
-        oracle.append((sub / 4, cnt / 4))
         assert vf.size == (h, w)
-        np.testing.assert_allclose(vf.coverage("clip_part")[..., -1], cnt / 4)
+        assert vf.coverage("clip_part", at_masks=True).shape == (2 * h, 2 * w, 4)
+        F = np.where((seg >= 0)[..., None], emb[np.clip(seg, 0, None)], 0).reshape(-1, 4)
+        oracle.append((F, (seg >= 0).reshape(-1).astype(np.float64)))
     inputs = LiftInputs(views.T_E_C, views.intrinsics, views.mask, feats, views.names)
     got = lift_learning_free(splatter, model, inputs, crop=True, log=lambda s: None)
-    num, den = np.zeros((n, 4)), np.zeros(n)
+    num, den, den_d = np.zeros((n, 4)), np.zeros(n), np.zeros(n)
     for k in range(len(views)):
-        W = render(splatter, model, views.T_E_C[k:k + 1], views.intrinsics.K, w, h, colors=torch.eye(n))
+        W = render(splatter, model, views.T_E_C[k:k + 1], fine_K, 2 * w, 2 * h, colors=torch.eye(n))
         W = W.colors.numpy()[0].reshape(-1, n)
-        num += W.T @ oracle[k][0].reshape(-1, 4)
-        den += W.T @ oracle[k][1].reshape(-1)
+        num += W.T @ oracle[k][0] / 4
+        den += W.T @ oracle[k][1] / 4
+        Wd = render(splatter, model, views.T_E_C[k:k + 1], views.intrinsics.K, w, h, colors=torch.eye(n))
+        den_d += Wd.colors.numpy()[0].reshape(-1, n).sum(0)
     seen = den > 1e-3
     assert seen.sum() > n // 2
     np.testing.assert_allclose(got.weights["clip_part"], den, rtol=1e-3, atol=1e-4)
     np.testing.assert_allclose(got.features["clip_part"][seen], (num / den[:, None])[seen], rtol=1e-3, atol=1e-3)
+    np.testing.assert_allclose(got.weights["dino"], den_d, rtol=1e-3, atol=1e-4)
 
 
 def _cos_to_parts(features, model, part_vecs):
