@@ -101,6 +101,42 @@ def normalise_inside(rel: np.ndarray, cover: np.ndarray, min_cover: float = 0.5)
     return np.clip((rel - lo) / max(hi - lo, 1e-12), 0, 1) * cover
 
 
+def footprint_box(scene: Any, view: np.ndarray, Kr: np.ndarray, width: int, height: int,
+                  keep: np.ndarray | None = None, sigmas: float = 4.0, margin_px: int = 2) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1), half-open: the pixels the Gaussians ``keep`` (default all) can reach in a view,
+    their centres' projections grown by ``sigmas`` x their largest scale (+ ``margin_px``), clipped to the
+    image; (0, 0, 0, 0) when none is in front of the camera. Kr: the rasteriser's K."""
+    idx = np.arange(len(scene.means)) if keep is None else np.asarray(keep)
+    pc = scene.means[idx] @ view[:3, :3].T + view[:3, 3]
+    front = pc[:, 2] > 1e-3
+    if not front.any():
+        return 0, 0, 0, 0
+    pc, z = pc[front], pc[front, 2]
+    uv = pc[:, :2] / z[:, None] * np.diag(Kr)[:2] + Kr[:2, 2]
+    r = sigmas * scene.scales[idx][front].max(1) * max(Kr[0, 0], Kr[1, 1]) / z + margin_px
+    x0, y0 = np.floor((uv - r[:, None]).min(0)).astype(int)
+    x1, y1 = np.ceil((uv + r[:, None]).max(0)).astype(int) + 1
+    return max(x0, 0), max(y0, 0), min(x1, width), min(y1, height)
+
+
+def render_in_box(sc: SceneContext, channels: np.ndarray, view: np.ndarray, Kr: np.ndarray,
+                  keep: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(image (H, W, D), alpha (H, W)) of a view at the context's full size, rendered only inside
+    :func:`footprint_box` of the Gaussians ``keep`` (the rest is empty: nothing there to render). The
+    evaluation renders at the capture's own resolution, where a part one pixel wide still has its pixel,
+    and the crop keeps that affordable when the object fills a small share of a large image."""
+    x0, y0, x1, y1 = footprint_box(sc.scene, view, Kr, sc.width, sc.height, keep)
+    img = np.zeros((sc.height, sc.width, channels.shape[1]), np.float32)
+    alpha = np.zeros((sc.height, sc.width), np.float32)
+    if x1 > x0 and y1 > y0:
+        K = np.array(Kr, np.float64, copy=True)
+        K[0, 2] -= x0
+        K[1, 2] -= y0
+        part, _, a = render_channels(sc.splatter, sc.scene, channels, view, K, x1 - x0, y1 - y0)
+        img[y0:y1, x0:x1], alpha[y0:y1, x0:x1] = part, a
+    return img, alpha
+
+
 def gaussian_labels(sc: SceneContext, cap: Capture, views: list[int], tol_m: float = 0.01) -> np.ndarray:
     """GT label per Gaussian (-1 = never seen): majority over ``views`` of the label under its centre."""
     Kr = raster_K(sc.K)  # the splatter's pixel convention
@@ -156,7 +192,7 @@ def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phras
     ids = part_ids(info, part)
     res = run_query(sc, object_phrase, part, cfg, mode=mode)
     (q,), neg = sc.clip.embed_text([part]), sc.clip.embed_text(list(CANONICAL_NEGATIVES))
-    if res.part_negatives is not None:  # the negatives the query itself used (GauTOAO: + the object phrase)
+    if res.part_negatives is not None:  # the negatives the query itself used (GauTOAO: + the other parts or the object phrase)
         neg = res.part_negatives
     kernel = scaled_kernel(sc.width)
     radius = scaled_majority_radius(sc.width)
@@ -178,12 +214,11 @@ def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phras
                 ind[res.object_set] = 1
                 f = np.zeros_like(feats)
                 f[res.object_set] = feats[res.object_set]
-                img, _, _ = render_channels(sc.splatter, sc.scene, np.concatenate([f, ind], 1), view, Kr,
-                                            sc.width, sc.height)
+                img, _ = render_in_box(sc, np.concatenate([f, ind], 1), view, Kr, keep=res.object_set)
                 # coverage by the object set: outside it, and over the empty background, relevancy is 0
                 maps.append(normalise_inside(relevancy(img[..., :-1], q, neg), np.clip(img[..., -1], 0, 1)))
             else:
-                img, _, alpha = render_channels(sc.splatter, sc.scene, feats, view, Kr, sc.width, sc.height)
+                img, alpha = render_in_box(sc, feats, view, Kr)
                 # composited over the empty background (relevancy 0): a faint Gaussian fringe carries
                 # the full direction of its feature, so unweighted it would light up beyond the object
                 maps.append(relevancy(img, q, neg) * np.clip(alpha, 0, 1))
@@ -267,7 +302,9 @@ def evaluate_run(run_dir: Path, cfg: Any, registry: Any, views: list[int], modes
     info = cap.labels_info
     if not info or not info.get("tasks"):
         raise GautoaoError(f"{cap_dir}: no labels.json with tasks; eval needs ground-truth labels (see docs/capture-format.md)")
-    sc = scene_context(run_dir / "scene", cap_dir, registry, cfg.preprocess.clip, cfg.reconstruct.splatter, cfg.query)
+    # at the capture's own resolution (not the heat maps' width): a part a pixel wide keeps its pixel
+    full = cfg.query.model_copy(update={"heatmap_width": cap.intrinsics.width})
+    sc = scene_context(run_dir / "scene", cap_dir, registry, cfg.preprocess.clip, cfg.reconstruct.splatter, full)
     phrase = cfg.query.object or info.get("description") or info.get("object")
     part_class = str(info.get("class") or UNCLASSED)
     train = [i for i in range(len(cap)) if i not in set(views)]
