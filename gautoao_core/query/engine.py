@@ -37,11 +37,11 @@ GauTOAO mode, for an object phrase and a part phrase:
    min-max normalised inside the object and thresholded at ``part_threshold``, restricted to the
    pieces of the graph that hold at least ``part_min_piece`` of the largest one, gives the part.
    Inside the object every Gaussian also looks like the object, so the canonical negatives alone
-   say nothing about which part it is; the part phrase is compared with the object's *other parts*
-   as well (``other_parts_as_negatives``: the part must beat its neighbours, however much of the
-   object it is). Without other known parts (no vocabulary, or one part) the object phrase is the
-   extra negative (``object_as_negative``: the part must beat the object as a whole), which
-   suppresses a part that is most of the object.
+   say nothing about which part it is; by default the object phrase is the extra negative
+   (``object_as_negative``: the part must beat the object as a whole), which suppresses a part
+   that is most of the object; with ``other_parts_as_negatives`` the part phrase is compared with
+   the object's *other known parts* instead (the part must beat its neighbours, however much of the
+   object it is), and the object phrase only where no other part is known.
 
 LangSplat mode: one relevancy query with the part phrase at each level; the level with the highest
 peak relevancy wins; the part is the set of Gaussians above the threshold of its normalised
@@ -104,12 +104,12 @@ class TwoStageOptions(BaseModel):
     fill_similarity: float = Field(0.0, ge=-1, le=1, description=(
         "seed fill: cosine similarity to the seed's DINO feature a Gaussian needs to join the object (0: not "
         "pointing away from it)."))
-    other_parts_as_negatives: bool = Field(True, description=(
+    other_parts_as_negatives: bool = Field(False, description=(
         "Stage 2 counts the object's other known parts (the capture's part vocabulary, less the asked part) as "
         "negatives of the part query, in place of the object phrase: inside the object the part must beat its "
-        "neighbours, which holds however much of the object it is (the object phrase as negative suppressed a held "
-        "padlock body, most of the padlock: docs/results.md). Without other known parts, object_as_negative "
-        "applies."))
+        "neighbours, which holds however much of the object it is (held padlock body: 19.6 -> 90.7 mIoU), but a "
+        "small part beside a neighbour of the same look shrinks in 2D (screwdriver tip: 70.8 -> 53.9 mIoU, 3D IoU "
+        "62.5 -> 78.5; docs/results.md), so it is off. Without other known parts, object_as_negative applies."))
     object_as_negative: bool = Field(True, description=(
         "When no other parts are known (no vocabulary, or other_parts_as_negatives false), stage 2 counts the object "
         "phrase as one more negative of the part query. Inside the object every Gaussian matches the object phrase, "

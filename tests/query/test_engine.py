@@ -244,20 +244,21 @@ def test_the_other_parts_as_negatives_keep_a_part_that_is_most_of_the_object(spl
                                                         lambda c: c["rod"] + 0.6 * c["shaft"])
     shaft = is_rod & ~is_tip
     as_object = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions())
-    res = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions(), q_others=c["tip"][None])
+    on = TwoStageOptions(other_parts_as_negatives=True)
+    res = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, on, q_others=c["tip"][None])
     assert _iou(res.object_set, is_rod) > 0.95 and _iou(as_object.object_set, is_rod) > 0.95  # stage 1 is the same
     assert _iou(as_object.part_set, shaft) < 0.6
     assert _iou(res.part_set, shaft) > 0.85
     assert len(res.part_negatives) == len(neg) + 1 and np.allclose(res.part_negatives[-1], c["tip"])
-    off = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions(other_parts_as_negatives=False),
-                        q_others=c["tip"][None])
-    assert np.allclose(off.part_negatives[-1], c["rod"])  # switched off: the object phrase, as without other parts
+    off = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions(), q_others=c["tip"][None])
+    assert np.allclose(off.part_negatives[-1], c["rod"])  # off (the default): the object phrase, as without other parts
 
 
 def test_part_negatives_fall_back_to_the_object_phrase():
     neg, obj, others = np.eye(4)[:2], np.eye(4)[2], np.eye(4)[3:]
-    opts = TwoStageOptions()
+    opts = TwoStageOptions(other_parts_as_negatives=True)
     assert np.allclose(part_negatives(neg, obj, others, opts), np.eye(4)[[0, 1, 3]])
+    assert np.allclose(part_negatives(neg, obj, others, TwoStageOptions()), np.eye(4)[:3])
     assert np.allclose(part_negatives(neg, obj, None, opts), np.eye(4)[:3])
     assert np.allclose(part_negatives(neg, obj, np.zeros((0, 4)), opts), np.eye(4)[:3])
     assert np.allclose(part_negatives(neg, obj, None, TwoStageOptions(object_as_negative=False)), neg)
