@@ -22,8 +22,8 @@ class QueryResult:
     level: str                    # level of the part query
     seed: int = -1
     info: dict[str, Any] = field(default_factory=dict)
-    #: (K, D) the negatives ``part_relevancy`` was computed against (the canonical ones, plus the
-    #: object phrase in GauTOAO mode with ``object_as_negative``); renders of the part map use them too
+    #: (K, D) the negatives ``part_relevancy`` was computed against (the canonical ones, plus in GauTOAO
+    #: mode the other parts' phrases or the object phrase, ``engine.part_negatives``); renders of the part map use them too
     part_negatives: np.ndarray | None = None
 
     @property
