@@ -26,6 +26,7 @@ from .config import RunConfig, load_config, resolve
 from .errors import ConfigError, GautoaoError, ShapeError
 from .pipeline import RunContext, run_pipeline
 from .query.answer import SceneContext, run_query, slug, write_result
+from .query.confidence import selector_agreement
 from .query.engine import QueryResult, QueryScene
 from .query.pose import PartPose, part_pose
 from .types import check_shape
@@ -42,7 +43,8 @@ class Answer:
     Gaussians in LangSplat mode); relevancy: (N,) float32 part relevancy of every Gaussian.
     T_E_O: (4, 4) the part frame in the end-effector frame E. T_W_O: (4, 4) the part frame in the
     robot base W for the ``T_W_E`` given to :meth:`Scene.answer`, None when none was given.
-    extents: (3,) metres along x_O, y_O, z_O. confidence: mean part relevancy over the part (0..1).
+    extents: (3,) metres along x_O, y_O, z_O. confidence: the calibrated probability (0..1) that the
+    part is localised right, times the share of the part selectors that agree (query/confidence.py).
     timings: seconds of ``select_s`` (part selection), ``query_s`` (3D query), ``pose_s``, ``total_s``.
     """
 
@@ -232,6 +234,10 @@ class Scene:
             chosen, source, raw = ans.part, ans.source, ans.raw
         t1 = time.perf_counter()
         res = run_query(sc, phrase, chosen, cfg)
+        if not part:  # several selectors: the share that names the same part scales the confidence
+            res.info["confidence"]["selector_agreement"] = agreement = selector_agreement(
+                self._selectors, phrase, task, chosen, sc.vocabulary or None, sc.synonyms or None)
+            res.info["confidence"]["p"] = round(res.info["confidence"]["p"] * agreement, 4)
         t2 = time.perf_counter()
         pose = part_pose(sc.scene.means[res.part_set].astype(np.float64), res.part_relevancy[res.part_set], pose_W_E)
         t3 = time.perf_counter()

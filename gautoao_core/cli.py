@@ -28,6 +28,7 @@ COMMAND_MODULES = (
     "query",
     "view",
     "eval",
+    "confidence",
     "batch",
     "bench",
     "export",

@@ -2,7 +2,7 @@
 (:class:`gautoao_core.api.Scene` selects the part, calls :func:`run_query`, computes the pose).
 
 ``results/<task-slug>/`` gets ``result.json`` (object, task, part, T_E_O 4x4, T_W_O, grasp,
-confidence, counts, timings, versions), ``part.ply`` (the scene's Gaussian centres, the part in
+confidence (calibrated, :mod:`.confidence`), counts, timings, versions), ``part.ply`` (the scene's Gaussian centres, the part in
 red), ``heatmap_<k>.png`` (part relevancy over the rendered colours at capture views).
 """
 
@@ -18,6 +18,7 @@ import numpy as np
 
 from ..capture import atomic_write_bytes, atomic_write_json, encode_png
 from ..geometry import raster_K
+from .confidence import confidence_features, score
 from .config import QueryConfig
 from .engine import QueryResult, QueryScene, query_gautoao, query_langsplat, render_channels, text_embeddings
 from .gripper import ToolModel
@@ -52,16 +53,23 @@ class SceneContext:
     versions: dict[str, str] = field(default_factory=dict)
     #: the gripper's geometry in E (the capture's tool model), or None
     tool: ToolModel | None = None
+    #: indices into ``T_E_C`` of the views the scene was fitted on (None: all of them); the confidence's view coverage
+    fit_views: list[int] | None = None
 
 
 def run_query(sc: SceneContext, object_phrase: str, part: str, cfg: QueryConfig, mode: str | None = None) -> QueryResult:
-    """The 3D query for a known part phrase."""
+    """The 3D query for a known part phrase, with its calibrated confidence (:mod:`.confidence`) in
+    ``info["confidence"]`` (the features and the probability ``p``)."""
     mode = mode or cfg.mode
     (q_obj, q_part), neg = text_embeddings(sc.clip, [object_phrase, part], CANONICAL_NEGATIVES)
     (q_obj, q_part), neg = sc.scene.text(np.stack([q_obj, q_part])), sc.scene.text(neg)
     if mode == "gautoao":
-        return query_gautoao(sc.scene, sc.splatter, q_obj, q_part, neg, cfg.two_stage, tool=sc.tool)
-    return query_langsplat(sc.scene, q_part, neg, cfg.two_stage)
+        res = query_gautoao(sc.scene, sc.splatter, q_obj, q_part, neg, cfg.two_stage, tool=sc.tool)
+    else:
+        res = query_langsplat(sc.scene, q_part, neg, cfg.two_stage)
+    features = confidence_features(sc, res, object_phrase, part)
+    res.info["confidence"] = {"p": round(score(features, res.mode), 4), "features": {k: round(v, 5) for k, v in features.items()}}
+    return res
 
 
 def heat_colours(values: np.ndarray) -> np.ndarray:

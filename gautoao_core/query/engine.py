@@ -190,7 +190,10 @@ class QueryResult:
 
     @property
     def confidence(self) -> float:
-        """Mean part relevancy over the part set (0..1)."""
+        """The calibrated probability that the part is localised right (query/confidence.py), set by
+        ``answer.run_query`` in ``info["confidence"]``; else the mean part relevancy over the part set."""
+        if "confidence" in self.info:
+            return float(self.info["confidence"]["p"])
         return float(self.part_relevancy[self.part_set].mean()) if len(self.part_set) else 0.0
 
 

@@ -44,7 +44,7 @@ def _with_strength(data: dict[str, Any], value: float) -> dict[str, Any]:
 def _rows(evals: list[TaskEval], obj: str, strength: str) -> list[dict[str, Any]]:
     return [{"object": obj, "strength": strength, "mode": e.mode, "task": e.task, "part": e.part,
              "iou3d": e.iou3d, "class": e.part_class, "pose_mm": e.pose_mm, "pose_deg": e.pose_deg,
-             "views": e.views} for e in evals]
+             "confidence": e.confidence, "views": e.views} for e in evals]
 
 
 @dataclass(frozen=True)

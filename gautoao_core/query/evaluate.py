@@ -146,6 +146,8 @@ class TaskEval:
     pose_deg: float = float("nan")
     #: the capture's class (labels.json ``class``), for the per-class summaries
     part_class: str = UNCLASSED
+    #: the answer's calibrated confidence: ``p`` and its ``features`` (query/confidence.py)
+    confidence: dict[str, Any] = field(default_factory=dict)
 
 
 def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phrase: str, task: str, part: str,
@@ -160,7 +162,7 @@ def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phras
         neg = res.part_negatives
     kernel = scaled_kernel(sc.width)
     radius = scaled_majority_radius(sc.width)
-    out = TaskEval(task, part, mode)
+    out = TaskEval(task, part, mode, confidence=dict(res.info.get("confidence") or {}))
     levels = ["subpart", "part", "whole"] if mode == "langsplat" else [res.level]
     for i in views:
         lab = cap.load_labels(i)

@@ -117,6 +117,7 @@ def scene_context(scene_dir: Path, capture_dir: Path | None, registry: Any, clip
                         vocabulary=vocab, synonyms=syn, description=info.get("description") or info.get("object"),
                         tasks=list(info.get("tasks") or []),
                         tool=tool_from_sidecar(cap.sidecar) if cap is not None else None,
+                        fit_views=meta.get("frame_indices") if cap is not None else None,
                         versions={"gautoao": __version__, "scene": str(meta.get("versions", {}).get("gautoao", ""))})
 
 

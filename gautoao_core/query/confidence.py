@@ -1,0 +1,277 @@
+"""The confidence of a part answer: the probability that its localisation is right.
+
+Evidence, computed from what the scene knows (:func:`confidence_features`):
+
+* ``margin``: how far the part phrase beats its rivals on the part's Gaussians: mean relevancy of
+  the part phrase minus that of the best rival phrase (the object's other part names; without a
+  vocabulary, the canonical negatives' tie value 0.5), at the part query's CLIP level;
+* ``contrast``: how far the part stands out of the rest of its object: mean part relevancy on the
+  part minus on the other object Gaussians;
+* ``object``: how well the object phrase matches what the object set holds: its mean relevancy
+  at the coarse level over the object Gaussians, minus the tie value 0.5 (a phrase that names
+  another object falls below it);
+* ``views`` and ``spread``: the view coverage of the part (:func:`view_coverage`), from the
+  capture views the reconstruction was fitted on: how many views saw the part (each weighted by
+  the share of the part's Gaussians in its frame, their incidence and the pixels the part covers),
+  as ``log(1 + n)``, and from how many sides (1 - the length of the weighted mean of the unit view
+  directions: 0 when every view looked from one side).
+
+A logistic model per query mode (:class:`ConfidenceModel`, coefficients in
+``confidence_model.json`` beside this module) maps the features to a probability that a view's
+localisation hits (the criterion of docs/evaluation.md). ``gautoao confidence collect`` gathers the
+records on the simulated benchmark and ``gautoao confidence fit`` refits the coefficients
+(docs/evaluation.md, "Confidence"). Agreement of the part selectors is not observable there (the
+evaluation gives the labelled part), so it multiplies the calibrated probability: the share of the
+configured selectors that name the chosen part (:func:`selector_agreement`; 1 with one selector).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import GautoaoError
+from .relevancy import CANONICAL_NEGATIVES, relevancy
+
+#: The features of the model, in the order of its weights.
+FEATURES: tuple[str, ...] = ("margin", "contrast", "object", "views", "spread")
+#: The fitted coefficients shipped with the package (``gautoao confidence fit`` rewrites it).
+MODEL_FILE = Path(__file__).with_name("confidence_model.json")
+#: Incidence (cosine between a Gaussian's normal and the view ray) below which a view does not see it.
+MIN_INCIDENCE = 0.2
+#: Pixels across the part at which a view counts fully (fewer: in proportion).
+FULL_RESOLUTION_PX = 24.0
+
+
+def _sigmoid(z: np.ndarray | float) -> np.ndarray:
+    return 1.0 / (1.0 + np.exp(-np.clip(z, -40, 40)))
+
+
+@dataclass(frozen=True)
+class ConfidenceModel:
+    """Logistic regression per mode: p = sigmoid(bias + sum_k weight_k * feature_k)."""
+
+    weights: dict[str, dict[str, float]]   # mode -> feature -> weight, plus "bias"
+    meta: dict[str, Any]
+
+    @classmethod
+    def load(cls, path: Path = MODEL_FILE) -> ConfidenceModel:
+        try:
+            data = json.loads(Path(path).read_text())
+            weights = {str(m): {str(k): float(v) for k, v in w.items()} for m, w in data["weights"].items()}
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+            raise GautoaoError(f"{path}: not a confidence model ({exc}); refit it with `gautoao confidence fit`") from None
+        for mode, w in weights.items():
+            missing = [k for k in (*FEATURES, "bias") if k not in w]
+            if missing:
+                raise GautoaoError(f"{path}: mode '{mode}' lacks {missing}; refit it with `gautoao confidence fit`")
+        return cls(weights, dict(data.get("meta") or {}))
+
+    def predict(self, features: dict[str, float], mode: str) -> float:
+        if mode not in self.weights:
+            raise GautoaoError(f"confidence: no coefficients for mode '{mode}' (has {sorted(self.weights)})")
+        w = self.weights[mode]
+        return float(_sigmoid(w["bias"] + sum(w[k] * float(features[k]) for k in FEATURES)))
+
+    def save(self, path: Path) -> None:
+        from ..capture import atomic_write_json
+
+        atomic_write_json(path, {"features": list(FEATURES), "weights": self.weights, "meta": self.meta})
+
+
+_MODEL: dict[Path, ConfidenceModel] = {}
+
+
+def shipped_model() -> ConfidenceModel:
+    """The package's fitted model, read once."""
+    if MODEL_FILE not in _MODEL:
+        _MODEL[MODEL_FILE] = ConfidenceModel.load(MODEL_FILE)
+    return _MODEL[MODEL_FILE]
+
+
+# ----------------------------------------------------------------------------- view coverage
+def gaussian_normals(quats: np.ndarray, scales: np.ndarray) -> np.ndarray:
+    """(N, 3) unit axis of each Gaussian's smallest extent (its surface normal, up to sign).
+    quats (N, 4) wxyz, scales (N, 3)."""
+    q = quats / np.maximum(np.linalg.norm(quats, axis=1, keepdims=True), 1e-12)
+    w, x, y, z = q.T
+    cols = np.stack([  # the columns of the rotation matrix: its local x, y and z axes
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], 1),
+        np.stack([2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)], 1),
+        np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], 1)], 1)
+    return cols[np.arange(len(q)), np.argmin(scales, axis=1)]
+
+
+@dataclass(frozen=True)
+class Coverage:
+    """View coverage of a set of Gaussians: per view weight (V,) and unit direction (V, 3) from
+    the part's centroid to the camera, in E."""
+
+    weights: np.ndarray
+    directions: np.ndarray
+
+    @property
+    def n_views(self) -> float:
+        return float(self.weights.sum())
+
+    @property
+    def spread(self) -> float:
+        total = self.weights.sum()
+        if total <= 0:
+            return 0.0
+        return float(1.0 - np.linalg.norm(self.weights @ self.directions) / total)
+
+    def features(self) -> dict[str, float]:
+        return {"views": float(np.log1p(self.n_views)), "spread": self.spread}
+
+    def add(self, other: Coverage) -> Coverage:
+        return Coverage(np.concatenate([self.weights, other.weights]), np.concatenate([self.directions, other.directions]))
+
+
+def view_coverage(means: np.ndarray, normals: np.ndarray, T_E_C: np.ndarray, K: np.ndarray, width: int,
+                  height: int) -> Coverage:
+    """How well each camera pose ``T_E_C`` (V, 4, 4; OpenCV axes) sees the Gaussians at ``means``
+    (P, 3) with ``normals`` (P, 3), for intrinsics K at (width, height).
+
+    A view's weight is the mean over the Gaussians of [in front of the camera and inside the image]
+    x incidence (|cos| between normal and ray, 0 below :data:`MIN_INCIDENCE`: a 3D Gaussian shows
+    both faces), times min(1, pixels across the part / :data:`FULL_RESOLUTION_PX`). Occlusion is
+    not modelled (no render): the gripper may hide a part that a view counts as seen."""
+    T = np.asarray(T_E_C, np.float64).reshape(-1, 4, 4)
+    if len(means) == 0 or len(T) == 0:
+        return Coverage(np.zeros(len(T)), np.zeros((len(T), 3)))
+    centre = means.mean(0)
+    size = 2 * float(np.percentile(np.linalg.norm(means - centre, axis=1), 90)) + 1e-4
+    eyes = T[:, :3, 3]
+    R_cw = np.transpose(T[:, :3, :3], (0, 2, 1))                                 # E -> camera rotations
+    pc = np.einsum("vij,pj->vpi", R_cw, means) - np.einsum("vij,vj->vi", R_cw, eyes)[:, None]
+    z = pc[..., 2]
+    zs = np.where(z > 1e-4, z, 1.0)
+    u = K[0, 0] * pc[..., 0] / zs + K[0, 2]
+    v = K[1, 1] * pc[..., 1] / zs + K[1, 2]
+    inside = (z > 1e-4) & (u >= 0) & (u < width) & (v >= 0) & (v < height)
+    rays = eyes[:, None] - means[None]
+    dist = np.linalg.norm(rays, axis=2)
+    cos = np.abs(np.einsum("vpi,pi->vp", rays, normals)) / np.maximum(dist, 1e-9)
+    inc = np.where(cos >= MIN_INCIDENCE, cos, 0.0)
+    d_centre = np.linalg.norm(eyes - centre, axis=1)
+    px = K[0, 0] * size / np.maximum(d_centre, 1e-6)
+    weights = (inside * inc).mean(1) * np.minimum(1.0, px / FULL_RESOLUTION_PX)
+    dirs = (eyes - centre) / np.maximum(d_centre, 1e-9)[:, None]
+    return Coverage(weights, dirs)
+
+
+# ----------------------------------------------------------------------------- features
+def fit_view_poses(sc: Any) -> np.ndarray:
+    """(V, 4, 4) the capture views the scene was fitted on (all capture views when unknown)."""
+    idx = getattr(sc, "fit_views", None)
+    T = np.asarray(sc.T_E_C)
+    return T if idx is None else T[[i for i in idx if 0 <= i < len(T)]]
+
+
+def part_coverage(sc: Any, part_set: np.ndarray, T_E_C: np.ndarray | None = None) -> Coverage:
+    """:func:`view_coverage` of the part's Gaussians from ``T_E_C`` (default: the fitted views)."""
+    s = sc.scene
+    return view_coverage(s.means[part_set].astype(np.float64), gaussian_normals(s.quats[part_set], s.scales[part_set]),
+                         fit_view_poses(sc) if T_E_C is None else T_E_C, sc.K, sc.width, sc.height)
+
+
+def _mean_rel(feats: np.ndarray, q: np.ndarray, neg: np.ndarray) -> float:
+    return float(relevancy(feats, q, neg).mean()) if len(feats) else 0.5
+
+
+def relevancy_features(sc: Any, res: Any, object_phrase: str, part: str) -> dict[str, float]:
+    """``margin``, ``contrast`` and ``object`` (see the module docstring) of a query result."""
+    from ..selection import Vocabulary
+
+    scene = sc.scene
+    rivals = list(sc.vocabulary or [])
+    if rivals:
+        canonical, _ = Vocabulary.build(rivals, sc.synonyms or {}).match(part)
+        rivals = [r for r in rivals if r != canonical and r.lower() != part.lower()]
+    emb = sc.clip.embed_text([object_phrase, part, *rivals, *CANONICAL_NEGATIVES])
+    emb = scene.text(np.asarray(emb, np.float32))
+    q_obj, q_part, q_rivals, neg = emb[0], emb[1], emb[2:2 + len(rivals)], emb[2 + len(rivals):]
+    part_set, obj_set = res.part_set, res.object_set
+    feats = scene.clip[res.level]
+    on_part = feats[part_set]
+    r_part = _mean_rel(on_part, q_part, neg)
+    r_rival = max((_mean_rel(on_part, q, neg) for q in q_rivals), default=0.5)
+    rest = np.setdiff1d(obj_set, part_set, assume_unique=False)
+    r_rest = _mean_rel(feats[rest], q_part, neg) if len(rest) else r_part
+    obj_level = "whole" if "whole" in scene.clip else res.level
+    # the object the part belongs to: GauTOAO's object set; LangSplat has none, so the part's own Gaussians
+    holder = obj_set if res.mode == "gautoao" else part_set
+    r_obj = _mean_rel(scene.clip[obj_level][holder], q_obj, neg)
+    return {"margin": r_part - r_rival, "contrast": r_part - r_rest, "object": r_obj - 0.5}
+
+
+def confidence_features(sc: Any, res: Any, object_phrase: str, part: str) -> dict[str, float]:
+    """Every feature of :data:`FEATURES` for one query result on the scene context ``sc``."""
+    if len(res.part_set) == 0:
+        return {"margin": -0.5, "contrast": -0.5, "object": -0.5, "views": 0.0, "spread": 0.0}
+    return {**relevancy_features(sc, res, object_phrase, part), **part_coverage(sc, res.part_set).features()}
+
+
+def score(features: dict[str, float], mode: str, model: ConfidenceModel | None = None) -> float:
+    """The calibrated probability (0..1) for ``features`` in query ``mode``."""
+    return (model or shipped_model()).predict(features, mode)
+
+
+def selector_agreement(selectors: list[tuple[str, Any]], object_phrase: str, task: str, chosen: str,
+                       vocabulary: list[str] | None, synonyms: dict[str, list[str]] | None) -> float:
+    """Share of ``selectors`` ((label, selector) pairs) that, asked alone, name ``chosen``
+    (1.0 with fewer than two: nothing to compare). A selector that gives no valid part disagrees."""
+    from ..errors import SelectionError
+    from ..selection import select_part
+
+    if len(selectors) < 2:
+        return 1.0
+    agree = 0
+    for item in selectors:
+        try:
+            agree += select_part([item], object_phrase, task, vocabulary, synonyms).part == chosen
+        except SelectionError:
+            pass
+    return agree / len(selectors)
+
+
+# ----------------------------------------------------------------------------- calibration
+def fit_logistic(X: np.ndarray, y: np.ndarray, l2: float = 1e-2, iterations: int = 100) -> np.ndarray:
+    """Weights (D + 1,) [bias, w_1..w_D] of an L2-regularised logistic regression by Newton's
+    method. X (R, D) features, y (R,) outcomes in [0, 1]; the bias is not regularised."""
+    A = np.concatenate([np.ones((len(X), 1)), np.asarray(X, np.float64)], 1)
+    y = np.asarray(y, np.float64)
+    w = np.zeros(A.shape[1])
+    reg = np.full(A.shape[1], l2 * len(A))
+    reg[0] = 0.0
+    for _ in range(iterations):
+        p = _sigmoid(A @ w)
+        grad = A.T @ (p - y) + reg * w
+        H = (A * (p * (1 - p))[:, None]).T @ A + np.diag(reg) + 1e-9 * np.eye(A.shape[1])
+        step = np.linalg.solve(H, grad)
+        w -= step
+        if np.abs(step).max() < 1e-8:
+            break
+    return w
+
+
+def reliability(p: np.ndarray, y: np.ndarray, bins: int = 10) -> list[dict[str, float]]:
+    """Equal-width confidence bins: per non-empty bin its range, count, mean confidence, accuracy."""
+    p, y = np.asarray(p, np.float64), np.asarray(y, np.float64)
+    edges = np.linspace(0, 1, bins + 1)
+    which = np.clip(np.digitize(p, edges[1:-1]), 0, bins - 1)
+    return [{"lo": float(edges[b]), "hi": float(edges[b + 1]), "n": int((which == b).sum()),
+             "confidence": float(p[which == b].mean()), "accuracy": float(y[which == b].mean())}
+            for b in range(bins) if (which == b).any()]
+
+
+def expected_calibration_error(p: np.ndarray, y: np.ndarray, bins: int = 10) -> float:
+    """ECE: the count-weighted mean |accuracy - confidence| over :func:`reliability`'s bins."""
+    rows = reliability(p, y, bins)
+    n = sum(r["n"] for r in rows)
+    return float(sum(r["n"] * abs(r["accuracy"] - r["confidence"]) for r in rows) / n) if n else float("nan")

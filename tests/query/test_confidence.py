@@ -1,0 +1,169 @@
+"""The calibrated confidence (query/confidence.py): its pieces against known numbers, and on a small
+simulated mug scene it drops with a quarter of the views, for a part seen from one side only and
+when the object phrase names another object."""
+
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from camera_rings import ring
+
+from gautoao_core.errors import GautoaoError
+from gautoao_core.query import confidence as C
+
+TINY = ["capture.camera.width=96", "capture.camera.height=72", "capture.trajectory.steps=6",
+        "reconstruct.iterations=40", "query.heatmap_views=0"]
+
+
+def _blob(n=200, seed=0):
+    rng = np.random.default_rng(seed)
+    p = rng.normal(size=(n, 3))
+    p /= np.linalg.norm(p, axis=1, keepdims=True)
+    return 0.02 * p, p  # points on a 2 cm sphere and their outward normals
+
+
+K = np.array([[80.0, 0, 48], [0, 80.0, 36], [0, 0, 1]])
+
+
+def test_view_coverage_counts_views_and_sides():
+    means, normals = _blob()
+    around = C.view_coverage(means, normals, ring(12), K, 96, 72)
+    one_side = C.view_coverage(means, normals, ring(12, 0, 60), K, 96, 72)
+    quarter = C.view_coverage(means, normals, ring(3), K, 96, 72)
+    assert around.spread > 0.9 and one_side.spread < 0.1          # a full ring vs a 60 degree arc
+    assert around.n_views == pytest.approx(4 * quarter.n_views, rel=0.05)
+    away = ring(1)
+    away[0, :3, :3] = away[0, :3, :3] @ np.diag([-1.0, 1.0, -1.0])  # the camera turned its back on the part
+    assert C.view_coverage(means, normals, away, K, 96, 72).n_views == 0
+    far = ring(4, radius=40.0)                                   # a part of a few pixels counts in proportion
+    assert C.view_coverage(means, normals, far, K, 96, 72).n_views < 0.1 * C.view_coverage(means, normals, ring(4), K, 96, 72).n_views
+
+
+def test_normals_are_the_axis_of_least_extent():
+    quats = np.array([[1.0, 0, 0, 0], [np.cos(np.pi / 4), np.sin(np.pi / 4), 0, 0]])  # identity; 90 deg about x
+    scales = np.array([[1.0, 1.0, 0.1], [1.0, 1.0, 0.1]])
+    n = C.gaussian_normals(quats, scales)
+    assert np.allclose(np.abs(n), [[0, 0, 1], [0, 1, 0]], atol=1e-9)
+
+
+def test_ece_and_logistic_fit_on_known_data():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(4000, 2))
+    p_true = 1 / (1 + np.exp(-(0.5 + 2.0 * x[:, 0] - 1.0 * x[:, 1])))
+    y = rng.random(4000) < p_true
+    w = C.fit_logistic(x, y, l2=0.0)
+    assert np.allclose(w, [0.5, 2.0, -1.0], atol=0.2)
+    assert C.expected_calibration_error(p_true, y) < 0.03
+    assert C.expected_calibration_error(np.clip(p_true + 0.3, 0, 1), y) > 0.15  # over-confident
+    rows = C.reliability(np.array([0.05, 0.15, 0.15]), np.array([0, 1, 0]), bins=10)
+    assert [(r["n"], r["accuracy"]) for r in rows] == [(1, 0.0), (2, 0.5)]
+
+
+def test_the_shipped_model_loads_and_a_bad_one_is_refused(tmp_path):
+    m = C.shipped_model()
+    assert set(m.weights) == {"gautoao", "langsplat"} and m.meta.get("fit_objects")
+    bad = tmp_path / "m.json"
+    bad.write_text(json.dumps({"weights": {"gautoao": {"bias": 0}}}))
+    with pytest.raises(GautoaoError, match="lacks"):
+        C.ConfidenceModel.load(bad)
+
+
+def test_selector_agreement_is_the_share_naming_the_part():
+    from gautoao_plugins.selectors.fixed import FixedSelector
+
+    sels = [("a", FixedSelector("handle")), ("b", FixedSelector("body")), ("c", FixedSelector("handle"))]
+    assert C.selector_agreement(sels, "a mug", "hand it over", "handle", ["handle", "body"], None) == pytest.approx(2 / 3)
+    assert C.selector_agreement(sels[:1], "a mug", "hand it over", "body", ["handle", "body"], None) == 1.0
+
+
+# ----------------------------------------------------------------------------- on a simulated scene
+@pytest.fixture(scope="module")
+def mug(tmp_path_factory):
+    """The mug at a cut-down size: its full run and one rebuilt from a quarter of the training views."""
+    from gautoao_core.batch.config import base_data
+    from gautoao_core.config import apply_overrides, load_config
+    from gautoao_core.pipeline import run_pipeline
+    from gautoao_core.query.confidence_bench import collect_object
+    from gautoao_core.registry import load_registry
+
+    root = tmp_path_factory.mktemp("conf") / "mug"
+    reg = load_registry()
+    base = apply_overrides(base_data(None), TINY)
+    run_pipeline(load_config(data=apply_overrides(copy.deepcopy(base), ["capture.camera.object=mug", "stages=[capture]"])), reg,
+                 root, log=lambda m: None)
+    data = apply_overrides(copy.deepcopy(base), ["capture.camera.object=mug", f"capture.input={root / 'capture'}"])
+    records = collect_object(data, reg, root, "mug", "default", every=6, variants=("full", "quarter"), log=lambda m: None)
+    return root, data, reg, records
+
+
+def _context(mug):
+    from gautoao_core.config import load_config, resolve
+    from gautoao_core.query.stage import scene_context
+
+    root, data, reg, _ = mug
+    cfg = load_config(data=data)
+    resolve(cfg, reg, stages=["preprocess", "reconstruct", "query"])
+    return scene_context(root / "default" / "scene", root / "capture", reg, cfg.preprocess.clip, cfg.reconstruct.splatter,
+                         cfg.query), cfg
+
+
+@pytest.mark.slow
+def test_confidence_drops_with_a_quarter_of_the_views(mug):
+    recs = [r for r in mug[3] if r["kind"] == "true" and r["mode"] == "gautoao"]
+    full = {r["task"]: r for r in recs if r["variant"] == "full"}
+    quarter = {r["task"]: r for r in recs if r["variant"] == "quarter"}
+    assert set(full) == set(quarter) and len(full) >= 2
+    for t in full:
+        assert quarter[t]["features"]["views"] < full[t]["features"]["views"] - 0.3
+    drop = np.mean([full[t]["p"] - quarter[t]["p"] for t in full])
+    assert drop > 0.05, {t: (full[t]["p"], quarter[t]["p"]) for t in full}
+
+
+@pytest.mark.slow
+def test_confidence_drops_for_a_part_seen_from_one_side(mug):
+    from gautoao_core.query.answer import run_query
+    from gautoao_core.query.confidence_bench import variant_drops
+
+    sc, cfg = _context(mug)
+    fitted = list(sc.fit_views)
+    one_side = sorted(set(fitted) - set(variant_drops(sc.T_E_C, fitted, "one-side")))
+    assert 0 < len(one_side) < len(fitted) / 2
+    for t in sc.tasks:
+        all_sides = run_query(sc, sc.description, t["part"], cfg.query).info["confidence"]
+        sc.fit_views = one_side
+        seen_once = run_query(sc, sc.description, t["part"], cfg.query).info["confidence"]
+        sc.fit_views = fitted
+        assert seen_once["features"]["spread"] < all_sides["features"]["spread"] - 0.3
+        assert seen_once["p"] < all_sides["p"] - 0.02, (t, all_sides, seen_once)
+
+
+@pytest.mark.slow
+def test_confidence_drops_when_the_object_phrase_names_something_else(mug):
+    from gautoao_core.query.answer import run_query
+
+    sc, cfg = _context(mug)
+    for t in sc.tasks:
+        for mode in ("gautoao", "langsplat"):
+            right = run_query(sc, sc.description, t["part"], cfg.query, mode=mode)
+            wrong = run_query(sc, "a claw hammer", t["part"], cfg.query, mode=mode)
+            assert wrong.confidence < right.confidence - 0.3, (t, mode, right.info["confidence"], wrong.info["confidence"])
+    wrong_recs = [r for r in mug[3] if r["kind"] == "wrong-object"]
+    assert wrong_recs and all(not any(r["hits"]) for r in wrong_recs)
+
+
+@pytest.mark.slow
+def test_answer_and_result_json_carry_the_calibrated_confidence(mug, tmp_path):
+    from gautoao_core.api import Scene
+
+    root = mug[0]
+    scene = Scene.load(root / "default")
+    task = scene.context.tasks[0]["task"]
+    ans = scene.answer(None, task, out=tmp_path / "r")
+    info = ans.query.info["confidence"]
+    assert ans.confidence == pytest.approx(info["p"]) and info["selector_agreement"] == 1.0
+    assert ans.confidence == pytest.approx(C.score(info["features"], ans.mode), abs=1e-3)
+    saved = json.loads((tmp_path / "r" / "result.json").read_text())
+    assert saved["confidence"] == pytest.approx(ans.confidence, abs=1e-4)
+    assert Path(tmp_path / "r" / "result.json").exists()
