@@ -200,7 +200,7 @@ def _write_failed(out: Path, n_frames: int, k: int, n_targets: int, exc: OSError
 def run_capture(camera: Camera, arm: Arm, out: str | Path, T_W_C: np.ndarray, *,
                 trajectory: TrajectoryOptions, loop: CaptureLoopOptions, resume: bool = False,
                 sources: dict[str, Any] | None = None, labels_info: dict[str, Any] | None = None,
-                show_progress: bool = True) -> CaptureSummary:
+                show_progress: bool = True, extra_targets: list[np.ndarray] | None = None) -> CaptureSummary:
     """Run the capture loop with connected devices and write the capture folder ``out``.
 
     Every target is checked against the arm's limits before the first motion. A camera timeout is
@@ -208,6 +208,8 @@ def run_capture(camera: Camera, arm: Arm, out: str | Path, T_W_C: np.ndarray, *,
     dropped poses. An arm fault stops the capture at once: the arm is told to stop, every complete
     frame stays on disk, and an ArmFaultError says how to resume. Any other error also stops the
     arm first. Errors carry the summary so far as ``exc.summary``. Returns the summary.
+    extra_targets: absolute joint targets (radians) visited after the trajectory's (the views of
+    ``gautoao capture --resume --views FILE``, e.g. from ``gautoao suggest-views``).
     """
     camera.require_connected()
     arm.require_connected()
@@ -217,7 +219,7 @@ def run_capture(camera: Camera, arm: Arm, out: str | Path, T_W_C: np.ndarray, *,
     previous, q_start = _resume_state(out) if resume else ([], None)
     if q_start is not None:  # plan from the original start pose, not where the arm is now
         q0 = np.asarray(q_start, dtype=np.float64)
-    targets = plan_targets(q0, trajectory, arm.wrist_joint)
+    targets = plan_targets(q0, trajectory, arm.wrist_joint) + [np.asarray(q, np.float64) for q in extra_targets or []]
     for k, q in enumerate(targets):  # all targets checked before anything moves
         try:
             arm.check_target(q)

@@ -29,6 +29,7 @@ COMMAND_MODULES = (
     "view",
     "eval",
     "confidence",
+    "suggest_views",
     "batch",
     "bench",
     "export",

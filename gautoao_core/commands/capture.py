@@ -1,4 +1,5 @@
-"""`gautoao capture CONFIG --out DIR [--resume] [-o k=v ...]`: capture a scan into DIR.
+"""`gautoao capture CONFIG --out DIR [--resume [--views FILE]] [-o k=v ...]`: capture a scan into DIR
+(``--views``: also the arm poses of a views file from ``gautoao suggest-views``, after the trajectory's).
 `gautoao capture poses SRC --out DST [--estimator colmap] [--set k=v ...]`: pose a capture.
 
 DIR is the capture folder itself (images/, depth/, transforms.json, gautoao_capture.json,
@@ -22,7 +23,7 @@ from ._common import add_overrides, registry
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("capture", help="capture an in-hand scan (camera + arm) into a capture folder, or pose one",
-                       usage="gautoao capture CONFIG --out DIR [--resume] [-o KEY=VALUE ...]\n"
+                       usage="gautoao capture CONFIG --out DIR [--resume [--views FILE]] [-o KEY=VALUE ...]\n"
                              "       gautoao capture poses SRC --out DST [--estimator NAME] [--set KEY=VALUE ...]",
                        description="Move the wrist step by step, grab a frame at each steady pose and record "
                                    "T_W_E, joints and both clocks' timestamps. Safe to interrupt: re-run with --resume. "
@@ -35,6 +36,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                                      "transform_matrix)")
     p.add_argument("--out", type=Path, required=True, help="capture folder to write")
     p.add_argument("--resume", action="store_true", help="continue the capture in --out after its last complete frame")
+    p.add_argument("--views", type=Path, metavar="FILE", help="with --resume: also visit the arm poses of this views file "
+                   "(from `gautoao suggest-views`) after the trajectory's")
     add_overrides(p)
     g = p.add_argument_group("capture poses")
     g.add_argument("--estimator", default="colmap", help="pose_estimator plugin (see `gautoao plugins`; default colmap)")
@@ -52,12 +55,14 @@ def _run(args: argparse.Namespace) -> int:
         raise ConfigError(f"unexpected argument {args.src or '--set'}: `gautoao capture CONFIG --out DIR` takes one "
                           "config; to estimate poses use `gautoao capture poses SRC --out DST`")
     from gautoao_core.config import load_config, resolve
+    from gautoao_core.errors import ConfigError
     from gautoao_core.pipeline import RunContext
     from gautoao_core.stages import capture_stage
 
     @dataclass
     class _CaptureContext(RunContext):
         out: Path = Path("capture")
+        extra_targets: list | None = None  # the --views poses, after the trajectory's
 
         @property
         def capture_dir(self) -> Path:  # --out is the capture folder itself
@@ -65,13 +70,18 @@ def _run(args: argparse.Namespace) -> int:
 
     cfg = load_config(args.config, args.override)
     if cfg.capture.input is not None:
-        from gautoao_core.errors import ConfigError
-
         raise ConfigError(f"capture.input is set ({cfg.capture.input}): this config replays an existing capture; "
                           "remove capture.input (or use -o capture.input=null) to capture")
     reg = registry()
     resolve(cfg, reg, stages=["capture"])
-    ctx = _CaptureContext(cfg, reg, args.out.parent, resume=args.resume, out=args.out)
+    views = None
+    if args.views is not None:
+        from gautoao_core.query.next_views import load_views
+
+        if not args.resume:
+            raise ConfigError("--views adds poses to an existing capture: use it with --resume")
+        views = load_views(args.views)
+    ctx = _CaptureContext(cfg, reg, args.out.parent, resume=args.resume, out=args.out, extra_targets=views)
     capture_stage(ctx)
     print(f"capture folder: {args.out}")
     return 0
@@ -89,8 +99,8 @@ def _run_poses(args: argparse.Namespace) -> int:
 
     if args.src is None:
         raise ConfigError("usage: gautoao capture poses SRC --out DST [--estimator NAME] [--set KEY=VALUE ...]")
-    if args.resume or args.override:
-        raise ConfigError("--resume and -o apply to capturing; `capture poses` takes estimator options as --set KEY=VALUE")
+    if args.resume or args.override or args.views:
+        raise ConfigError("--resume, --views and -o apply to capturing; `capture poses` takes estimator options as --set KEY=VALUE")
     # Same KEY=VALUE (YAML value) rules as -o; here the keys are the estimator's options.
     options = apply_overrides({}, args.estimator_options)
     require_new_output(args.out)  # before the (long) estimation, not after it

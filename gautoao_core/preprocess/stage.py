@@ -117,20 +117,28 @@ class Preprocessor:
         """(k, D) orthonormal rows: top right-singular vectors of DINO features of a few frames.
 
         Uncentred on purpose: the projection then keeps dot products (and so the cosine
-        similarities the flood fill uses) as well as any rank-k map can. Cached in dino_pca.npz.
+        similarities the flood fill uses) as well as any rank-k map can. Cached in dino_pca.npz with the
+        frames it came from: a capture that grew keeps the basis, and so its cached frames.
         """
         k = self.cfg.dino_pca_dim
         if k is None or k >= self.dino.dim:
             return None
         picks = np.unique(np.linspace(0, len(cap) - 1, min(self.cfg.pca_frames, len(cap))).round().astype(int))
-        h = hashlib.sha256(json.dumps([self.dino.identity(), k], sort_keys=True).encode())
-        for i in picks:
-            h.update(cap.load_rgb(int(i)).tobytes())
-        key = h.hexdigest()[:32]
+
+        def key_of(frames: Any) -> str:
+            h = hashlib.sha256(json.dumps([self.dino.identity(), k], sort_keys=True).encode())
+            for i in frames:
+                h.update(cap.load_rgb(int(i)).tobytes())
+            return h.hexdigest()[:32]
+
+        key = key_of(picks)
 
         def cached(path: Path) -> np.ndarray | None:
-            z = npz_arrays(path, "key", "components")
-            if str(z["key"]) != key:
+            z = npz_arrays(path, "key", "components", "picks")
+            stored = [int(i) for i in z["picks"]]
+            # a capture that grew (`gautoao capture --resume --views`) keeps the basis of the frames it was
+            # computed from, so every cached frame stays valid
+            if str(z["key"]) != key and not (stored and max(stored) < len(cap) and str(z["key"]) == key_of(stored)):
                 return None
             if z["components"].shape != (k, self.dino.dim):
                 raise StaleCache(f"components of shape {z['components'].shape}")
@@ -154,7 +162,7 @@ class Preprocessor:
         import io
 
         buf = io.BytesIO()
-        np.savez(buf, key=np.array(key), components=comps)
+        np.savez(buf, key=np.array(key), components=comps, picks=picks)
         atomic_write_bytes(path, buf.getvalue(), durable=False)
         return comps
 

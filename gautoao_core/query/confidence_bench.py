@@ -197,6 +197,9 @@ def calibration_report(model: ConfidenceModel, records: Sequence[dict[str, Any]]
     out["all"] = {"ece": expected_calibration_error(p_all, y_all, bins), "views": int(len(y_all)),
                   "accuracy": float(y_all.mean()), "mean_confidence": float(p_all.mean()),
                   "reliability": reliability(p_all, y_all, bins)}
+    true = [r for r in records if r["kind"] == "true"]
+    if true and len(true) < len(records):  # without the queries that name another object (easy zeros)
+        out["all, own object only"] = calibration_report(model, true, bins)["all"]
     return out
 
 

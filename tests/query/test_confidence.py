@@ -167,3 +167,71 @@ def test_answer_and_result_json_carry_the_calibrated_confidence(mug, tmp_path):
     saved = json.loads((tmp_path / "r" / "result.json").read_text())
     assert saved["confidence"] == pytest.approx(ans.confidence, abs=1e-4)
     assert Path(tmp_path / "r" / "result.json").exists()
+
+
+@pytest.mark.slow
+def test_suggested_views_are_captured_and_the_old_frames_come_from_the_cache(mug, tmp_path):
+    import shutil
+
+    import yaml
+
+    from gautoao_core.capture import read_capture
+    from gautoao_core.cli import main
+    from gautoao_core.config import load_config
+    from gautoao_core.pipeline import run_pipeline
+    from gautoao_core.query.next_views import load_views
+
+    root, data, reg, _ = mug
+    run = root / "default"
+    task = read_capture(root / "capture", verify="none").labels_info["tasks"][1]["task"]
+    views_file = tmp_path / "views.json"
+    assert main(["suggest-views", str(run), "--task", task, "--count", "2", "--step-deg", "45", "--out", str(views_file)]) == 0
+    doc = json.loads(views_file.read_text())
+    assert len(doc["views"]) == 2 and doc["predicted_confidence"] >= doc["confidence"]
+    cap = tmp_path / "capture"
+    shutil.copytree(root / "capture", cap)
+    before = len(read_capture(cap, verify="none"))
+    cfg = tmp_path / "capture.yaml"
+    cap_data = copy.deepcopy(data)
+    cap_data["capture"].pop("input")
+    cfg.write_text(yaml.safe_dump({**cap_data, "stages": ["capture"]}))
+    assert main(["capture", str(cfg), "--out", str(cap), "--views", str(views_file)]) == 2  # --views needs --resume
+    assert main(["capture", str(cfg), "--out", str(cap), "--resume", "--views", str(views_file)]) == 0
+    after = read_capture(cap, verify="none")
+    assert len(after) == before + 2
+    T_W_C = np.asarray(after.T_W_C)
+    for frame, view, q in zip(after.frames[before:], doc["views"], load_views(views_file), strict=True):
+        assert np.allclose(frame.joints, q, atol=1e-9)
+        predicted = np.linalg.inv(np.asarray(view["T_W_E"])) @ T_W_C  # where suggest-views expected the camera
+        assert np.abs(frame.T_E_C[:3, 3] - predicted[:3, 3]).max() < 0.01
+    rebuilt = tmp_path / "run"
+    shutil.copytree(run / "preprocess", rebuilt / "preprocess")
+    d = copy.deepcopy(data)
+    d["capture"]["input"] = str(cap)
+    run_pipeline(load_config(data={**d, "stages": ["preprocess"]}), reg, rebuilt, log=lambda m: None)
+    index = json.loads((rebuilt / "preprocess" / "frames.json").read_text())
+    assert index["reused_from_cache"] == before and len(index["frames"]) == before + 2
+
+
+def test_fit_command_scores_held_out_objects(tmp_path, capsys):
+    from gautoao_core.cli import main
+    from gautoao_core.query.confidence_bench import RECORDS
+
+    rng = np.random.default_rng(1)
+    recs = []
+    for obj in ("a", "b", "c", "d"):
+        for k in range(150):
+            f = {"margin": rng.normal(0, 0.3), "contrast": 0.2, "object": rng.choice([0.4, -0.2]),
+                 "views": rng.uniform(0.5, 2), "spread": rng.uniform(0, 1)}
+            p = 1 / (1 + np.exp(-(-2 + 6 * f["margin"] + 5 * f["object"] + 1.0 * f["views"])))
+            recs.append({"object": obj, "mode": ["gautoao", "langsplat"][k % 2], "kind": "true" if f["object"] > 0 else
+                         "wrong-object", "features": f, "hits": [bool(h) for h in rng.random(3) < p]})
+    (tmp_path / RECORDS).write_text(json.dumps({"records": recs}))
+    before = C.MODEL_FILE.read_bytes()
+    assert main(["confidence", "fit", str(tmp_path), "--test-objects", "d", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["weights"]["gautoao"]["margin"] > 3 and out["weights"]["gautoao"]["object"] > 2
+    assert out["report"]["all"]["views"] == 450 and out["report"]["all"]["ece"] < 0.08
+    assert out["report"]["all, own object only"]["views"] < 450
+    assert C.MODEL_FILE.read_bytes() == before  # nothing written without --write
+    assert main(["confidence", "fit", str(tmp_path), "--test-objects", "a", "b", "c", "d"]) == 2  # nothing left to fit on
