@@ -28,6 +28,7 @@ from .pipeline import RunContext, run_pipeline
 from .query.answer import SceneContext, run_query, slug, write_result
 from .query.confidence import selector_agreement
 from .query.engine import QueryResult, QueryScene
+from .query.next_views import low_confidence_views
 from .query.pose import PartPose, part_pose
 from .types import check_shape
 
@@ -281,7 +282,8 @@ class Scene:
 
     def _write(self, answer: Answer, out_dir: Path) -> dict[str, Any]:
         sc = self.context
-        result = {**answer.to_dict(), "grasp": sc.grasp, "versions": sc.versions}
+        result = {**answer.to_dict(), "grasp": sc.grasp, "versions": sc.versions,
+                  **low_confidence_views(self, answer, out_dir)}  # when unsure: the views that would help
         return write_result(sc, answer.query, result, out_dir, self.config.query.heatmap_views)
 
 

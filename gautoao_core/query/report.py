@@ -1,6 +1,7 @@
 """report.html: one self-contained page (images inlined, no scripts, nothing fetched) with views, the
-fit's loss and PSNR curves (inline SVG from scene/fit_history.json), heat maps with their colour
-bar, part, pose, numbers."""
+fit's loss and PSNR curves (inline SVG from scene/fit_history.json), per task the calibrated
+confidence with its evidence (and, when it is low, the suggested views), heat maps with their
+colour bar, part, pose, numbers."""
 
 from __future__ import annotations
 
@@ -84,6 +85,42 @@ def colour_bar() -> str:
             "<figcaption>part relevancy, min-max normalised over the object</figcaption></figure>")
 
 
+def confidence_section(res: dict[str, Any], result_dir: Path) -> str:
+    """The answer's calibrated confidence with its evidence (query_info.confidence.features) and,
+    when it is low, the suggested views of result.json's ``suggested_views`` (query/next_views.py)."""
+    from .next_views import LOW_CONFIDENCE
+
+    conf = float(res.get("confidence", 0.0))
+    info = (res.get("query_info") or {}).get("confidence") or {}
+    level = "low" if conf < LOW_CONFIDENCE else "ok"
+    out = [f"<div class='confidence' data-confidence='{conf:.4f}' data-level='{level}'><h3>Confidence: {conf:.2f}</h3>"
+           "<p class='sub'>The calibrated probability that the part is localised right (docs/evaluation.md, "
+           "Confidence).</p>"]
+    feats = info.get("features") or {}
+    if feats:
+        out.append("<table class='kv'>" + "".join(f"<tr><th>{html.escape(k)}</th><td>{float(v):+.3f}</td></tr>"
+                                                 for k, v in feats.items()))
+        if "selector_agreement" in info:
+            out.append(f"<tr><th>selector agreement</th><td>{float(info['selector_agreement']):.2f}</td></tr>")
+        out.append("</table>")
+    sv = res.get("suggested_views") or {}
+    if sv.get("views"):
+        out.append(f"<h3>Suggested views</h3><p class='sub'>The confidence is below {LOW_CONFIDENCE:.2f}: these arm "
+                   f"poses would raise it to about {float(sv.get('predicted_confidence', 0)):.2f}. Add them with "
+                   f"<code>gautoao capture CONFIG --out CAPTURE --resume --views "
+                   f"{html.escape(str(result_dir / str(sv.get('file', 'views.json'))))}</code>.</p>"
+                   "<table class='suggested-views'><tr><th>view</th><th>wrist change</th><th>from frame</th>"
+                   "<th>joints (deg)</th><th>confidence after</th></tr>")
+        for k, v in enumerate(sv["views"]):
+            joints = " ".join(f"{a:.1f}" for a in np.degrees(np.asarray(v["joints"], float)))
+            out.append(f"<tr><td>{k}</td><td>{float(v['wrist_change_deg']):+.0f}&deg;</td><td>{int(v['from_frame'])}</td>"
+                       f"<td>{joints}</td><td>{float(v['confidence_after']):.2f}</td></tr>")
+        out.append("</table>")
+    elif sv.get("unavailable"):
+        out.append(f"<p class='sub'>No suggested views: {html.escape(str(sv['unavailable']))}</p>")
+    return "".join(out) + "</div>"
+
+
 def _img(path: Path, alt: str) -> str:
     data = base64.b64encode(path.read_bytes()).decode()
     return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
@@ -120,6 +157,7 @@ def write_report(run_dir: Path, results: list[dict[str, Any]], result_dirs: list
                      f"<span class='sub'>(chosen by {html.escape(str(res['part_source']))}; "
                      f"{html.escape(res['mode'])} query at the {html.escape(res['level'])} level; "
                      f"confidence {res['confidence']:.2f})</span></p>")
+        parts.append(confidence_section(res, d))
         if res.get("heatmaps"):
             parts.append("<div class='row'>")
             for name in res["heatmaps"]:

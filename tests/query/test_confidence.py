@@ -213,6 +213,25 @@ def test_suggested_views_are_captured_and_the_old_frames_come_from_the_cache(mug
     assert index["reused_from_cache"] == before and len(index["frames"]) == before + 2
 
 
+@pytest.mark.slow
+def test_a_low_confidence_result_gets_suggested_views_in_result_json_and_the_report(mug, tmp_path):
+    from gautoao_core.api import Scene
+    from gautoao_core.query.report import write_report
+
+    scene = Scene.load(mug[0] / "default")
+    task, part = scene.context.tasks[0]["task"], scene.context.tasks[0]["part"]
+    sure = scene.answer(None, task, out=tmp_path / "sure")
+    unsure = scene.answer("a claw hammer", task, part=part, out=tmp_path / "unsure")  # the phrase names another object
+    assert unsure.confidence < 0.5 <= sure.confidence
+    assert "suggested_views" not in json.loads((tmp_path / "sure" / "result.json").read_text())
+    saved = json.loads((tmp_path / "unsure" / "result.json").read_text())
+    views = saved["suggested_views"]["views"]
+    assert len(views) == 6 and (tmp_path / "unsure" / "views.json").exists()
+    page = write_report(tmp_path, [saved], [tmp_path / "unsure"], capture_views=[]).read_text()
+    table = page.split("<table class='suggested-views'>")[1].split("</table>")[0]
+    assert "data-level='low'" in page and table.count("<tr><td>") == 6
+
+
 def test_fit_command_scores_held_out_objects(tmp_path, capsys):
     from gautoao_core.cli import main
     from gautoao_core.query.confidence_bench import RECORDS
