@@ -29,6 +29,8 @@ COMMAND_MODULES = (
     "query",
     "view",
     "eval",
+    "confidence",
+    "suggest_views",
     "batch",
     "bench",
     "export",

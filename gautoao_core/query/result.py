@@ -64,6 +64,8 @@ class ResultRecord(StageRecord):
     source: AnswerSource
     versions: dict[str, str] = Field(description="gautoao versions of the query and of the scene.")
     heatmaps: list[str] = Field(default_factory=list, description="heatmap_<k>.png files beside this one.")
+    suggested_views: dict[str, Any] | None = Field(
+        default=None, description="Below confidence 0.5: the views that would most raise it (views.json), or why none.")
 
     @model_validator(mode="before")
     @classmethod
