@@ -217,15 +217,17 @@ def test_suggested_views_are_captured_and_the_old_frames_come_from_the_cache(mug
 def test_a_low_confidence_result_gets_suggested_views_in_result_json_and_the_report(mug, tmp_path):
     from gautoao_core.api import Scene
     from gautoao_core.query.report import write_report
+    from gautoao_core.query.result import ResultRecord
 
     scene = Scene.load(mug[0] / "default")
     task, part = scene.context.tasks[0]["task"], scene.context.tasks[0]["part"]
     sure = scene.answer(None, task, out=tmp_path / "sure")
     unsure = scene.answer("a claw hammer", task, part=part, out=tmp_path / "unsure")  # the phrase names another object
     assert unsure.confidence < 0.5 <= sure.confidence
-    assert "suggested_views" not in json.loads((tmp_path / "sure" / "result.json").read_text())
-    saved = json.loads((tmp_path / "unsure" / "result.json").read_text())
-    views = saved["suggested_views"]["views"]
+    assert json.loads((tmp_path / "sure" / "result.json").read_text())["suggested_views"] is None
+    saved = ResultRecord.read(tmp_path / "unsure" / "result.json")
+    assert saved.suggested_views is not None
+    views = saved.suggested_views["views"]
     assert len(views) == 6 and (tmp_path / "unsure" / "views.json").exists()
     page = write_report(tmp_path, [saved], [tmp_path / "unsure"], capture_views=[]).read_text()
     table = page.split("<table class='suggested-views'>")[1].split("</table>")[0]

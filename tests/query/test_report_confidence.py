@@ -8,18 +8,22 @@ import re
 import numpy as np
 
 from gautoao_core.query.report import write_report
+from gautoao_core.query.result import ResultRecord
 
 
-def _result(confidence: float, views: list[dict] | None) -> dict:
+def _result(confidence: float, views: list[dict] | None, unavailable: str | None = None) -> ResultRecord:
     T = np.eye(4).tolist()
     res = {"object": "a mug", "task": "pour water", "part": "handle", "part_source": "expert", "mode": "gautoao",
            "level": "subpart", "confidence": confidence, "extents_m": [0.01, 0.02, 0.03], "T_E_O": T, "T_W_O": None,
            "counts": {"gaussians": 900, "object": 300, "part": 40}, "timings_s": {},
            "query_info": {"confidence": {"p": confidence, "features": {"margin": 0.21, "spread": 0.05},
-                                         "selector_agreement": 1.0}}}
+                                         "selector_agreement": 1.0}},
+           "part_raw": "handle", "pose": {}, "source": {"path": None, "frames": 0}, "versions": {}}
     if views is not None:
         res["suggested_views"] = {"file": "views.json", "predicted_confidence": 0.71, "views": views}
-    return res
+    if unavailable is not None:
+        res["suggested_views"] = {"unavailable": unavailable}
+    return ResultRecord.model_validate(res)
 
 
 def test_low_confidence_lists_the_suggested_views(tmp_path):
@@ -37,7 +41,6 @@ def test_low_confidence_lists_the_suggested_views(tmp_path):
 def test_a_confident_answer_has_no_views_and_a_missing_capture_says_why(tmp_path):
     page = write_report(tmp_path, [_result(0.9, None)], [tmp_path / "r"], capture_views=[]).read_text()
     assert "data-level='ok'" in page and "suggested-views" not in page
-    res = _result(0.1, None)
-    res["suggested_views"] = {"unavailable": "the run has no capture folder"}
+    res = _result(0.1, None, unavailable="the run has no capture folder")
     page = write_report(tmp_path, [res], [tmp_path / "r"], capture_views=[]).read_text()
     assert "data-level='low'" in page and "No suggested views: the run has no capture folder" in page
