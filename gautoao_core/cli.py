@@ -2,7 +2,8 @@
 
 Each sub-command lives in ``gautoao_core/commands/<name>.py`` and exposes
 ``register(subparsers)``, which adds its parser with ``set_defaults(func=handler)``;
-``handler(args) -> int`` returns the exit code. A :class:`GautoaoError` becomes a one-line message
+``handler(args) -> int`` returns the exit code. Plugins add commands through the hook
+``gautoao_commands`` (:mod:`gautoao_core.contributions`). A :class:`GautoaoError` becomes a one-line message
 and exit code 2 (``--debug`` shows the traceback).
 """
 
@@ -48,6 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
         importlib.import_module(f"gautoao_core.commands.{name}").register(sub)
+    from .commands._common import add_plugin_commands
+
+    add_plugin_commands(sub, "")  # top-level commands of plugins (hook gautoao_commands)
     return parser
 
 

@@ -117,6 +117,17 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
     return data
 
 
+#: The demo preset shipped inside the package (``configs/demo.yaml`` is the same file).
+DEMO_PRESET = "demo.yaml"
+
+
+def preset_path(name: str = DEMO_PRESET) -> Path:
+    """A preset shipped inside the package (``gautoao_core/presets/NAME``)."""
+    from importlib import resources
+
+    return Path(str(resources.files("gautoao_core") / "presets" / name))
+
+
 def load_config(path: str | Path | None = None, overrides: Sequence[str] = (), *,
                 data: dict[str, Any] | None = None) -> RunConfig:
     """Load a YAML config (or ``data``) with overrides. Raises ConfigError with YAML paths."""

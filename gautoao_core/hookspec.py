@@ -20,6 +20,7 @@ hookspec = pluggy.HookspecMarker(PROJECT)
 hookimpl = pluggy.HookimplMarker(PROJECT)
 
 if TYPE_CHECKING:
+    from .contributions import CommandSpec, WorldSpec
     from .registry import ComponentSpec
 
 
@@ -33,5 +34,33 @@ def gautoao_components() -> list[ComponentSpec]:
 
     Called once per plugin when the registry is built; all answers are collected (not first-wins).
     The implementation must be cheap: import heavy packages inside the factory, not here.
+    """
+    raise NotImplementedError
+
+
+@hookspec
+def gautoao_commands() -> list[CommandSpec]:
+    """Return the CLI sub-commands this plugin contributes.
+
+    Returns a list of :class:`gautoao_core.contributions.CommandSpec`: ``group`` "" adds
+    ``gautoao NAME``, "bench" adds ``gautoao bench NAME`` (build it with
+    :func:`gautoao_core.contributions.benchmark`), "export-onnx" adds ``gautoao export-onnx NAME``.
+    A (group, name) pair taken by the core or another plugin is a PluginError.
+
+    Called once per plugin when the registry is built; all answers are collected (not first-wins).
+    The implementation must be cheap: the command's ``run`` imports what it needs.
+    """
+    raise NotImplementedError
+
+
+@hookspec
+def gautoao_worlds() -> list[WorldSpec]:
+    """Return the simulated evaluation worlds this plugin contributes.
+
+    Returns a list of :class:`gautoao_core.contributions.WorldSpec`: its object library, the
+    config overrides that capture one object and the corruption knob of its simulated models.
+    ``gautoao eval`` with no capture folder evaluates a world's objects. Names are unique.
+
+    Called once per plugin when the registry is built; all answers are collected (not first-wins).
     """
     raise NotImplementedError

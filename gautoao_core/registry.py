@@ -11,13 +11,14 @@ from __future__ import annotations
 import importlib.metadata as md
 import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import pluggy
 from pydantic import BaseModel, ConfigDict
 
 from . import hookspec
+from .contributions import COMMAND_GROUPS, CommandSpec, WorldSpec
 from .errors import PluginError
 from .types import KINDS, Kind
 
@@ -65,6 +66,47 @@ class ComponentSpec:
         return (reason is None), (reason or "")
 
 
+def _split_target(target: str) -> tuple[str, str]:
+    module, sep, attr = target.partition(":")
+    if not (module and sep and attr):
+        raise PluginError(f"target {target!r}: write it as 'package.module:attribute'")
+    return module, attr
+
+
+def import_target(target: str) -> Any:
+    """The object ``"package.module:attribute"`` names (the module is imported now)."""
+    import importlib
+
+    module, attr = _split_target(target)
+    return getattr(importlib.import_module(module), attr)
+
+
+def lazy(target: str) -> Callable[[Any], Any]:
+    """The factory of a component whose implementation is ``"package.module:attribute"``: the module
+    is imported when the component is first built (never when the plugin registers), then
+    ``attribute(options)`` makes the component. The one way the built-in plugins write factories."""
+    _split_target(target)
+
+    def factory(options: Any) -> Any:
+        return import_target(target)(options)
+
+    factory.__qualname__ = factory.__name__ = f"lazy({target})"
+    return factory
+
+
+def lazy_check(target: str) -> Callable[..., str | None]:
+    """A component's availability check ``"package.module:function"``, imported when first run;
+    ``function(options)`` gets the validated options when the registry has them, else no argument."""
+    _split_target(target)
+
+    def check(options: Any = None) -> str | None:
+        fn = import_target(target)
+        return fn(options) if options is not None else fn()
+
+    check.__qualname__ = check.__name__ = f"lazy_check({target})"
+    return check
+
+
 @dataclass
 class LoadFailure:
     """A plugin entry point that could not be imported or answered badly."""
@@ -81,22 +123,22 @@ class Registry:
     manager: pluggy.PluginManager = field(default_factory=lambda: _new_manager())
     failures: list[LoadFailure] = field(default_factory=list)
     _components: dict[tuple[str, str], ComponentSpec] = field(default_factory=dict)
+    _commands: dict[tuple[str, str], CommandSpec] = field(default_factory=dict)
+    _worlds: dict[str, WorldSpec] = field(default_factory=dict)
 
     def register_plugin(self, plugin: object, distribution: str = "<direct>") -> None:
-        """Register a plugin object or module and add its components.
+        """Register a plugin object or module and add its components, commands and worlds.
 
-        Raises PluginError when a component name is already taken in its kind (naming both
-        providers) or a spec is malformed; in that case nothing of this plugin is added.
+        Raises PluginError when a name is already taken (naming both providers) or a spec is
+        malformed; in that case nothing of this plugin is added.
         """
         name = getattr(plugin, "__name__", None) or type(plugin).__name__
         if self.manager.is_registered(plugin):
             return
         self.manager.register(plugin, name=f"{distribution}:{name}")
         try:
-            impl = getattr(plugin, "gautoao_components", None)
-            specs = list(impl() if impl is not None else [])
             staged: dict[tuple[str, str], ComponentSpec] = {}
-            for spec in specs:
+            for spec in _answers(plugin, "gautoao_components"):
                 self._validate_spec(spec, distribution)
                 key = (spec.kind, spec.name)
                 prior = self._components.get(key) or staged.get(key)
@@ -104,11 +146,21 @@ class Registry:
                     raise PluginError(
                         f"duplicate {spec.kind} plugin name '{spec.name}': provided by "
                         f"'{prior.distribution}' and by '{distribution}'; uninstall one of them")
-                staged[key] = _with_distribution(spec, distribution)
+                staged[key] = replace(spec, distribution=distribution)
+            commands = _stage(self._commands, _answers(plugin, "gautoao_commands"), CommandSpec, distribution,
+                              lambda c: (c.group, c.name), lambda c: f"command 'gautoao {c.group} {c.name}'".replace("  ", " "))
+            worlds = _stage(self._worlds, _answers(plugin, "gautoao_worlds"), WorldSpec, distribution,
+                            lambda w: w.name, lambda w: f"evaluation world '{w.name}'")
+            for c in commands.values():
+                if c.group not in COMMAND_GROUPS:
+                    raise PluginError(f"command '{c.name}' from '{distribution}' extends unknown group '{c.group}'; "
+                                      f"groups: {', '.join(repr(g) for g in COMMAND_GROUPS)}")
         except Exception:
             self.manager.unregister(plugin)
             raise
         self._components.update(staged)
+        self._commands.update(commands)
+        self._worlds.update(worlds)
 
     def load_entry_points(self) -> None:
         """Import every ``gautoao.plugins`` entry point; failures are recorded, not raised."""
@@ -136,6 +188,24 @@ class Registry:
             known = ", ".join(self.names(kind)) or "(none installed)"
             raise PluginError(f"unknown {kind} plugin '{name}'; installed {kind} plugins: {known}")
         return spec
+
+    def commands(self, group: str) -> list[CommandSpec]:
+        """The plugin commands of ``group`` ("" = top level, "bench", "export-onnx"), in registration order."""
+        return [c for (g, _), c in self._commands.items() if g == group]
+
+    def worlds(self) -> list[WorldSpec]:
+        """The evaluation worlds, by name."""
+        return [self._worlds[k] for k in sorted(self._worlds)]
+
+    def world(self, name: str | None = None) -> WorldSpec:
+        """The world ``name``, or the only one installed; PluginError listing the installed ones."""
+        known = ", ".join(self._worlds) or "(none installed)"
+        if name is None and len(self._worlds) == 1:
+            return next(iter(self._worlds.values()))
+        if name is None or name not in self._worlds:
+            what = "name one of them" if name is None else f"unknown evaluation world '{name}'"
+            raise PluginError(f"{what}; installed evaluation worlds: {known}")
+        return self._worlds[name]
 
     def create(self, kind: str, name: str, options: Any = None) -> Any:
         """Validate ``options`` (a mapping or model instance) and build the component."""
@@ -170,10 +240,26 @@ def _takes_argument(fn: Callable[..., Any]) -> bool:
     return any(p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD, p.VAR_POSITIONAL) for p in params)
 
 
-def _with_distribution(spec: ComponentSpec, distribution: str) -> ComponentSpec:
-    from dataclasses import replace
+def _answers(plugin: object, hook: str) -> list[Any]:
+    impl = getattr(plugin, hook, None)
+    return list(impl() if impl is not None else [])
 
-    return replace(spec, distribution=distribution)
+
+def _stage(have: dict[Any, Any], specs: list[Any], cls: type, distribution: str, key: Callable[[Any], Any],
+           what: Callable[[Any], str]) -> dict[Any, Any]:
+    """The specs of one hook answer, checked for type and name clashes, with their distribution set."""
+    staged: dict[Any, Any] = {}
+    for spec in specs:
+        if not isinstance(spec, cls):
+            raise PluginError(f"plugin from '{distribution}' returned {type(spec).__name__}, expected {cls.__name__}")
+        if not spec.name or not spec.name.replace("-", "").replace("_", "").isalnum():
+            raise PluginError(f"plugin from '{distribution}': invalid name {spec.name!r} (use letters, digits, - and _)")
+        prior = have.get(key(spec)) or staged.get(key(spec))
+        if prior is not None:
+            raise PluginError(f"duplicate {what(spec)}: provided by '{prior.distribution}' and by '{distribution}'; "
+                              "uninstall one of them")
+        staged[key(spec)] = replace(spec, distribution=distribution)
+    return staged
 
 
 def _new_manager() -> pluggy.PluginManager:

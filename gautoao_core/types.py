@@ -8,11 +8,14 @@ depth is float32 metres HxW with 0 or NaN meaning "no reading".
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from .errors import ShapeError
+
+if TYPE_CHECKING:
+    from .truth import GroundTruth
 
 Kind = Literal["camera", "arm", "segmenter", "feature_extractor", "splatter", "part_selector", "pose_estimator"]
 KINDS: tuple[Kind, ...] = ("camera", "arm", "segmenter", "feature_extractor", "splatter", "part_selector",
@@ -66,8 +69,8 @@ class Frame:
 
     rgb: uint8 HxWx3. depth: float32 HxW metres, aligned to rgb, 0/NaN = no reading.
     K: 3x3 float64. timestamp: seconds on the camera's clock. serial: device serial number.
-    labels: optional uint8 HxW ground truth (0 background, 1 gripper, 10+k part k); only
-    simulated or annotated sources fill it.
+    labels: optional uint8 HxW ground truth (:mod:`gautoao_core.truth`: 0 background, 1 gripper,
+    10 + k part k); only simulated or annotated sources fill it.
     """
 
     rgb: np.ndarray
@@ -145,18 +148,13 @@ class MaskSet:
 class ImageInput:
     """What a segmenter or feature extractor sees of a frame.
 
-    rgb: uint8 HxWx3. Real models use only ``rgb``. ``labels`` (uint8 HxW ground truth) and
-    ``view_id`` exist so that the *simulated* models can derive their output from ground truth
-    with view-dependent noise; real plugins must ignore them.
+    rgb: uint8 HxWx3, all a real model uses. ``truth``: the view's ground truth
+    (:class:`gautoao_core.truth.GroundTruth`) when the capture has labels, for the *simulated*
+    models only, which derive their output from it; real plugins must ignore it.
     """
 
     rgb: np.ndarray
-    labels: np.ndarray | None = None
-    view_id: int = 0
-    #: label id -> name (``labels.json``: 0 background, 1 gripper, 10+k parts); simulations only.
-    label_names: dict[int, str] | None = None
-    #: The held object's description (``labels.json``), e.g. "a bouquet of sunflowers"; simulations only.
-    object_description: str | None = None
+    truth: GroundTruth | None = None
 
 
 @dataclass

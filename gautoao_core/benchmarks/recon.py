@@ -19,8 +19,7 @@ from pathlib import Path
 
 
 def run(json: bool = False, quick: bool = False, out: str | None = None) -> list[dict]:
-    from gautoao_core.commands.demo import preset_path
-    from gautoao_core.config import load_config, resolve
+    from gautoao_core.config import load_config, preset_path, resolve
     from gautoao_core.pipeline import run_pipeline
     from gautoao_core.reconstruct.stage import build_scene
     from gautoao_core.registry import load_registry

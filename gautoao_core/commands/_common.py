@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -24,3 +25,16 @@ def default_run_dir(name: str) -> Path:
     from gautoao_core.folders import new_numbered_dir
 
     return new_numbered_dir(Path("runs"), name)
+
+
+def add_plugin_commands(sub: argparse._SubParsersAction, group: str) -> None:
+    """Add the sub-commands the installed plugins contribute to ``group`` ("" = top level; see
+    :mod:`gautoao_core.contributions`). A name the core already uses keeps the core's command."""
+    for c in registry().commands(group):
+        if c.name in sub.choices:
+            print(f"gautoao: warning: '{c.name}' from {c.distribution} is skipped: the core has a command of that name",
+                  file=sys.stderr)
+            continue
+        p = sub.add_parser(c.name, help=c.help, description=c.description or c.help)
+        c.configure(p)
+        p.set_defaults(func=c.run)

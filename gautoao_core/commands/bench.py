@@ -1,7 +1,10 @@
 """`gautoao bench <NAME>`: benchmarks, one sub-sub-command each.
 
-``bench splat`` is built in. Others plug in in one of two ways:
+``bench splat`` is built in. Others plug in in one of three ways:
 
+* a plugin's ``gautoao_commands`` hook returns them (group ``bench``, see
+  :func:`gautoao_core.contributions.benchmark`): ``bench models``, ``bench poses`` and
+  ``bench sim`` come from the models, colmap and sim plugins;
 * ``add_bench_subcommand(name, register_fn)`` (before the CLI parser is built), where
   ``register_fn(subparsers)`` adds its parser with ``set_defaults(func=handler)`` exactly like a
   top-level command (``handler(args) -> int``);
@@ -13,11 +16,13 @@
 from __future__ import annotations
 
 import argparse
-import inspect
 import json
 import pkgutil
 import sys
 from collections.abc import Callable
+
+from ..contributions import run_benchmark
+from ._common import add_plugin_commands
 
 #: name -> register_fn(subparsers). Explicit entries win over auto-discovered benchmark modules.
 BENCH_SUBCOMMANDS: dict[str, Callable[[argparse._SubParsersAction], None]] = {}
@@ -37,6 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     for name in _discovered():
         if name not in BENCH_SUBCOMMANDS:
             _register_module(bsub, name)
+    add_plugin_commands(bsub, "bench")
 
 
 def _discovered() -> list[str]:
@@ -57,14 +63,7 @@ def _register_module(bsub: argparse._SubParsersAction, name: str) -> None:
 def _run_module(name: str, args: argparse.Namespace) -> int:
     import importlib
 
-    mod = importlib.import_module(f"gautoao_core.benchmarks.{name}")
-    kwargs = {"json": args.json}
-    if "quick" in inspect.signature(mod.run).parameters:
-        kwargs["quick"] = args.quick
-    rows = mod.run(**kwargs)
-    if args.json and rows is not None:
-        print(json.dumps(rows, indent=2))
-    return 0
+    return run_benchmark(importlib.import_module(f"gautoao_core.benchmarks.{name}").run, args)
 
 
 def _register_splat(bsub: argparse._SubParsersAction) -> None:

@@ -9,17 +9,10 @@ hardware are used.
 from __future__ import annotations
 
 import argparse
-from importlib import resources
 from pathlib import Path
 
+from ..config import preset_path
 from ._common import add_overrides, default_run_dir, registry
-
-PRESET = "demo.yaml"
-
-
-def preset_path() -> Path:
-    """The demo preset shipped inside the package."""
-    return Path(str(resources.files("gautoao_core") / "presets" / PRESET))
 
 
 def register(sub: argparse._SubParsersAction) -> None:

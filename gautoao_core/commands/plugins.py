@@ -1,10 +1,13 @@
-"""`gautoao plugins [--json]`: every installed component, its provider and whether it is usable here."""
+"""`gautoao plugins [--json]`: every installed component, its provider and whether it is usable here,
+then what plugins add besides components: evaluation worlds (kind ``world``) and CLI sub-commands
+(kind ``command``, named as typed after ``gautoao``)."""
 
 from __future__ import annotations
 
 import argparse
 import json
 
+from ..contributions import COMMAND_GROUPS
 from ._common import registry
 
 
@@ -20,6 +23,13 @@ def rows(reg) -> list[dict]:
         ok, reason = spec.availability()
         out.append({"kind": spec.kind, "name": spec.name, "distribution": spec.distribution,
                     "summary": spec.summary, "available": ok, "reason": reason})
+    for w in reg.worlds():
+        out.append({"kind": "world", "name": w.name, "distribution": w.distribution, "summary": w.summary,
+                    "available": True, "reason": ""})
+    for group in COMMAND_GROUPS:
+        for c in reg.commands(group):
+            out.append({"kind": "command", "name": f"{group} {c.name}".strip(), "distribution": c.distribution,
+                        "summary": c.help, "available": True, "reason": ""})
     return out
 
 

@@ -23,21 +23,12 @@ from ..cachefile import StaleCache, npz_arrays, read_cache
 from ..capture import Capture, atomic_write_bytes, atomic_write_json, atomic_write_png, read_capture
 from ..errors import ConfigError
 from ..progress import progress
+from ..truth import GroundTruth
 from ..types import LEVELS, ImageInput
 from .config import PreprocessConfig
 from .features import level_maps, upsample_dense
 from .io import FRAMES_JSON, cached_key, save_frame_features
 from .isolation import depth_window, isolate, prompts_for
-
-
-def _label_names(cap: Capture) -> tuple[dict[int, str] | None, str | None]:
-    info = cap.labels_info or {}
-    parts = info.get("parts")
-    names = {int(k): str(v) for k, v in parts.items()} if isinstance(parts, dict) else None
-    if names is not None:
-        names.setdefault(1, "gripper")
-    return names, info.get("description") or info.get("object")
-
 
 _ENTRY_KEYS = {"index", "name", "key", "used", "reason", "n_masks", "masks"}
 
@@ -91,14 +82,13 @@ class Preprocessor:
         (out / "masks").mkdir(parents=True, exist_ok=True)
         (out / "features").mkdir(parents=True, exist_ok=True)
         (out / "frames").mkdir(parents=True, exist_ok=True)
-        names, description = _label_names(cap)
-        self.dino_basis = self._dino_basis(cap, out, names, description)
+        self.dino_basis = self._dino_basis(cap, out)
         w, h = cap.intrinsics.width, cap.intrinsics.height
         s = self.cfg.feature_stride
         fsize = [w // s, h // s]
         entries, reused = [], 0
         for i in progress(range(len(cap)), desc="preprocess", unit="frame", disable=not show_progress):
-            entry, hit = self._frame(cap, i, out, names, description, fsize)
+            entry, hit = self._frame(cap, i, out, fsize)
             entries.append(entry)
             reused += hit
         index = {"frames": [{k: e[k] for k in ("index", "name", "used", "reason", "n_masks")} for e in entries],
@@ -112,8 +102,7 @@ class Preprocessor:
         atomic_write_bytes(out / "report.md", _report_md(entries, self.cfg.theta_d).encode())
         return index
 
-    def _dino_basis(self, cap: Capture, out: Path, names: dict[int, str] | None,
-                    description: str | None) -> np.ndarray | None:
+    def _dino_basis(self, cap: Capture, out: Path) -> np.ndarray | None:
         """(k, D) orthonormal rows: top right-singular vectors of DINO features of a few frames.
 
         Uncentred on purpose: the projection then keeps dot products (and so the cosine
@@ -144,8 +133,7 @@ class Preprocessor:
         samples = []
         for i in picks:
             i = int(i)
-            image = ImageInput(rgb=cap.load_rgb(i), labels=cap.load_labels(i), view_id=i, label_names=names,
-                               object_description=description)
+            image = ImageInput(rgb=cap.load_rgb(i), truth=GroundTruth.of_view(cap.load_labels(i), i, cap.labels_info))
             f = self.dino.dense(image).reshape(-1, self.dino.dim)
             samples.append(f[rng.choice(len(f), min(len(f), 4000), replace=False)])
         x = np.concatenate(samples).astype(np.float64)
@@ -158,7 +146,7 @@ class Preprocessor:
         atomic_write_bytes(path, buf.getvalue(), durable=False)
         return comps
 
-    def _frame(self, cap: Capture, i: int, out: Path, names: dict[int, str] | None, description: str | None,
+    def _frame(self, cap: Capture, i: int, out: Path,
                fsize: list[int]) -> tuple[dict[str, Any], bool]:
         f = cap.frames[i]
         rgb, depth, labels = cap.load_rgb(i), cap.load_depth(i), cap.load_labels(i)
@@ -172,7 +160,7 @@ class Preprocessor:
         t0 = time.perf_counter()
         K = cap.intrinsics.K
         iso_opts = self.cfg.isolation
-        image = ImageInput(rgb=rgb, labels=labels, view_id=i, label_names=names, object_description=description)
+        image = ImageInput(rgb=rgb, truth=GroundTruth.of_view(labels, i, cap.labels_info))
         window = depth_window(depth, K, f.T_E_C, iso_opts)
         prompts = prompts_for(K, f.T_E_C, depth.shape, iso_opts)
         masks = self.segmenter.segment(image, prompts).validate(*depth.shape)

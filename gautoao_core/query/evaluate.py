@@ -41,6 +41,7 @@ import numpy as np
 from ..capture import Capture, atomic_write_json
 from ..errors import GautoaoError
 from ..geometry import raster_K
+from ..truth import part_names
 from .answer import SceneContext, run_query
 from .config import QueryConfig
 from .engine import render_channels
@@ -74,7 +75,7 @@ def part_ids(labels_info: dict[str, Any], part: str) -> list[int]:
     """Label ids of ``part`` (name or synonym, plural-aware)."""
     from ..selection import Vocabulary
 
-    parts = {int(k): str(v) for k, v in (labels_info.get("parts") or {}).items() if int(k) >= 10}
+    parts = part_names(labels_info)
     vocab = Vocabulary.build(list(parts.values()), labels_info.get("synonyms") or {})
     canonical, _ = vocab.match(part)
     if canonical is None:

@@ -13,6 +13,7 @@ import numpy as np
 from ..cachefile import StaleCache, read_cache
 from ..capture import read_capture
 from ..errors import GautoaoError
+from ..truth import part_names
 from .answer import SceneContext, slug
 from .config import QueryConfig
 from .engine import QueryScene
@@ -105,8 +106,7 @@ def scene_context(scene_dir: Path, capture_dir: Path | None, registry: Any, clip
     height = int(round(intr.height * width / intr.width))
     K = intr.scaled(width, height).K
     info = (cap.labels_info if cap is not None else None) or meta.get("labels_info") or {}
-    parts = info.get("parts") or {}
-    vocab = [str(v) for k, v in sorted(parts.items(), key=lambda kv: int(kv[0])) if int(k) >= 10]
+    vocab = list(part_names(info).values())
     syn = {str(k): [str(x) for x in v] for k, v in (info.get("synonyms") or {}).items()}
     T_W_E = cap.frames[-1].T_W_E if cap is not None else None
     grasp = {"capture": str(capture_dir) if capture_dir else None, "frames": len(T_E_C)}

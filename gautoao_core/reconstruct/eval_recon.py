@@ -1,4 +1,4 @@
-"""`gautoao eval recon`: reconstruction quality on held-out frames.
+"""Reconstruction quality on held-out frames (`gautoao eval recon`).
 
 Every k-th used frame (positions 0, k, 2k, ... of the used frames) is held out; the Gaussians are
 fitted on the others exactly as the reconstruct stage does (no lifting), the held-out views are
@@ -24,8 +24,6 @@ first through the pipeline.
 
 from __future__ import annotations
 
-import json
-import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -144,8 +142,7 @@ def evaluate_capture(capture_dir: Path, rc: ReconstructConfig, registry: Any, *,
 def build_demo_capture(out: Path, registry: Any, overrides: list[str] | None = None,
                        log: Callable[[str], None] = print) -> tuple[Path, Any]:
     """Capture the demo default (sim sunflowers) into ``out`` with the pipeline; returns (capture dir, config)."""
-    from ..commands.demo import preset_path
-    from ..config import load_config
+    from ..config import load_config, preset_path
     from ..pipeline import run_pipeline
 
     cfg = load_config(preset_path(), list(overrides or []) + ["stages=[capture]"])
@@ -155,45 +152,3 @@ def build_demo_capture(out: Path, registry: Any, overrides: list[str] | None = N
         return cap_dir, cfg
     ctx = run_pipeline(cfg, registry, out, log=log)
     return ctx.capture_dir, cfg
-
-
-def main(args: Any) -> int:
-    """Handler of ``gautoao eval recon [CAPTURE] [--json] [--every K] [--out DIR] [-o k=v]``."""
-    from ..config import load_config, resolve
-    from ..registry import load_registry
-
-    registry = load_registry()
-    log: Callable[[str], None] = (lambda s: None) if args.json else print
-    overrides = list(args.override)
-    if args.path is None:
-        out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="gautoao-eval-recon-"))
-        capture_dir, cfg = build_demo_capture(out, registry, overrides, log=log)
-        cfg = load_config(data=None, overrides=[]) if cfg is None else cfg
-        work = out
-    else:
-        capture_dir = Path(args.path)
-        if (capture_dir / "capture" / "transforms.json").exists():  # a run folder was given
-            capture_dir = capture_dir / "capture"
-        cfg = load_config(args.config, overrides) if args.config else load_config(None, overrides)
-        work = Path(args.out) if args.out else None
-    resolve(cfg, registry, stages=["reconstruct"])
-    pre = capture_dir.parent / "preprocess"
-    pre = pre if (pre / "frames.json").exists() else None
-    res = evaluate_capture(capture_dir, cfg.reconstruct, registry, every=args.every, preprocess_dir=pre,
-                           seed=cfg.seed, log=log, work_dir=work)
-    if args.json:
-        print(json.dumps(res))
-    else:
-        print(f"held-out frames: {res['n_test']} (every {res['every']}th), fitted on {res['n_train']}, "
-              f"{res['n_gaussians']} Gaussians, {res['fit_size'][0]}x{res['fit_size'][1]}, {res['seconds']:.1f} s")
-        for f in res["per_frame"]:
-            print(f"  {f['name']}: PSNR {f['psnr']:.2f} dB, depth error {f['depth_abs_err_m']} m")
-        print(f"PSNR (masked): {res['psnr']:.2f} dB (over the {res['background']} background; bare renders over "
-              f"black: {res['psnr_over_black']:.2f} dB)   depth abs error: {res['depth_abs_err_m']} m")
-        print("where the error is: " + ", ".join(
-            f"{name.replace('_', ' ')} {r['psnr']:.2f} dB ({100 * r['error_share']:.0f} % of it, {r['pixels']} px)"
-            for name, r in res["regions"].items()))
-        if res["outside_rim"] is not None:
-            print(f"just outside the masks (not in the PSNR): {res['outside_rim']['psnr']:.2f} dB over "
-                  f"{res['outside_rim']['pixels']} px")
-    return 0

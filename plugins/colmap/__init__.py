@@ -26,8 +26,9 @@ from typing import Literal
 
 from pydantic import Field
 
+from gautoao_core.contributions import benchmark
 from gautoao_core.hookspec import hookimpl
-from gautoao_core.registry import ComponentSpec, PluginOptions
+from gautoao_core.registry import ComponentSpec, PluginOptions, lazy
 
 
 class ColmapOptions(PluginOptions):
@@ -74,14 +75,14 @@ def _check() -> str | None:
     return None if found else "pycolmap is not installed: pip install 'gautoao[colmap]'"
 
 
-def _make(options: ColmapOptions):
-    from .estimator import ColmapPoseEstimator
-
-    return ColmapPoseEstimator(options)
+@hookimpl
+def gautoao_components():
+    return [ComponentSpec(kind="pose_estimator", name="colmap", options=ColmapOptions, factory=lazy("gautoao_plugins.colmap.estimator:ColmapPoseEstimator"),
+                          summary="camera poses from the images (pycolmap SfM inside the object mask, scale from depth)",
+                          check=_check)]
 
 
 @hookimpl
-def gautoao_components():
-    return [ComponentSpec(kind="pose_estimator", name="colmap", options=ColmapOptions, factory=_make,
-                          summary="camera poses from the images (pycolmap SfM inside the object mask, scale from depth)",
-                          check=_check)]
+def gautoao_commands():
+    return [benchmark("poses", "colmap pose estimation against known poses (rendered scene, the real APC scene)",
+                      "gautoao_plugins.colmap.benchmark:run")]

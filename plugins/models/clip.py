@@ -12,37 +12,17 @@ from pathlib import Path
 from typing import Any, ClassVar, Literal
 
 import numpy as np
-from pydantic import Field
 
 from gautoao_core.errors import PluginError
 from gautoao_core.interfaces import FeatureExtractor
-from gautoao_core.registry import PluginOptions
 from gautoao_core.types import ImageInput
 
+from . import BPE_FILE, ClipOnnxOptions, OpenClipOptions
 from . import _common as C
 from .clip_preprocess import CLIP_MEAN, CLIP_STD, mask_batch
 
-BPE_FILE = "bpe_simple_vocab_16e6.txt.gz"
 HOW_OPEN_CLIP = "Any OpenCLIP checkpoint (.pt/.bin/.safetensors) matching model_name works."
 HOW_ONNX = "Create the files with `gautoao export-onnx clip --model ViT-B-16 --pretrained laion2b_s34b_b88k --out DIR`."
-
-
-class OpenClipOptions(PluginOptions):
-    model_name: str = Field("ViT-B-16", description="OpenCLIP architecture name (LangSplat: ViT-B-16)")
-    pretrained: str = Field("laion2b_s34b_b88k", description="OpenCLIP pretrained tag, fetched into OpenCLIP's cache on first use; ignored when checkpoint is set")
-    checkpoint: str | None = Field(None, description="local checkpoint file instead of the pretrained tag (a bare name is looked up in $GAUTOAO_MODELS)")
-    device: str = Field("auto", description="torch device: auto (cuda if available), cpu, cuda, cuda:1, ...")
-    batch_size: int = Field(64, ge=1, description="masks encoded per forward pass")
-
-
-class ClipOnnxOptions(PluginOptions):
-    image_encoder: str = Field("clip_image.onnx", description="image encoder ONNX file: input float32 (B, 3, S, S) normalised, output (B, dim); a bare name is looked up in $GAUTOAO_MODELS")
-    text_encoder: str = Field("clip_text.onnx", description="text encoder ONNX file: input int64 (B, context_length) token ids, output (B, dim)")
-    bpe_vocab: str | None = Field(None, description=f"CLIP BPE merges file; default: the one OpenCLIP ships if installed, else $GAUTOAO_MODELS/{BPE_FILE}")
-    image_size: int | None = Field(None, ge=16, description="input size S; default: the model's static input size, else 224")
-    context_length: int | None = Field(None, ge=2, description="text length; default: the model's static input length, else 77")
-    batch_size: int = Field(32, ge=1, description="masks encoded per run (a model with a fixed batch size uses its own)")
-    providers: list[str] = Field(default_factory=lambda: ["CPUExecutionProvider"], description="onnxruntime execution providers, in order of preference")
 
 
 def _l2(x: np.ndarray) -> np.ndarray:
@@ -190,8 +170,9 @@ def default_bpe_path(value: str | None) -> Path:
     return C.models_dir() / BPE_FILE
 
 
-# ------------------------------------------------------------------------------------ factories --
 
+
+# ------------------------------------------------------------------------------------ factories --
 def make_open_clip(opt: OpenClipOptions) -> TorchClipExtractor:
     what = "feature_extractor 'open-clip'"
     open_clip = C.import_module("open_clip", "open-clip-torch", "clip", what)

@@ -13,36 +13,18 @@ from pathlib import Path
 from typing import Any, ClassVar, Literal
 
 import numpy as np
-from pydantic import Field
 
 from gautoao_core.errors import PluginError, ShapeError
 from gautoao_core.interfaces import FeatureExtractor
-from gautoao_core.registry import PluginOptions
 from gautoao_core.types import ImageInput
 
+from . import META_PATCH, DinoOnnxOptions, DinoTorchOptions
 from . import _common as C
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
-#: ONNX metadata key the exporter writes: the ViT patch size.
-META_PATCH = "gautoao.patch_size"
 HOW_TIMM = "Any timm checkpoint matching model_name works (e.g. the .bin/.safetensors of the timm hub model)."
 HOW_ONNX = "Create it with `gautoao export-onnx dino --model vit_small_patch14_dinov2.lvd142m --out DIR`."
-
-
-class DinoTorchOptions(PluginOptions):
-    model_name: str = Field("vit_small_patch14_dinov2.lvd142m", description="timm ViT name, e.g. vit_small_patch14_dinov2.lvd142m (DINOv2) or vit_base_patch8_224.dino (DINO, as LERF-TOGO)")
-    pretrained: bool = Field(True, description="fetch timm's pretrained weights into its cache on first use; ignored when checkpoint is set")
-    checkpoint: str | None = Field(None, description="local timm checkpoint file (a bare name is looked up in $GAUTOAO_MODELS)")
-    input_long_side: int = Field(448, ge=16, description="the image is resized so its longer side is about this many pixels (multiples of the patch size)")
-    device: str = Field("auto", description="torch device: auto (cuda if available), cpu, cuda, ...")
-
-
-class DinoOnnxOptions(PluginOptions):
-    model: str = Field("dino.onnx", description="ONNX file: input float32 (1, 3, H, W) normalised, output (1, H/p, W/p, dim); a bare name is looked up in $GAUTOAO_MODELS")
-    input_long_side: int = Field(448, ge=16, description="resize target of the longer side when the model's input size is not fixed")
-    patch_size: int | None = Field(None, ge=1, description=f"ViT patch size; default: the '{META_PATCH}' metadata the exporter writes")
-    providers: list[str] = Field(default_factory=lambda: ["CPUExecutionProvider"], description="onnxruntime execution providers, in order of preference")
 
 
 def grid_size(height: int, width: int, long_side: int, patch: int) -> tuple[int, int]:

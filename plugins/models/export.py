@@ -102,7 +102,7 @@ def export_dino(model: Any, path: Path, size_hw: tuple[int, int], patch_size: in
             return tokens[:, num_prefix_tokens:].reshape(1, gh, gw, tokens.shape[-1])
 
     path = _export(Dense(model), (torch.zeros(1, 3, h, w),), Path(path), ["pixel_values"], ["patch_features"])
-    from .dino import META_PATCH
+    from . import META_PATCH
 
     add_metadata(path, {META_PATCH: str(patch_size)})
     return path

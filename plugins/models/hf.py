@@ -12,13 +12,11 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any, Literal
-
-from pydantic import Field
+from typing import Any
 
 from gautoao_core.errors import PluginError
-from gautoao_core.registry import PluginOptions
 
+from . import HfOptions
 from . import _common as C
 
 EXTRA = "hf"
@@ -26,15 +24,6 @@ DTYPES = {"fp32": "float32", "fp16": "float16", "bf16": "bfloat16"}
 #: Files fetched when downloading is allowed: configs, tokenizer files, torch weights (no TF / Flax /
 #: OpenCLIP copies).
 DOWNLOAD_PATTERNS = ["*.json", "*.safetensors", "*.txt", "*.model", "pytorch_model*.bin"]
-
-
-class HfOptions(PluginOptions):
-    """Options every hf-* plugin has; ``model`` gets its default in each plugin."""
-
-    model: str = Field(..., description="Hugging Face hub id (looked up in the local hub cache) or a local folder in the transformers layout")
-    device: str = Field("auto", description="torch device: auto (cuda if available), cpu, cuda, cuda:1, ...")
-    dtype: Literal["fp32", "fp16", "bf16"] = Field("fp32", description="weights and activations: fp32, fp16 or bf16 (fp16/bf16 mainly for GPUs)")
-    allow_download: bool = Field(False, description="fetch a hub id that is not in the local cache (default false: offline, local_files_only)")
 
 
 def fetch_command(model: str) -> str:

@@ -13,10 +13,9 @@ from collections.abc import Sequence
 from typing import Any, ClassVar, Literal
 
 import numpy as np
-from pydantic import Field
 
+from . import HfClipOptions, hf
 from . import _common as C
-from . import hf
 from .clip import _ClipExtractor
 from .clip_preprocess import CLIP_MEAN, CLIP_STD
 
@@ -24,11 +23,6 @@ PLUGIN = "hf-clip"
 KINDS = {"clip": "CLIPModel", "siglip": "SiglipModel"}
 #: Normalisation when the checkpoint has no preprocessor_config.json.
 DEFAULT_NORM = {"clip": (CLIP_MEAN, CLIP_STD), "siglip": ((0.5, 0.5, 0.5), (0.5, 0.5, 0.5))}
-
-
-class HfClipOptions(hf.HfOptions):
-    model: str = Field("openai/clip-vit-base-patch16", description="CLIP or SigLIP checkpoint: hub id or local folder (recommended: openai/clip-vit-base-patch16, or laion/CLIP-ViT-B-16-laion2B-s34B-b88K as LangSplat)")
-    batch_size: int = Field(64, ge=1, description="mask crops encoded per forward pass")
 
 
 def pooled(out: Any) -> Any:

@@ -13,21 +13,15 @@ from collections.abc import Sequence
 from typing import Any, ClassVar, Literal
 
 import numpy as np
-from pydantic import Field
 
 from gautoao_core.types import ImageInput
 
+from . import HfDinoOptions, hf
 from . import _common as C
-from . import hf
 from .dino import IMAGENET_MEAN, IMAGENET_STD, _DinoExtractor, dino_input, grid_size, tokens_to_grid
 
 PLUGIN = "hf-dino"
 KINDS = {"dinov2": "Dinov2Model", "dinov2_with_registers": "Dinov2WithRegistersModel", "dinov3_vit": "DINOv3ViTModel"}
-
-
-class HfDinoOptions(hf.HfOptions):
-    model: str = Field("facebook/dinov2-small", description="DINOv2 / DINOv3 checkpoint: hub id or local folder (recommended: facebook/dinov2-small)")
-    input_long_side: int = Field(448, ge=16, description="the image is resized so its longer side is about this many pixels (multiples of the patch size)")
 
 
 def prefix_tokens(config: Any) -> int:

@@ -21,8 +21,7 @@ from typing import Any
 
 from gautoao_core.errors import ConfigError, PluginError
 
-from . import export
-from .clip import BPE_FILE
+from . import BPE_FILE, export
 
 SAMPLE_TEXTS = ["a photo of a mug", "the stem of a sunflower", "handle"]
 

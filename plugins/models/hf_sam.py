@@ -13,20 +13,14 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from pydantic import Field
 
 from gautoao_core.masks import AmgOptions
 
-from . import hf
+from . import HfSamOptions, hf
 from .sam import SAM_PIXEL_MEAN, SAM_PIXEL_STD, _SamSegmenter, sam_input, upscale_logits
 
 PLUGIN = "hf-sam"
 KINDS = {"sam": "SamModel"}
-
-
-class HfSamOptions(hf.HfOptions):
-    model: str = Field("facebook/sam-vit-base", description="SAM checkpoint: hub id or local folder (recommended: facebook/sam-vit-base; facebook/sam-vit-huge is LangSplat's)")
-    amg: AmgOptions = Field(default_factory=AmgOptions, description="automatic mask generation (used when no prompts are given); amg.points_per_batch is the decoder batch size")
 
 
 class HfSamSegmenter(_SamSegmenter):

@@ -28,14 +28,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import Field
 
 from gautoao_core.errors import PluginError, ShapeError
 from gautoao_core.interfaces import Segmenter
 from gautoao_core.masks import AmgOptions, generate_masks, stability_scores
-from gautoao_core.registry import PluginOptions
 from gautoao_core.types import LEVELS, ImageInput, LevelMasks, MaskSet, Prompts
 
+from . import SamOnnxOptions, SamTorchOptions
 from . import _common as C
 
 SAM_PIXEL_MEAN = (123.675, 116.28, 103.53)
@@ -44,21 +43,6 @@ SAM_PIXEL_STD = (58.395, 57.12, 57.375)
 SAM_CHECKPOINTS = {"vit_h": "sam_vit_h_4b8939.pth", "vit_l": "sam_vit_l_0b3195.pth", "vit_b": "sam_vit_b_01ec64.pth"}
 HOW_SAM = "Download it from the segment-anything release page (model checkpoints section)."
 HOW_ONNX = "Create both files with `gautoao export-onnx sam --model-type vit_h --checkpoint sam_vit_h_4b8939.pth --out DIR`."
-
-
-class SamTorchOptions(PluginOptions):
-    model_type: str = Field("vit_h", description="segment-anything registry key: vit_h (LangSplat), vit_l or vit_b")
-    checkpoint: str | None = Field(None, description="checkpoint file; default $GAUTOAO_MODELS/<the released file name of model_type>, e.g. sam_vit_h_4b8939.pth")
-    device: str = Field("auto", description="torch device: auto (cuda if available), cpu, cuda, ...")
-    amg: AmgOptions = Field(default_factory=AmgOptions, description="automatic mask generation (used when no prompts are given)")
-
-
-class SamOnnxOptions(PluginOptions):
-    encoder: str = Field("sam_encoder.onnx", description="image encoder ONNX file (a bare name is looked up in $GAUTOAO_MODELS)")
-    decoder: str = Field("sam_decoder.onnx", description="mask decoder ONNX file with segment-anything's ONNX signature")
-    encoder_size: int | None = Field(None, ge=16, description="encoder input size S; default: the encoder's fixed input size, else 1024 (SAM)")
-    providers: list[str] = Field(default_factory=lambda: ["CPUExecutionProvider"], description="onnxruntime execution providers, in order of preference")
-    amg: AmgOptions = Field(default_factory=AmgOptions, description="automatic mask generation (used when no prompts are given)")
 
 
 def resized_shape(height: int, width: int, long_side: int) -> tuple[int, int]:

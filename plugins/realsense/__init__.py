@@ -14,7 +14,7 @@ from typing import Literal
 from pydantic import Field
 
 from gautoao_core.hookspec import hookimpl
-from gautoao_core.registry import ComponentSpec, PluginOptions
+from gautoao_core.registry import ComponentSpec, PluginOptions, lazy
 
 VisualPreset = Literal["default", "hand", "high_accuracy", "high_density", "medium_density",
                        "remove_ir_pattern", "edge_enhancement", "custom"]
@@ -52,12 +52,6 @@ class RealSenseOptions(PluginOptions):
         "Colour and depth must be stamped within this (s); null = half a frame period. Unmatched sets are skipped."))
 
 
-def _make(o: RealSenseOptions):
-    from ._camera import RealSenseCamera
-
-    return RealSenseCamera(o)
-
-
 def _check() -> str | None:
     import importlib.util
 
@@ -68,6 +62,6 @@ def _check() -> str | None:
 
 @hookimpl
 def gautoao_components():
-    return [ComponentSpec(kind="camera", name="realsense", options=RealSenseOptions, factory=_make,
+    return [ComponentSpec(kind="camera", name="realsense", options=RealSenseOptions, factory=lazy("gautoao_plugins.realsense.camera:RealSenseCamera"),
                           summary="Intel RealSense D400 colour + aligned depth, or a recording (.db3/.bag)",
                           check=_check)]

@@ -19,7 +19,7 @@ from pathlib import Path
 from pydantic import Field
 
 from gautoao_core.hookspec import hookimpl
-from gautoao_core.registry import ComponentSpec, PluginOptions
+from gautoao_core.registry import ComponentSpec, PluginOptions, lazy
 
 
 class ReplayCameraOptions(PluginOptions):
@@ -35,23 +35,11 @@ class ReplayArmOptions(PluginOptions):
     match_tol_rad: float = Field(1e-6, gt=0, description="A move target matches a recorded pose within this, radians.")
 
 
-def _make_camera(o: ReplayCameraOptions):
-    from ._replay import ReplayCamera
-
-    return ReplayCamera(o)
-
-
-def _make_arm(o: ReplayArmOptions):
-    from ._replay import ReplayArm
-
-    return ReplayArm(o)
-
-
 @hookimpl
 def gautoao_components():
     return [
-        ComponentSpec(kind="camera", name="replay", options=ReplayCameraOptions, factory=_make_camera,
+        ComponentSpec(kind="camera", name="replay", options=ReplayCameraOptions, factory=lazy("gautoao_plugins.replay.devices:ReplayCamera"),
                       summary="plays back the frames of a capture folder"),
-        ComponentSpec(kind="arm", name="replay", options=ReplayArmOptions, factory=_make_arm,
+        ComponentSpec(kind="arm", name="replay", options=ReplayArmOptions, factory=lazy("gautoao_plugins.replay.devices:ReplayArm"),
                       summary="plays back the recorded arm poses of a capture folder"),
     ]

@@ -32,18 +32,12 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from gautoao_core.errors import ConfigError, SelectionError
 from gautoao_core.interfaces import PartSelector
-from gautoao_core.registry import PluginOptions
 from gautoao_core.selection import Vocabulary, normalise_phrase
 from gautoao_core.types import PartAnswer
 
+from . import ExpertOptions
+
 _WILDCARDS = set("*?[")
-
-
-class ExpertOptions(PluginOptions):
-    table: str | None = Field(None, description=(
-        "Path of your own YAML table (same format as the shipped expert_table.yaml); its entries "
-        "take precedence over the default table. null = default table only."))
-    use_default_table: bool = Field(True, description="Also use the shipped table plugins/selectors/expert_table.yaml.")
 
 
 def _as_list(value: Any) -> list[str]:

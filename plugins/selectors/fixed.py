@@ -4,16 +4,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from pydantic import Field
-
 from gautoao_core.errors import ConfigError
 from gautoao_core.interfaces import PartSelector
-from gautoao_core.registry import PluginOptions
 from gautoao_core.types import PartAnswer
 
-
-class FixedOptions(PluginOptions):
-    part: str = Field("", description="The part to answer for every task, e.g. 'stem' (required; empty is refused).")
+from . import FixedOptions
 
 
 class FixedSelector(PartSelector):

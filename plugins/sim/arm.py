@@ -23,41 +23,14 @@ trapezoidal joint profile at the given speed and acceleration would take, and th
 from __future__ import annotations
 
 import numpy as np
-from pydantic import Field, field_validator
 
 from gautoao_core.geometry import make_T, rotvec_to_matrix
 from gautoao_core.interfaces import Arm
-from gautoao_core.registry import PluginOptions
 from gautoao_core.types import ArmState
 
+from . import SimArmOptions
 from .kinematics import DHChain
-from .scene import HOME_DEG, TCP_OFFSET, get_world
-
-
-class SimArmOptions(PluginOptions):
-    world: str = Field("default", description="Name of the sim world shared with the sim camera.")
-    home_deg: list[float] = Field(list(HOME_DEG), description=(
-        "Joint angles at connect, degrees (default: tool axis horizontal, object in front of the default camera)."))
-    lower_deg: list[float] = Field([-360.0] * 6, description="Lower joint limits, degrees (UR3: -360 each).")
-    upper_deg: list[float] = Field([360.0] * 6, description="Upper joint limits, degrees (UR3: +360 each).")
-    tcp_offset_m: float = Field(TCP_OFFSET, gt=0, description="Flange to TCP distance along the tool z axis, metres.")
-    seed: int = Field(0, description="Seed of the calibration errors (fixed per seed) and of the jitter.")
-    noise_strength: float = Field(1.0, ge=0.0, description="Multiplier of every error below (0 = reported pose is the true pose).")
-    kinematic_error_mm: float = Field(0.5, ge=0, description="Std of the DH link-length errors of the reported pose, millimetres.")
-    kinematic_error_deg: float = Field(0.05, ge=0, description="Std of the joint zero-offset errors of the reported pose, degrees.")
-    hand_eye_error_mm: float = Field(2.0, ge=0, description="Translation of the fixed calibration error on the reported pose, mm.")
-    hand_eye_error_deg: float = Field(0.3, ge=0, description="Rotation of the fixed calibration error on the reported pose, degrees.")
-    jitter_mm: float = Field(0.0, ge=0, description="Std of per-reading position jitter of the reported pose, mm.")
-    jitter_deg: float = Field(0.0, ge=0, description="Std of per-reading rotation jitter of the reported pose, degrees.")
-    clock_offset_s: float = Field(50.0, description="Offset of the arm clock from the world clock, seconds.")
-    serial: str = Field("SIM-UR3-0001", description="Reported serial number.")
-
-    @field_validator("home_deg", "lower_deg", "upper_deg")
-    @classmethod
-    def _six(cls, v: list[float]) -> list[float]:
-        if len(v) != 6:
-            raise ValueError("expected six joint values (degrees)")
-        return v
+from .scene import get_world
 
 
 def _random_rotation(rng: np.random.Generator, angle_rad: float) -> np.ndarray:

@@ -21,88 +21,18 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from pydantic import Field, field_validator
 
 from gautoao_core.errors import ConfigError
 from gautoao_core.geometry import make_T
 from gautoao_core.interfaces import Camera
-from gautoao_core.registry import PluginOptions
 from gautoao_core.types import Frame, Intrinsics
 
+from . import SimCameraOptions
 from .kinematics import DHChain
-from .objects import OBJECT_NAMES
 from .scene import TCP_OFFSET, home_joints
 
 #: D435i colour stream at 640x480: fx = fy ~ 615 px.
 D435I_FX_640 = 615.0
-
-
-class SimCameraOptions(PluginOptions):
-    world: str = Field("default", description="Name of the sim world shared with the sim arm (same name = same world).")
-    object: str = Field("sunflowers", description=f"Object held by the gripper: one of {', '.join(OBJECT_NAMES)}.")
-    width: int = Field(640, ge=16, le=4096, description="Image width, pixels (D435i colour: 640).")
-    height: int = Field(480, ge=16, le=4096, description="Image height, pixels (D435i colour: 480).")
-    fx: float | None = Field(None, gt=0, description="Focal length x, pixels; null = 615 * width / 640 (a D435i).")
-    fy: float | None = Field(None, gt=0, description="Focal length y, pixels; null = fx.")
-    cx: float | None = Field(None, description="Principal point x, pixels; null = (width - 1) / 2.")
-    cy: float | None = Field(None, description="Principal point y, pixels; null = (height - 1) / 2.")
-    T_W_C: list[list[float]] | None = Field(None, description=(
-        "Camera pose in the world (4x4, OpenCV axes, metres); null = placed by position/look_at/distance."))
-    position: list[float] | None = Field(None, description=(
-        "Camera centre in W, metres; null = `distance` in front of the held object (along -y), `elevation_deg` up."))
-    look_at: list[float] | None = Field(None, description="Point the camera looks at, W metres; null = the held object's centre at the home pose.")
-    distance: float | None = Field(None, gt=0.05, description="Camera distance from look_at, metres; null = fit the object in view.")
-    elevation_deg: float = Field(15.0, ge=-80, le=80, description="Camera elevation above the object's horizontal plane, degrees.")
-    grasp_offset_mm: list[float] = Field([0.0, 0.0, 0.0], description="Grasp pose p: object shift in E (x, y, z), millimetres.")
-    grasp_rpy_deg: list[float] = Field([0.0, 0.0, 0.0], description="Grasp pose p: object rotation in E (roll, pitch, yaw), degrees.")
-    clutter: bool = Field(True, description="Put clutter objects (a vase, boxes, books, a cup) on the table.")
-    seed: int = Field(0, description="Seed of the sensor noise (frame k uses (seed, k)).")
-    noise_strength: float = Field(1.0, ge=0.0, description="Multiplier of every sensor effect below (0 = ideal sensor, range limits stay).")
-    depth_noise_at_1m: float = Field(0.004, ge=0, description="Depth noise std at 1 m, metres; std = this * z^2 (1 mm at 0.5 m).")
-    depth_min: float = Field(0.2, ge=0, description="Nearest valid depth, metres (D435i: ~0.2).")
-    depth_max: float = Field(3.0, gt=0, description="Farthest valid depth, metres.")
-    grazing_deg: float = Field(78.0, ge=0, le=90, description="Incidence angle beyond which depth goes missing (ramp of +-5 deg).")
-    dark_albedo: float = Field(0.09, ge=0, le=1, description="Surfaces darker than this albedo luminance lose depth ...")
-    dark_dropout: float = Field(0.5, ge=0, le=1, description="... with this probability per pixel.")
-    specular_threshold: float = Field(0.3, ge=0, description="Specular highlights brighter than this lose depth ...")
-    specular_dropout: float = Field(0.8, ge=0, le=1, description="... with this probability per pixel.")
-    edge_jump_m: float = Field(0.03, gt=0, description="A depth step larger than this between neighbours is an edge ...")
-    edge_dropout: float = Field(0.5, ge=0, le=1, description="... whose pixels lose depth with this probability.")
-    speckle_dropout: float = Field(0.002, ge=0, le=1, description="Probability that any pixel loses depth at random.")
-    rgb_noise: float = Field(2.0, ge=0, description="Std of Gaussian RGB noise, grey levels (0-255).")
-    pixel_filter_px: float = Field(0.5, ge=0, description=(
-        "Std of the pixel's footprint filter, pixels: textures are averaged over it (a pixel integrates light "
-        "over its area and the lens blurs), so detail finer than the pixels fades instead of aliasing into "
-        "noise that differs from view to view. An optical effect, not a sensor error: noise_strength leaves it "
-        "alone. 0 = point-sampled textures."))
-    supersample: int = Field(3, ge=1, le=7, description=(
-        "Rays per pixel along each axis (odd) at label and depth edges: such a pixel's colour is the mean of "
-        "supersample^2 rays over its area, so pixels along an edge mix the two surfaces, as a camera's do; depth "
-        "and labels come from the centre ray. Other pixels keep one ray. 1 = one ray everywhere (aliased edges)."))
-
-    @field_validator("supersample")
-    @classmethod
-    def _odd(cls, v: int) -> int:
-        if v % 2 == 0:
-            raise ValueError("must be odd (1, 3, 5, 7): the centre ray gives depth and labels")
-        return v
-    fps: float = Field(30.0, gt=0, description="Frame rate: the simulated clock advances 1/fps per read.")
-    clock_offset_s: float = Field(1000.0, description="Offset of the camera clock from the world clock, seconds.")
-    serial: str = Field("SIM-D435I-0001", description="Reported serial number.")
-
-    @field_validator("object")
-    @classmethod
-    def _known(cls, v: str) -> str:
-        if v not in OBJECT_NAMES:
-            raise ValueError(f"unknown simulated object '{v}'; choose one of: {', '.join(OBJECT_NAMES)}")
-        return v
-
-    @field_validator("grasp_offset_mm", "grasp_rpy_deg")
-    @classmethod
-    def _three(cls, v: list[float]) -> list[float]:
-        if len(v) != 3:
-            raise ValueError("expected three numbers")
-        return v
 
 
 def look_at_pose(position: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> np.ndarray:

@@ -1,7 +1,8 @@
 """Simulated foundation models: ``sim-sam``, ``sim-clip`` and ``sim-dino`` (simulations, no weights).
 
 They read the ground truth an :class:`~gautoao_core.types.ImageInput` carries for simulations
-(``labels``, ``view_id``, ``label_names``, ``object_description``) and corrupt it the way the real
+(its ``truth``, a :class:`~gautoao_core.truth.GroundTruth`: labels, view id, label names, object
+description) and corrupt it the way the real
 models err. Every corruption is an option with a documented default, set once for realism; a
 single ``strength`` multiplies all of them (0 = ideal model, 1 = the defaults). Randomness is
 drawn from ``(seed, view_id, ...)``, so a view always gets the same answer and different views
@@ -22,24 +23,24 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from pydantic import Field
 
 from gautoao_core.errors import GautoaoError
 from gautoao_core.interfaces import FeatureExtractor, Segmenter
 from gautoao_core.registry import PluginOptions
+from gautoao_core.truth import PART_BASE, GroundTruth
 from gautoao_core.types import ImageInput, LevelMasks, MaskSet, Prompts, check_shape
 
-PART_BASE = 10
+from . import SimClipOptions, SimDinoOptions, SimSamOptions
 
 
-def _need_labels(image: ImageInput, who: str) -> np.ndarray:
+def _need_truth(image: ImageInput, who: str) -> GroundTruth:
     check_shape("ImageInput.rgb", image.rgb, (None, None, 3), np.uint8)
-    if image.labels is None:
+    if image.truth is None:
         raise GautoaoError(f"{who} is a simulation that derives its output from ground-truth labels, but this image "
                            "has none; use a capture with labels/ (the sim camera writes them) or a real model plugin")
     h, w = image.rgb.shape[:2]
-    check_shape("ImageInput.labels", image.labels, (h, w), np.uint8)
-    return image.labels
+    check_shape("GroundTruth.labels", image.truth.labels, (h, w), np.uint8)
+    return image.truth
 
 
 def _identity(name: str, opts: PluginOptions) -> str:
@@ -70,22 +71,9 @@ def background_regions(rgb: np.ndarray, bg: np.ndarray, min_area: int) -> list[n
     return out
 
 
+
+
 # ============================================================================= sim-sam
-class SimSamOptions(PluginOptions):
-    seed: int = Field(0, description="Seed of the corruptions (view k uses (seed, k)).")
-    strength: float = Field(1.0, ge=0.0, description="Multiplier of every corruption below (0 = ideal masks).")
-    boundary_px: float = Field(1.5, ge=0, description=(
-        "Amplitude of smooth boundary noise (masks grow or shrink locally), pixels of a 640-pixel-wide image; scaled "
-        "with the image width, since SAM segments at a fixed internal resolution."))
-    miss_prob: float = Field(0.08, ge=0, le=1, description="Probability that a segment is missed (dropped).")
-    merge_prob: float = Field(0.06, ge=0, le=1, description="Probability that a segment is merged with a touching one of similar size (1/4 to 4 times its area).")
-    whole_split_prob: float = Field(0.25, ge=0, le=1, description=(
-        "Share of views whose whole-level object mask stops at a part boundary (split in two): LangSplat's coarse failure."))
-    min_area_px: int = Field(24, ge=1, description="Segments smaller than this many pixels are not reported (not a corruption).")
-    subpart_px: int = Field(900, ge=16, description="Parts larger than this are split into pieces of about this many pixels at the subpart level.")
-    bg_min_area_frac: float = Field(0.004, ge=0, le=1, description="Background regions smaller than this share of the image are not reported.")
-
-
 class SimSam(Segmenter):
     """Simulated SAM automatic mask generator: three-level masks from ground-truth labels.
 
@@ -106,7 +94,8 @@ class SimSam(Segmenter):
     def segment(self, image: ImageInput, prompts: Prompts | None = None) -> MaskSet:
         import cv2
 
-        labels = _need_labels(image, "sim-sam")
+        truth = _need_truth(image, "sim-sam")
+        labels = truth.labels
         o = self.options
         H, W = labels.shape
         obj = labels >= PART_BASE
@@ -125,7 +114,7 @@ class SimSam(Segmenter):
         for m in parts:
             subparts += self._split(image.rgb, m)
         whole: list[np.ndarray] = []
-        rng_view = np.random.default_rng(_seed(o.seed, image.view_id, "whole"))
+        rng_view = np.random.default_rng(_seed(o.seed, truth.view_id, "whole"))
         if obj.any():
             split = rng_view.random() < min(1.0, o.whole_split_prob * o.strength)
             if split and len(set(part_ids) - {1}) >= 2:
@@ -138,7 +127,7 @@ class SimSam(Segmenter):
             whole.append(labels == 1)
         levels = {}
         for name, masks in (("subpart", subparts + bg_regions), ("part", parts + bg_regions), ("whole", whole + bg_regions)):
-            rng = np.random.default_rng(_seed(o.seed, image.view_id, name))
+            rng = np.random.default_rng(_seed(o.seed, truth.view_id, name))
             ms, sc = self._corrupt(masks, rng)
             levels[name] = LevelMasks(ms, sc)
         return MaskSet(levels).validate(H, W)
@@ -246,22 +235,9 @@ class SimSam(Segmenter):
         return arr, np.asarray(scores, np.float32)
 
 
+
+
 # ============================================================================= sim-clip
-class SimClipOptions(PluginOptions):
-    dim: int = Field(512, ge=8, description="Embedding size (OpenCLIP ViT-B/16: 512).")
-    seed: int = Field(0, description="Seed of the view-dependent noise and confusions.")
-    strength: float = Field(1.0, ge=0.0, description="Multiplier of every corruption below (0 = ideal embeddings).")
-    view_noise: float = Field(0.45, ge=0, description="Norm of a random vector added per (view, concept) before normalising.")
-    mask_noise: float = Field(0.15, ge=0, description="Norm of a random vector added per mask before normalising.")
-    confusion_prob: float = Field(0.08, ge=0, le=1, description="Probability that a mask is encoded as another label present in the view.")
-    context_weight: float = Field(0.3, ge=0, description=(
-        "A part crop also looks like its object: weight of the object description in a part's embedding (not scaled by strength)."))
-    whole_coverage: float = Field(0.6, gt=0, le=1, description=(
-        "A mask covering at least this share of the object's visible pixels is encoded as the object (not scaled by strength)."))
-    extra_synonyms: list[list[str]] = Field(default_factory=list, description=(
-        "More synonym groups for the text embedding, e.g. [[\"blade\", \"cutting edge\"]]."))
-
-
 class SimClip(FeatureExtractor):
     """Simulated CLIP: deterministic text embeddings (:mod:`.text`) and per-mask image embeddings.
 
@@ -296,18 +272,19 @@ class SimClip(FeatureExtractor):
         return v / np.linalg.norm(v) * norm
 
     def embed_masks(self, image: ImageInput, masks: np.ndarray) -> np.ndarray:
-        labels = _need_labels(image, "sim-clip")
+        truth = _need_truth(image, "sim-clip")
+        labels = truth.labels
         H, W = labels.shape
         check_shape("masks", masks, (None, H, W), np.bool_)
         o = self.options
         s = o.strength
         names = {0: "background", 1: "gripper"}
-        names.update({int(k): v for k, v in (image.label_names or {}).items()})
-        desc = image.object_description or "an object"
+        names.update({int(k): v for k, v in (truth.label_names or {}).items()})
+        desc = truth.object_description or "an object"
         e_desc = self.text.embed(desc)
         n_obj = int((labels >= PART_BASE).sum())
         present = [int(x) for x in np.unique(labels)]
-        rng = np.random.default_rng(_seed(o.seed, image.view_id, "clip-masks"))
+        rng = np.random.default_rng(_seed(o.seed, truth.view_id, "clip-masks"))
         out = np.zeros((masks.shape[0], self.dim), np.float32)
         flat = labels.reshape(-1)
         for i, m in enumerate(masks):
@@ -332,25 +309,15 @@ class SimClip(FeatureExtractor):
                 v = self.text.embed(names.get(main, f"part {main}")) + 0.5 * mix
                 if main >= PART_BASE:
                     v = v + o.context_weight * e_desc
-            v = v + self._noise((o.seed, image.view_id, concept), o.view_noise * s)
+            v = v + self._noise((o.seed, truth.view_id, concept), o.view_noise * s)
             v = v + rng.standard_normal(self.dim) / np.sqrt(self.dim) * o.mask_noise * s
             out[i] = v / np.linalg.norm(v)
         return out
 
 
+
+
 # ============================================================================= sim-dino
-class SimDinoOptions(PluginOptions):
-    dim: int = Field(384, ge=4, description="Feature size (DINOv2 ViT-S/14: 384).")
-    stride: int = Field(14, ge=1, description="Patch stride, pixels (DINOv2: 14; DINO ViT-S/8: 8); output is (H//stride, W//stride, dim).")
-    seed: int = Field(0, description="Seed of the noise.")
-    strength: float = Field(1.0, ge=0.0, description="Multiplier of every corruption below (0 = clean instance features).")
-    texture_weight: float = Field(0.35, ge=0, description="Weight of the local colour statistics (mean, std) projected into the features.")
-    noise: float = Field(0.12, ge=0, description="Expected norm of the per-patch Gaussian noise (features of instances have norm ~1).")
-    background_variability: float = Field(0.6, ge=0, description=(
-        "Std of the per-view log-gain of the background's own structure; large gains let the first principal "
-        "component split the background instead of foreground from background."))
-
-
 class SimDino(FeatureExtractor):
     """Simulated DINO: dense patch features grouping pixels by instance.
 
@@ -381,14 +348,15 @@ class SimDino(FeatureExtractor):
     def dense(self, image: ImageInput) -> np.ndarray:
         import cv2
 
-        labels = _need_labels(image, "sim-dino")
+        truth = _need_truth(image, "sim-dino")
+        labels = truth.labels
         o = self.options
         s = o.strength
         H, W = labels.shape
         h, w = H // o.stride, W // o.stride
         if h < 1 or w < 1:
             raise GautoaoError(f"sim-dino: image {W}x{H} is smaller than one {o.stride}-pixel patch")
-        rng = np.random.default_rng(_seed(o.seed, image.view_id, "dino"))
+        rng = np.random.default_rng(_seed(o.seed, truth.view_id, "dino"))
         bg_gain = float(np.exp(rng.normal(0.0, o.background_variability * s)))
         # Instance of each pixel: 0.. background colour codes, then gripper, then object.
         blur = cv2.blur(image.rgb, (9, 9))

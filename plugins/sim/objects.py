@@ -22,14 +22,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gautoao_core.truth import BACKGROUND as BACKGROUND_LABEL
+from gautoao_core.truth import GRIPPER as GRIPPER_LABEL
+from gautoao_core.truth import PART_BASE as PART_LABEL_BASE
+
 from . import mesh as M
 from .mesh import Material, Mesh
 
-#: Label id of the background (anything static in the world) and of the gripper.
-BACKGROUND_LABEL = 0
-GRIPPER_LABEL = 1
-#: Part k of the held object renders as label PART_LABEL_BASE + k.
-PART_LABEL_BASE = 10
 #: Evaluation classes (labels.json ``class``; docs/evaluation.md): the gripper holds a part that a task
 #: asks for; a one-colour object with a band a few millimetres wide; a part thinner than two pixels
 #: at the capture resolution; parts apart from the grasp, each with its own look.

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gautoao_core.geometry import invert
+from gautoao_core.truth import is_part
 from gautoao_core.types import Intrinsics
 
 from .mesh import PATTERNS, Material, Mesh
@@ -299,7 +300,7 @@ class Renderer:
         t = cast["t"][sel]
         p_E = T_E_C[:3, 3].astype(np.float32) + d_E * t[:, None]
         p_O = lin(p_E, self._T_O_E[:3, :3].T) + self._T_O_E[:3, 3].astype(np.float32)
-        p_local = np.where((lab >= 10)[:, None], p_O, p_E)  # object texture sticks to O
+        p_local = np.where(is_part(lab)[:, None], p_O, p_E)  # object texture sticks to O
         R = T_W_E[:3, :3].astype(np.float32)
         d_W = lin(d_E, R.T)
         view = -d_W / np.linalg.norm(d_W, axis=1, keepdims=True)

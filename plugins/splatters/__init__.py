@@ -1,6 +1,6 @@
 """Built-in splatter plugins: ``torch-ref``, ``cpu`` and ``gsplat`` (kind ``splatter``).
 
-All three implement :class:`gautoao_core.interfaces.Splatter` (modelled on
+All three implement :class:`gautoao_core.interfaces.Splatter` (:mod:`.cpu`, :mod:`.cuda`) (modelled on
 ``gsplat.rasterization``) and return a :class:`~gautoao_core.interfaces.RasterOutput`:
 
 * ``torch-ref`` - plain PyTorch tile rasteriser, differentiated by autograd. Slow, obviously
@@ -42,14 +42,13 @@ it blends (the same pixels and weights), deterministic for any thread count.
 
 from __future__ import annotations
 
-import contextlib
 import importlib.util
 from typing import Literal
 
 from pydantic import Field
 
 from gautoao_core.hookspec import hookimpl
-from gautoao_core.registry import ComponentSpec, PluginOptions
+from gautoao_core.registry import ComponentSpec, PluginOptions, lazy
 
 
 class _CommonOptions(PluginOptions):
@@ -76,71 +75,6 @@ class GsplatOptions(_CommonOptions):
     packed: bool = Field(False, description="gsplat packed mode (less memory for large scenes)")
 
 
-def _cpu_blended(backend: str):
-    from gautoao_core.interfaces import Splatter
-
-    class _CpuSplatter(Splatter):
-        device = "cpu"
-
-        def __init__(self, options) -> None:
-            self.options = options
-
-        @contextlib.contextmanager
-        def _threads(self):
-            threads = getattr(self.options, "threads", 0)
-            if not threads:
-                yield
-                return
-            import numba
-
-            # sets numba's threading-layer order; it must run before get_num_threads starts a layer
-            import gautoao_core.splat._numba_kernels  # noqa: F401
-
-            old = numba.get_num_threads()
-            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-            try:
-                yield
-            finally:
-                numba.set_num_threads(old)
-
-        def rasterize(self, means, quats, scales, opacities, colors, viewmats, Ks, width, height, *,
-                      near_plane=0.01, far_plane=1e10, backgrounds=None):
-            from gautoao_core.splat.render import rasterize
-
-            with self._threads():
-                return rasterize(means, quats, scales, opacities, colors, viewmats, Ks, width, height,
-                                 near_plane=near_plane, far_plane=far_plane, backgrounds=backgrounds,
-                                 backend=backend, eps2d=self.options.eps2d,
-                                 tile_size=getattr(self.options, "tile_size", 16),
-                                 rasterize_mode=self.options.rasterize_mode)
-
-        if backend == "cpu":
-            def weighted_sums(self, means, quats, scales, opacities, targets, viewmats, Ks, width, height, *,
-                              near_plane=0.01, far_plane=1e10):
-                """One forward pass per chunk of channels instead of a render and its backward."""
-                import torch
-
-                from gautoao_core.splat import cpu
-                from gautoao_core.splat.projection import antialias, check_inputs
-
-                check_inputs(means, quats, scales, opacities, means.new_zeros((means.shape[0], 1)), viewmats, Ks,
-                             width, height, None)
-                self.check_targets(targets, viewmats, width, height)
-                with self._threads(), torch.no_grad():
-                    proj = cpu.project(means, quats, scales, opacities, viewmats, Ks, int(width), int(height),
-                                       near_plane=near_plane, far_plane=far_plane, eps2d=self.options.eps2d)
-                    if self.options.rasterize_mode == "antialiased":
-                        proj = antialias(proj, self.options.eps2d)
-                    return cpu.weighted_sums(proj, targets, int(width), int(height))
-
-    _CpuSplatter.__name__ = _CpuSplatter.__qualname__ = "TorchRefSplatter" if backend == "torch-ref" else "CpuSplatter"
-    return _CpuSplatter
-
-
-def _make_cpu(backend: str, options):
-    return _cpu_blended(backend)(options)
-
-
 def _cpu_check() -> str | None:
     if importlib.util.find_spec("numba") is None:
         return "numba is not installed; run: pip install numba"
@@ -165,21 +99,15 @@ def gsplat_check() -> str | None:
     return None
 
 
-def _make_gsplat(options):
-    from ._gsplat import GsplatSplatter
-
-    return GsplatSplatter(options)
-
-
 @hookimpl
 def gautoao_components():
     return [
         ComponentSpec(kind="splatter", name="torch-ref", options=TorchRefOptions,
-                      factory=lambda o: _make_cpu("torch-ref", o), check=None,
+                      factory=lazy("gautoao_plugins.splatters.cpu:TorchRefSplatter"), check=None,
                       summary="plain PyTorch tile rasteriser (autograd), the test oracle; slow"),
         ComponentSpec(kind="splatter", name="cpu", options=CpuOptions,
-                      factory=lambda o: _make_cpu("cpu", o), check=_cpu_check,
+                      factory=lazy("gautoao_plugins.splatters.cpu:CpuSplatter"), check=_cpu_check,
                       summary="numba tile rasteriser with analytic backward (fast on CPU)"),
-        ComponentSpec(kind="splatter", name="gsplat", options=GsplatOptions, factory=_make_gsplat,
+        ComponentSpec(kind="splatter", name="gsplat", options=GsplatOptions, factory=lazy("gautoao_plugins.splatters.cuda:GsplatSplatter"),
                       check=gsplat_check, summary="gsplat.rasterization on a CUDA GPU"),
     ]

@@ -15,7 +15,7 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from gautoao_core.hookspec import hookimpl
-from gautoao_core.registry import ComponentSpec, PluginOptions
+from gautoao_core.registry import ComponentSpec, PluginOptions, lazy
 
 UrModel = Literal["ur3", "ur3e", "ur5", "ur5e", "ur10", "ur10e"]
 
@@ -49,12 +49,6 @@ class UrRtdeOptions(PluginOptions):
         return self
 
 
-def _make(o: UrRtdeOptions):
-    from ._arm import UrRtdeArm
-
-    return UrRtdeArm(o)
-
-
 def _check() -> str | None:
     import importlib.util
 
@@ -65,6 +59,6 @@ def _check() -> str | None:
 
 @hookimpl
 def gautoao_components():
-    return [ComponentSpec(kind="arm", name="ur_rtde", options=UrRtdeOptions, factory=_make,
+    return [ComponentSpec(kind="arm", name="ur_rtde", options=UrRtdeOptions, factory=lazy("gautoao_plugins.ur_rtde.arm:UrRtdeArm"),
                           summary="Universal Robots arm over RTDE (ur-rtde): limits, workspace box, dry run",
                           check=_check)]

@@ -106,7 +106,7 @@ def test_distortion_and_filters(tmp_path):
 def test_missing_recording_and_devices(tmp_path, monkeypatch):
     with pytest.raises(HardwareError, match="does not exist"):
         _camera(playback=str(tmp_path / "none.db3")).connect()
-    import gautoao_plugins.realsense._camera as impl
+    import gautoao_plugins.realsense.camera as impl
 
     monkeypatch.setattr(impl, "attached_serials", lambda rs: [])
     with pytest.raises(HardwareError, match="no RealSense camera is attached"):

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 from gautoao_plugins.ur_rtde import UrRtdeOptions
-from gautoao_plugins.ur_rtde._arm import UrRtdeArm
+from gautoao_plugins.ur_rtde.arm import UrRtdeArm
 from gautoao_plugins.ur_rtde.kinematics import flange_pose
 
 from gautoao_core.acquisition import CaptureLoopOptions, TrajectoryOptions, run_capture

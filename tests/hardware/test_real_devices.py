@@ -20,7 +20,7 @@ def _realsense_serials() -> list[str]:
         import pyrealsense2 as rs
     except ImportError:
         return []
-    from gautoao_plugins.realsense._camera import attached_serials
+    from gautoao_plugins.realsense.camera import attached_serials
 
     return attached_serials(rs)
 

@@ -8,6 +8,7 @@ from sim_helpers import make_devices
 
 from gautoao_core.errors import GautoaoError
 from gautoao_core.testing import check_feature_extractor, check_segmenter
+from gautoao_core.truth import GroundTruth
 from gautoao_core.types import ImageInput
 
 
@@ -32,7 +33,7 @@ def views():
             q[4] += np.radians(25 * (k % 2))
             arm.move_joints(q)
             f = cam.read()
-            out.append(ImageInput(f.rgb, f.labels, k, names, info["description"]))
+            out.append(ImageInput(f.rgb, GroundTruth(f.labels, k, names, info["description"])))
     return out
 
 
@@ -67,18 +68,18 @@ def test_models_refuse_images_without_labels(views):
 def test_sim_sam_ideal_levels_follow_the_labels_and_corruptions_change_them(views):
     img = views[1]
     ideal = _create("segmenter", "sim-sam", strength=0.0).segment(img)
-    obj = img.labels >= 10
+    obj = img.truth.labels >= 10
     whole = ideal.levels["whole"].masks
     assert any(np.array_equal(m, obj) for m in whole)                              # the object
-    assert any(np.array_equal(m, obj | (img.labels == 1)) for m in whole)          # object + gripper
+    assert any(np.array_equal(m, obj | (img.truth.labels == 1)) for m in whole)          # object + gripper
     for m in ideal.levels["part"].masks:                                           # parts are label-pure
-        assert len(np.unique(img.labels[m])) == 1
-    parts_on_obj = [m for m in ideal.levels["part"].masks if (img.labels[m] >= 10).all()]
-    subs_on_obj = [m for m in ideal.levels["subpart"].masks if (img.labels[m] >= 10).all()]
+        assert len(np.unique(img.truth.labels[m])) == 1
+    parts_on_obj = [m for m in ideal.levels["part"].masks if (img.truth.labels[m] >= 10).all()]
+    subs_on_obj = [m for m in ideal.levels["subpart"].masks if (img.truth.labels[m] >= 10).all()]
     assert len(subs_on_obj) > len(parts_on_obj) >= 3
     assert np.all(ideal.levels["part"].scores > 0.9)
     noisy = _create("segmenter", "sim-sam").segment(img)
-    impure = [m for m in noisy.levels["part"].masks if len(np.unique(img.labels[m])) > 1]
+    impure = [m for m in noisy.levels["part"].masks if len(np.unique(img.truth.labels[m])) > 1]
     assert impure  # boundary noise and merges cross label borders
     assert noisy.levels["part"].scores.min() < ideal.levels["part"].scores.min()
     again = _create("segmenter", "sim-sam").segment(img)
@@ -91,17 +92,17 @@ def test_sim_sam_splits_the_whole_object_in_some_views_only(views):
     clip = _create("feature_extractor", "sim-clip", strength=0.0)
     whole_found = []
     for img in views:
-        obj = img.labels >= 10
+        obj = img.truth.labels >= 10
         ious = [(m & obj).sum() / (m | obj).sum() for m in sam.segment(img).levels["whole"].masks]
         whole_found.append(max(ious) > 0.999)
         if not whole_found[-1]:  # split: two pieces that tile the object along part borders
-            pieces = [m for m in sam.segment(img).levels["whole"].masks if (img.labels[m] >= 10).all()]
+            pieces = [m for m in sam.segment(img).levels["whole"].masks if (img.truth.labels[m] >= 10).all()]
             assert len(pieces) == 2 and np.array_equal(pieces[0] | pieces[1], obj) and not (pieces[0] & pieces[1]).any()
             # ... and sim-clip encodes only the larger piece as the object: the coarse object query
             # lights up part of the object in this view (the LangSplat failure).
             e = clip.embed_masks(img, np.stack(pieces))
             big = int(np.argmax([p.sum() for p in pieces]))
-            q = clip.embed_text([img.object_description])[0]
+            q = clip.embed_text([img.truth.object_description])[0]
             assert e[big] @ q > 0.8 and e[1 - big] @ q < 0.5
     assert 0 < sum(whole_found) < len(views)
 
@@ -128,14 +129,14 @@ def test_sim_clip_mask_embeddings_name_what_the_mask_shows(views):
     names = ["a bouquet of sunflowers", "blossoms", "stems", "leaves", "gripper", "background"]
     T = ideal.embed_text(names)
     ids = [None, 10, 11, 12, 1, 0]
-    masks = np.stack([img.labels >= 10] + [img.labels == i for i in ids[1:]])
+    masks = np.stack([img.truth.labels >= 10] + [img.truth.labels == i for i in ids[1:]])
     E = ideal.embed_masks(img, masks)
     assert list(np.argmax(E @ T.T, axis=1)) == list(range(len(names)))
     # Noisy: the same masks in several views are mostly right, not always, and differ per view.
     noisy = _create("feature_extractor", "sim-clip")
     hits, total, per_view = 0, 0, []
     for v in views:
-        m = np.stack([v.labels == i for i in (10, 11, 12)])
+        m = np.stack([v.truth.labels == i for i in (10, 11, 12)])
         if not m.reshape(3, -1).any(1).all():
             continue
         e = noisy.embed_masks(v, m)
@@ -164,7 +165,7 @@ def test_sim_dino_first_component_separates_foreground_mostly(views):
         X = F.reshape(-1, d) - F.reshape(-1, d).mean(0)
         p = _pc1_scores(X)
         s = dino.options.stride
-        fg = (img.labels[: h * s, : w * s] >= 1).reshape(h, s, w, s).mean((1, 3)).ravel()
+        fg = (img.truth.labels[: h * s, : w * s] >= 1).reshape(h, s, w, s).mean((1, 3)).ravel()
         return abs(np.corrcoef(p, fg)[0, 1]) > 0.8
 
     ideal = _create("feature_extractor", "sim-dino", strength=0.0)

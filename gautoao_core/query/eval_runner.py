@@ -1,16 +1,20 @@
-"""`gautoao eval [CAPTURE...]`: the part-query evaluation table (both modes, three strengths)."""
+"""The part-query evaluation of ``gautoao eval [CAPTURE...]``: both query modes, the corruption
+strengths of a simulated world's models, the table and ``eval.json`` / ``eval.md``.
+
+Without capture folders the objects of an evaluation world (a plugin's ``gautoao_worlds`` hook,
+:class:`~gautoao_core.contributions.WorldSpec`) are captured first, then evaluated at each strength
+of its corruption knob; capture folders with labels are evaluated as they are configured.
+"""
 
 from __future__ import annotations
 
-import argparse
 import copy
-import json
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..batch.config import base_data
 from ..capture import atomic_write_bytes, atomic_write_json
 from ..config import apply_overrides
 from ..errors import GautoaoError
@@ -29,16 +33,16 @@ QUICK = ["capture.camera.width=160", "capture.camera.height=120", "capture.traje
          "reconstruct.iterations=300"]
 
 
-def _with_strength(data: dict[str, Any], value: float) -> dict[str, Any]:
-    d = copy.deepcopy(data)
-    for key in ("segmenter", "clip", "dino"):
-        ref = d.setdefault("preprocess", {}).setdefault(key, {"plugin": {"segmenter": "sim-sam", "clip": "sim-clip",
-                                                                         "dino": "sim-dino"}[key]})
-        if not str(ref.get("plugin", "")).startswith("sim-"):
-            raise GautoaoError(f"eval: corruption strengths apply to the simulated models; preprocess.{key} is "
-                               f"'{ref.get('plugin')}' (evaluate real captures with `gautoao eval CAPTURE...`)")
-        ref["strength"] = value
-    return d
+@dataclass
+class EvalOutcome:
+    """What an evaluation produced: the summary per mode and strength, its table, the files written."""
+
+    summary: dict[str, Any]
+    table: str
+    files: list[Path]
+
+    def json_summary(self) -> dict[str, Any]:
+        return json_summary(self.summary)
 
 
 def _rows(evals: list[TaskEval], obj: str, strength: str) -> list[dict[str, Any]]:
@@ -85,45 +89,47 @@ def _run_all(backend: Any, fn: Any, jobs: dict[str, _Job], say: Any) -> dict[str
     return done
 
 
-def run(args: argparse.Namespace) -> int:
+def evaluate_parts(base: dict[str, Any], out: Path, *, captures: Sequence[Path] = (), world: str | None = None,
+                   objects: Sequence[str] | None = None, strengths: Sequence[str] | None = None, every: int = 6,
+                   ray: str | None = None, overrides: Sequence[str] = (),
+                   log: Callable[[str], None] = lambda m: None) -> EvalOutcome:
+    """Evaluate ``captures`` (folders with labels) or, without them, the objects of ``world`` (default:
+    the only installed one) at ``strengths`` (names of :data:`STRENGTHS`); write eval.json and eval.md
+    into ``out``. ``base``: the config data every job starts from."""
     from ..batch import BatchConfig, make_backend
-    from ..commands._common import default_run_dir
+    from ..registry import load_registry
 
-    overrides = (QUICK if args.quick else []) + list(args.override)
-    base = apply_overrides(base_data(args.config), overrides)
-    out = (args.out or default_run_dir("eval")).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    quiet = (lambda m: None) if args.json else (lambda m: print(m, flush=True))
     per: dict[str, dict[str, list[TaskEval]]] = {"gautoao": {}, "langsplat": {}}
     detail: list[dict[str, Any]] = []
     t0 = time.perf_counter()
-    captures = [Path(p) for p in args.captures]
     todo: list[tuple[str, Path, dict[str, float | None]]]
-    backend = make_backend(getattr(args, "ray", None) or "none", BatchConfig(), log=quiet)
+    spec = None
+    backend = make_backend(ray or "none", BatchConfig(), log=log)
     try:
         if captures:
             todo = [(p.resolve().name, p.resolve(), {"as-configured": None}) for p in captures]
         else:
-            from gautoao_plugins.sim.objects import OBJECT_NAMES  # the simulated library
-
-            objects = args.objects or list(OBJECT_NAMES)
-            unknown = sorted(set(objects) - set(OBJECT_NAMES))
+            spec = load_registry().world(world)
+            library = list(spec.objects())
+            chosen = list(objects or library)
+            unknown = sorted(set(chosen) - set(library))
             if unknown:
-                raise GautoaoError(f"eval: unknown object(s) {unknown}; the simulated library has {list(OBJECT_NAMES)}")
-            strengths: dict[str, float | None] = {s: STRENGTHS[s] for s in (args.strengths or list(STRENGTHS))}
-            todo = [(obj, out / obj / "capture", strengths) for obj in objects]
-            shots = {obj: _Job(apply_overrides(copy.deepcopy(base), [f"capture.camera.object={obj}", "stages=[capture]"]),
+                raise GautoaoError(f"eval: unknown object(s) {unknown}; the {spec.name} world has {library}")
+            levels: dict[str, float | None] = {s: STRENGTHS[s] for s in (strengths or list(STRENGTHS))}
+            todo = [(obj, out / obj / "capture", levels) for obj in chosen]
+            shots = {obj: _Job(apply_overrides(copy.deepcopy(base), [*spec.capture_overrides(obj), "stages=[capture]"]),
                                str(out / obj)) for obj, cap, _ in todo if not (cap / "transforms.json").exists()}
             if shots:
-                quiet(f"[eval] capturing {', '.join(shots)} ({backend.name}) ...")
-                _run_all(backend, _capture, shots, quiet)
+                log(f"[eval] capturing {', '.join(shots)} ({backend.name}) ...")
+                _run_all(backend, _capture, shots, log)
         jobs: dict[str, _Job] = {}
         for name, cap_dir, each in todo:
             for sname, value in each.items():
-                data = copy.deepcopy(base) if value is None else _with_strength(base, value)
+                data = copy.deepcopy(base) if value is None or spec is None else spec.with_strength(base, value)
                 data.setdefault("capture", {})["input"] = str(cap_dir)
-                jobs[f"{name} / {sname}"] = _Job(data, str(out / name / sname), args.every)
-        results = _run_all(backend, _evaluate, jobs, quiet)
+                jobs[f"{name} / {sname}"] = _Job(data, str(out / name / sname), every)
+        results = _run_all(backend, _evaluate, jobs, log)
     finally:
         backend.close()
     for name, _, each in todo:  # in job order, whatever order the tasks finished in
@@ -134,12 +140,7 @@ def run(args: argparse.Namespace) -> int:
     summary = summarise_modes(per)
     table = table_markdown(summary)
     atomic_write_json(out / "eval.json", {"summary": summary, "detail": detail, "seconds": time.perf_counter() - t0,
-                                          "overrides": overrides, "holdout_every": args.every})
+                                          "overrides": list(overrides), "holdout_every": every})
     atomic_write_bytes(out / "eval.md", ("# GauTOAO evaluation\n\nmIoU / localisation accuracy / 3D IoU in percent "
                                          "(protocol: docs/evaluation.md).\n\n" + table).encode())
-    if args.json:
-        print(json.dumps(json_summary(summary), indent=2))
-    else:
-        print(table, end="")
-        print(f"saved: {out / 'eval.json'}, {out / 'eval.md'}")
-    return 0
+    return EvalOutcome(summary, table, [out / "eval.json", out / "eval.md"])

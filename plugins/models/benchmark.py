@@ -29,12 +29,12 @@ def run(json: bool = False, quick: bool = False, n_masks: int = 120, points_per_
     """Time one frame per device; ``quick``: tiny models, 4x4 grid, 6 masks (a smoke run)."""
     try:
         import torch
-        from gautoao_plugins.models import hf_bench
+
+        from . import hf_bench
     except ImportError as exc:
         raise MissingDependencyError("transformers", "hf", "gautoao bench models") from exc
+    from gautoao_core.benchmarks.dedup import synthetic_masks
     from gautoao_core.masks import AmgOptions
-
-    from .dedup import synthetic_masks
 
     if quick:
         n_masks, points_per_side = 6, 4

@@ -64,8 +64,7 @@ def bench_frames(width: int = 640, height: int = 480, frames: int = 12, objects:
 def bench_demo(overrides: list[str] | None = None) -> dict:
     """Wall time of the demo preset's capture stage (config load, devices, 48 frames, files)."""
     from gautoao_core.capture import read_capture
-    from gautoao_core.commands.demo import preset_path
-    from gautoao_core.config import load_config
+    from gautoao_core.config import load_config, preset_path
     from gautoao_core.pipeline import run_pipeline
     from gautoao_core.registry import load_registry
 

@@ -24,10 +24,11 @@ APC = Path(os.environ.get("GAUTOAO_APC_SCENE", Path(__file__).resolve().parents[
 
 def _run_one(name: str, posed_src: Path, work: Path, quiet: bool) -> dict:
     import numpy as np
-    from gautoao_plugins.colmap.testscene import pose_errors, strip_poses
 
     from gautoao_core.capture import POSE_SOURCE_KEY, TRANSFORMS, read_capture
     from gautoao_core.cli import main
+
+    from .testscene import pose_errors, strip_poses
 
     truth_cap = read_capture(posed_src, verify="none")
     truth = {f.name: f.T_E_C for f in truth_cap.frames}
@@ -59,7 +60,7 @@ def _run_one(name: str, posed_src: Path, work: Path, quiet: bool) -> dict:
 
 
 def run(json: bool = False, quick: bool = False, out: str | None = None) -> list[dict]:
-    from gautoao_plugins.colmap.testscene import write_textured_capture
+    from .testscene import write_textured_capture
 
     work = Path(out or tempfile.mkdtemp(prefix="gautoao-bench-poses-"))
     work.mkdir(parents=True, exist_ok=True)
