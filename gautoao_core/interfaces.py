@@ -94,7 +94,8 @@ class Camera(Device):
         return None
 
     def labels_info(self) -> dict[str, Any] | None:
-        """``labels.json`` content when the source delivers ground-truth labels, else None."""
+        """``labels.json`` content when the source delivers ground-truth labels, else None; ground
+        truth (:mod:`gautoao_core.truth`) that only the simulation and the evaluation read."""
         return None
 
     def depth_scale(self) -> float:
