@@ -56,36 +56,36 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _collect(args: argparse.Namespace) -> int:
-    from gautoao_plugins.sim.objects import OBJECT_NAMES
-
     from gautoao_core.batch.config import base_data
     from gautoao_core.capture import atomic_write_json
     from gautoao_core.config import apply_overrides, load_config
     from gautoao_core.errors import GautoaoError
     from gautoao_core.pipeline import run_pipeline
     from gautoao_core.query.confidence_bench import RECORDS, VARIANTS, collect_object
-    from gautoao_core.query.eval_cli import QUICK, _with_strength
+    from gautoao_core.query.eval_runner import QUICK
     from gautoao_core.query.evaluate import STRENGTHS
 
-    objects = args.objects or list(OBJECT_NAMES)
-    unknown = sorted(set(objects) - set(OBJECT_NAMES))
+    reg = registry()
+    world = reg.world(None)
+    known = list(world.objects())
+    objects = args.objects or known
+    unknown = sorted(set(objects) - set(known))
     if unknown:
-        raise GautoaoError(f"confidence collect: unknown object(s) {unknown}; the simulated library has {list(OBJECT_NAMES)}")
+        raise GautoaoError(f"confidence collect: unknown object(s) {unknown}; the '{world.name}' world has {known}")
     overrides = (QUICK if args.quick else []) + list(args.override)
     base = apply_overrides(base_data(args.config), overrides)
     out: Path = args.out.resolve()
-    reg = registry()
     records: list[dict] = []
     for obj in objects:
         cap = out / obj / "capture"
         if not (cap / "transforms.json").exists():
-            data = apply_overrides(copy.deepcopy(base), [f"capture.camera.object={obj}", "stages=[capture]"])
+            data = apply_overrides(copy.deepcopy(base), [*world.capture_overrides(obj), "stages=[capture]"])
             run_pipeline(load_config(data=data), reg, out / obj, log=lambda m: None)
         for sname in args.strengths or list(STRENGTHS):
-            data = _with_strength(base, STRENGTHS[sname])
+            data = world.with_strength(base, STRENGTHS[sname])
             data.setdefault("capture", {})["input"] = str(cap)
             records += collect_object(data, reg, out / obj, obj, sname, every=args.every,
-                                      variants=args.variants or VARIANTS, log=lambda m: print(m, flush=True))
+                                      variants=args.variants or VARIANTS, world=world.name, log=lambda m: print(m, flush=True))
             atomic_write_json(out / RECORDS, {"overrides": overrides, "holdout_every": args.every, "records": records})
     print(f"saved: {out / RECORDS} ({len(records)} records)")
     return 0

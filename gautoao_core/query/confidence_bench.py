@@ -75,21 +75,24 @@ def _records(evals: list[Any], **tags: Any) -> list[dict[str, Any]]:
              "hits": [bool(v["hit"]) for v in e.views]} for e in evals]
 
 
-def wrong_object_records(sc: Any, cfg: Any, obj: str, n_views: int, tags: dict[str, Any], others: int = 2
-                         ) -> list[dict[str, Any]]:
+def wrong_object_records(sc: Any, cfg: Any, world: Any, obj: str, n_views: int, tags: dict[str, Any],
+                         others: int = 2) -> list[dict[str, Any]]:
     """Records of queries whose object phrase names another object of the library (all hits false)."""
-    from gautoao_plugins.sim.objects import OBJECT_NAMES, build_object
+    from ..errors import GautoaoError
 
+    if world.object_info is None:
+        raise GautoaoError(f"the evaluation world '{world.name}' describes no objects; wrong-object queries need it")
+    names_all = list(world.objects())
     from .answer import run_query
 
-    here = build_object(obj)
-    own_part = str(here.labels_info()["tasks"][0]["part"])
-    names = [n for n in OBJECT_NAMES if n != obj]
-    start = OBJECT_NAMES.index(obj)
+    here = world.object_info(obj)
+    own_part = str(here["tasks"][0]["part"])
+    names = [n for n in names_all if n != obj]
+    start = names_all.index(obj)
     out = []
     for other in [names[(start + k * 5) % len(names)] for k in range(others)]:
-        info = build_object(other).labels_info()
-        vocab = {str(v).lower() for v in here.labels_info()["parts"].values()}
+        info = world.object_info(other)
+        vocab = {str(v).lower() for v in here["parts"].values()}
         theirs = [str(t["part"]) for t in info["tasks"] if str(t["part"]).lower() not in vocab][:1]
         for part in [own_part, *theirs]:
             for mode in ("gautoao", "langsplat"):
@@ -106,9 +109,11 @@ def variant_dir(root: Path, strength: str, variant: str) -> Path:
 
 
 def collect_object(data: dict[str, Any], registry: Any, root: Path, obj: str, strength: str, *, every: int,
-                   variants: Sequence[str] = VARIANTS, log: Callable[[str], None] = print) -> list[dict[str, Any]]:
+                   variants: Sequence[str] = VARIANTS, world: str | None = None,
+                   log: Callable[[str], None] = print) -> list[dict[str, Any]]:
     """Build (or reuse) and evaluate every variant of one (object, strength) under ``root`` (the
-    object's folder); returns its records. data: the run config (a mapping) with ``capture.input`` set."""
+    object's folder); returns its records. data: the run config (a mapping) with ``capture.input`` set;
+    world: the evaluation world the object comes from (None: the only installed one)."""
     from ..config import load_config, resolve
     from ..pipeline import run_pipeline
     from .evaluate import evaluate_run, held_out, mark_held_out
@@ -137,7 +142,7 @@ def collect_object(data: dict[str, Any], registry: Any, root: Path, obj: str, st
         recs = _records([e for lst in evals.values() for e in lst], **tags)
         sc = scene_context(run_dir / "scene", Path(data["capture"]["input"]), registry, cfg.preprocess.clip,
                            cfg.reconstruct.splatter, cfg.query)
-        recs += wrong_object_records(sc, cfg, obj, len(views), tags)
+        recs += wrong_object_records(sc, cfg, registry.world(world), obj, len(views), tags)
         hit = [np.mean(r["hits"]) for r in recs if r["kind"] == "true" and r["hits"]]
         log(f"[confidence] {obj} / {strength} / {variant}: {len(recs)} records, true-phrase hit rate "
             f"{100 * float(np.mean(hit)) if hit else float('nan'):.0f}%")

@@ -46,12 +46,12 @@ def run(json: bool = False, quick: bool = False, n_masks: int = 120, points_per_
     the SAM encoder (one of :data:`SAM_CHOICES`)."""
     try:
         import torch
-        from gautoao_plugins.models import hf_bench
+
+        from . import hf_bench
     except ImportError as exc:
         raise MissingDependencyError("transformers", "hf", "gautoao bench models") from exc
+    from gautoao_core.benchmarks.dedup import synthetic_masks
     from gautoao_core.masks import AmgOptions
-
-    from .dedup import synthetic_masks
 
     if quick:
         n_masks, points_per_side = 6, 4
