@@ -61,12 +61,11 @@ def benchmark(name: str, help: str, run: Callable[..., Any] | str, description: 
 
 def run_benchmark(run: Callable[..., Any] | str, args: argparse.Namespace) -> int:
     """Call a benchmark's ``run`` with the flags it accepts; print its rows with ``--json``."""
-    if isinstance(run, str):
-        from .registry import import_target
+    from .registry import import_target
 
-        run = import_target(run)
-    kwargs = {k: getattr(args, k) for k in inspect.signature(run).parameters if k != "func" and hasattr(args, k)}
-    rows = run(**kwargs)
+    fn = import_target(run) if isinstance(run, str) else run
+    kwargs = {k: getattr(args, k) for k in inspect.signature(fn).parameters if k != "func" and hasattr(args, k)}
+    rows = fn(**kwargs)
     if args.json and rows is not None:
         print(json.dumps(rows, indent=2))
     return 0

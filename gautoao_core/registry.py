@@ -245,7 +245,7 @@ def _answers(plugin: object, hook: str) -> list[Any]:
     return list(impl() if impl is not None else [])
 
 
-def _stage(have: dict[Any, Any], specs: list[Any], cls: type, distribution: str, key: Callable[[Any], Any],
+def _stage(have: dict[Any, Any], specs: list[Any], cls: type[Any], distribution: str, key: Callable[[Any], Any],
            what: Callable[[Any], str]) -> dict[Any, Any]:
     """The specs of one hook answer, checked for type and name clashes, with their distribution set."""
     staged: dict[Any, Any] = {}

@@ -24,6 +24,7 @@ import sys
 from collections.abc import Callable
 
 from gautoao_core.benchmarks.e2e import register as register_e2e
+
 from ..contributions import run_benchmark
 from ._common import add_plugin_commands
 

@@ -93,8 +93,8 @@ def _recon(args: argparse.Namespace, path: Path | None, every: int) -> int:
         cfg = load_config(args.config, overrides) if args.config else load_config(None, overrides)
         work = Path(args.out) if args.out else None
     resolve(cfg, reg, stages=["reconstruct"])
-    pre = capture_dir.parent / "preprocess"
-    pre = pre if (pre / "frames.json").exists() else None
+    pre_dir = capture_dir.parent / "preprocess"
+    pre = pre_dir if (pre_dir / "frames.json").exists() else None
     res = evaluate_capture(capture_dir, cfg.reconstruct, reg, every=every, preprocess_dir=pre,
                            seed=cfg.seed, log=log, work_dir=work)
     if args.json:

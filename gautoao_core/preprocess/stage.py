@@ -173,8 +173,8 @@ class Preprocessor:
         K = cap.intrinsics.K
         iso_opts = self.cfg.isolation
         image = ImageInput(rgb=rgb, truth=GroundTruth.of_view(labels, i, cap.labels_info))
-        window = depth_window(depth, K, f.T_E_C, iso_opts)
-        prompts = prompts_for(K, f.T_E_C, depth.shape, iso_opts)
+        window = depth_window(depth, K, T_E_C, iso_opts)
+        prompts = prompts_for(K, T_E_C, depth.shape, iso_opts)
         masks = self.segmenter.segment(image, prompts).validate(*depth.shape)
         iso = isolate({lv: masks.levels[lv].masks for lv in LEVELS}, depth, window, theta_d=self.cfg.theta_d,
                       min_pixels=self.cfg.min_mask_pixels, opts=iso_opts, box=prompts.box)
