@@ -26,7 +26,8 @@ from typing import Literal
 
 from pydantic import Field
 
-from gautoao_core.contributions import benchmark
+# by module: a package attribute named `benchmark` would be replaced by the benchmark.py submodule on its import
+from gautoao_core import contributions
 from gautoao_core.hookspec import hookimpl
 from gautoao_core.registry import ComponentSpec, PluginOptions, lazy
 
@@ -84,5 +85,5 @@ def gautoao_components():
 
 @hookimpl
 def gautoao_commands():
-    return [benchmark("poses", "colmap pose estimation against known poses (rendered scene, the real APC scene)",
+    return [contributions.benchmark("poses", "colmap pose estimation against known poses (rendered scene, the real APC scene)",
                       "gautoao_plugins.colmap.benchmark:run")]

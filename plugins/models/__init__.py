@@ -15,7 +15,8 @@ from typing import Literal
 
 from pydantic import Field
 
-from gautoao_core.contributions import benchmark
+# by module: a package attribute named `benchmark` would be replaced by the benchmark.py submodule on its import
+from gautoao_core import contributions
 from gautoao_core.hookspec import hookimpl
 from gautoao_core.masks import AmgOptions
 from gautoao_core.registry import ComponentSpec, PluginOptions, lazy, lazy_check
@@ -137,6 +138,6 @@ def gautoao_components():
 def gautoao_commands():
     from .export_commands import commands
 
-    return [*commands(), benchmark("models", "per-frame CLIP, DINO and SAM time of the hf-* plugins at the real "
+    return [*commands(), contributions.benchmark("models", "per-frame CLIP, DINO and SAM time of the hf-* plugins at the real "
                                    "models' sizes (random weights; extra hf)", "gautoao_plugins.models.benchmark:run",
                                    add_arguments="gautoao_plugins.models.benchmark:add_arguments")]

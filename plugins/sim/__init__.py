@@ -16,7 +16,8 @@ from __future__ import annotations
 
 from pydantic import Field, field_validator
 
-from gautoao_core.contributions import benchmark
+# by module: a package attribute named `benchmark` would be replaced by the benchmark.py submodule on its import
+from gautoao_core import contributions
 from gautoao_core.hookspec import hookimpl
 from gautoao_core.registry import ComponentSpec, PluginOptions, lazy
 
@@ -193,4 +194,4 @@ def gautoao_worlds():
 
 @hookimpl
 def gautoao_commands():
-    return [benchmark("sim", "sim world speed: one RGB-D + labels frame, the demo capture", "gautoao_plugins.sim.benchmark:run")]
+    return [contributions.benchmark("sim", "sim world speed: one RGB-D + labels frame, the demo capture", "gautoao_plugins.sim.benchmark:run")]

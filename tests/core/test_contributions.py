@@ -154,3 +154,18 @@ def test_lazy_factory_imports_the_implementation_on_first_build(monkeypatch):
     assert type(splatter).__module__ == "gautoao_plugins.splatters.cpu" and splatter.options.threads == 1
     with pytest.raises(PluginError, match="write it as 'package.module:attribute'"):
         lazy("gautoao_plugins.splatters.cpu.CpuSplatter")
+
+
+def test_built_in_plugins_still_load_after_their_benchmark_modules_are_imported():
+    # A package-level name equal to a submodule's is replaced by that module once it is imported:
+    # the built-in plugins' hooks must not depend on such a name (building the CLI imports them).
+    import importlib
+
+    from gautoao_core.registry import load_registry
+
+    for mod in ("gautoao_plugins.models.benchmark", "gautoao_plugins.sim.benchmark", "gautoao_plugins.colmap.benchmark"):
+        importlib.import_module(mod)
+    reg = load_registry()
+    assert reg.failures == []
+    assert {"models", "sim", "poses"} <= {c.name for c in reg.commands("bench")}
+    assert "sim" in reg.names("camera")
