@@ -55,7 +55,7 @@ def test_unknown_sam_architecture_is_a_config_error():
 
 
 def test_bench_models_sam_option_reaches_run(monkeypatch, capsys):
-    import gautoao_core.benchmarks.models as bench
+    import gautoao_plugins.models.benchmark as bench
 
     seen = {}
     monkeypatch.setattr(bench, "run", lambda json=False, quick=False, sam="vit-b": seen.update(sam=sam, quick=quick) or [])
