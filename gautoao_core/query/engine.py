@@ -94,11 +94,8 @@ class TwoStageOptions(BaseModel):
         "(1 - cos between the prototypes) is at least this: 1 at the object prototype, -1 at the other one, 0 "
         "equidistant."))
     contrast_features: list[Literal["dino", "subpart", "part", "whole"]] = Field(["dino", "subpart"], min_length=1, description=(
-        "contrast fill: the per-Gaussian features the prototypes are built from, 'dino' or a CLIP level "
-        "('subpart', 'part', 'whole'), one pair of prototypes each. A Gaussian joins when it is nearer the object "
-        "prototype in any of them. DINO alone drops the part of the object that touches the gripper (DINO's coarse "
-        "patches blur the two together there); the finest CLIP level, lifted from masks of the parts themselves, "
-        "keeps it (development scenes: +2.7 mIoU points, docs/results.md)."))
+        "contrast fill: the per-Gaussian features ('dino' or a CLIP level) the prototypes are built from; a Gaussian "
+        "joins when it is nearer the object prototype in any of them (the fine CLIP level keeps what touches the gripper)."))
     contrast_min_gaussians: int = Field(20, ge=1, description=(
         "contrast fill: with fewer clearly-not-object Gaussians than this there is nothing to contrast against and "
         "every Gaussian connected to the seed joins."))
@@ -109,18 +106,11 @@ class TwoStageOptions(BaseModel):
         "seed fill: cosine similarity to the seed's DINO feature a Gaussian needs to join the object (0: not "
         "pointing away from it)."))
     other_parts_as_negatives: bool = Field(False, description=(
-        "Stage 2 counts the object's other known parts (the capture's part vocabulary, less the asked part) as "
-        "negatives of the part query, in place of the object phrase: inside the object the part must beat its "
-        "neighbours, which holds however much of the object it is (held padlock body: 19.6 -> 90.7 mIoU), but a "
-        "small part beside a neighbour of the same look shrinks in 2D (screwdriver tip: 70.8 -> 53.9 mIoU, 3D IoU "
-        "62.5 -> 78.5; docs/results.md), so it is off. Without other known parts, object_as_negative applies."))
+        "Stage 2 uses the object's other known parts (the part vocabulary less the asked part) as negatives of the "
+        "part query instead of the object phrase (docs/results.md, Hard parts); without other parts, object_as_negative."))
     object_as_negative: bool = Field(True, description=(
-        "When no other parts are known (no vocabulary, or other_parts_as_negatives false), stage 2 counts the object "
-        "phrase as one more negative of the part query. Inside the object every Gaussian matches the object phrase, "
-        "and the canonical negatives ('object', 'things', ...) say nothing about the rest of the object, so the part "
-        "must also beat the object itself (development scenes: +4.3 mIoU points, docs/results.md). It suppresses a "
-        "part that most of the object looks like (a held padlock body; at 160x120 the knife blade). false = the "
-        "canonical negatives only, as LangSplat's single query."))
+        "Stage 2 counts the object phrase as one more negative of the part query (when other_parts_as_negatives does "
+        "not apply), so the part must beat the whole object; false = the canonical negatives only, as LangSplat."))
     part_threshold: float = Field(0.5, ge=0, le=1, description=(
         "Part = object Gaussians whose min-max normalised part relevancy (within the object) exceeds this."))
     part_min_piece: float = Field(0.2, gt=0, le=1, description=(
@@ -374,10 +364,9 @@ def contrast_members(features: np.ndarray, obj_rel: np.ndarray, solid: np.ndarra
 
     features: (N, D) per-Gaussian DINO or CLIP features. The prototypes are the mean unit features
     of the ``solid`` Gaussians whose object relevancy (min-max normalised over ``solid``) is >=
-    ``object_relevancy_min`` (object-like) or <= ``other_relevancy_max`` (other). One mean per side:
-    k-means centroids were tried and are less robust, since a few gripper Gaussians pass the
-    object-like bar and get a centroid of their own (docs/results.md). Everything passes when there
-    is nothing to contrast. Also returns a summary. norms: (N,) the rows' L2 norms when the caller
+    ``object_relevancy_min`` (object-like) or <= ``other_relevancy_max`` (other); one mean per side,
+    so the few gripper Gaussians that pass the object-like bar cannot form a prototype of their own.
+    Everything passes when there is nothing to contrast. Also returns a summary. norms: (N,) the rows' L2 norms when the caller
     has them cached (:meth:`QueryScene.norms`).
     """
     n = len(features)
