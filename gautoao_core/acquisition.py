@@ -199,7 +199,7 @@ def _write_failed(out: Path, n_frames: int, k: int, n_targets: int, exc: OSError
 
 def run_capture(camera: Camera, arm: Arm, out: str | Path, T_W_C: np.ndarray, *,
                 trajectory: TrajectoryOptions, loop: CaptureLoopOptions, resume: bool = False,
-                sources: dict[str, Any] | None = None, labels_info: dict[str, Any] | None = None,
+                sources: dict[str, Any] | None = None,
                 show_progress: bool = True, extra_targets: list[np.ndarray] | None = None) -> CaptureSummary:
     """Run the capture loop with connected devices and write the capture folder ``out``.
 
@@ -210,6 +210,7 @@ def run_capture(camera: Camera, arm: Arm, out: str | Path, T_W_C: np.ndarray, *,
     arm first. Errors carry the summary so far as ``exc.summary``. Returns the summary.
     extra_targets: absolute joint targets (radians) visited after the trajectory's (the views of
     ``gautoao capture --resume --views FILE``, e.g. from ``gautoao suggest-views``).
+    The camera's ``ground_truth()`` (a simulation's) is written as the capture's ``labels.json``.
     """
     camera.require_connected()
     arm.require_connected()
@@ -236,7 +237,7 @@ def run_capture(camera: Camera, arm: Arm, out: str | Path, T_W_C: np.ndarray, *,
     fresh_folder = not previous and q_start is None  # a started capture keeps its start joints
     try:
         writer = CaptureWriter(out, camera.intrinsics(), T_W_C, depth_scale=camera.depth_scale(),
-                               camera_serial=camera.serial(), sources=sources, labels_info=labels_info,
+                               camera_serial=camera.serial(), sources=sources, ground_truth=camera.ground_truth(),
                                start_joints=q0, resume=resume)
     except OSError as exc:
         raise _write_failed(out, len(previous), 0, len(targets), exc) from exc

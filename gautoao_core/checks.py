@@ -65,8 +65,8 @@ def _describe(cap: Capture) -> str:
     k = cap.intrinsics
     bits = [f"{len(cap)} frames {k.width}x{k.height}",
             "arm poses" if cap.has_arm_poses else "poses from transforms.json (no arm data)"]
-    if cap.labels_info:
-        bits.append(f"labels ({len(cap.labels_info.get('parts', {}))} parts, {len(cap.labels_info.get('tasks', []))} tasks)")
+    if cap.ground_truth is not None:
+        bits.append(f"labels ({len(cap.ground_truth.parts)} parts, {len(cap.ground_truth.tasks)} tasks)")
     return f"capture {cap.root}: " + ", ".join(bits)
 
 

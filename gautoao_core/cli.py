@@ -3,8 +3,10 @@
 Each sub-command lives in ``gautoao_core/commands/<name>.py`` and exposes
 ``register(subparsers)``, which adds its parser with ``set_defaults(func=handler)``;
 ``handler(args) -> int`` returns the exit code. Plugins add commands through the hook
-``gautoao_commands`` (:mod:`gautoao_core.contributions`). A :class:`GautoaoError` becomes a one-line message
-and exit code 2 (``--debug`` shows the traceback).
+``gautoao_commands`` (:mod:`gautoao_core.contributions`); the registry is loaded only for a
+command the core lacks (a plugin's) or a group that lists plugins' (``bench``, ``export-onnx``),
+so ``gautoao --help`` and the core commands start without it. A :class:`GautoaoError` becomes a
+one-line message and exit code 2 (``--debug`` shows the traceback).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import traceback
 from collections.abc import Sequence
 from typing import NoReturn
 
+from .commands._common import DeferredParser, add_plugin_commands
 from .errors import GautoaoError
 
 #: Sub-command modules, in ``--help`` order.
@@ -39,22 +42,34 @@ COMMAND_MODULES = (
 )
 
 
-class _Parser(argparse.ArgumentParser):
+class _Parser(DeferredParser):
     def error(self, message: str) -> NoReturn:  # argparse exits 2 already; keep its usage line
         self.print_usage(sys.stderr)
         self.exit(2, f"gautoao: error: {message}\n")
 
 
+class _TopParser(_Parser):
+    """Adds the plugins' top-level commands when the command named is not the core's."""
+
+    commands: argparse._SubParsersAction
+
+    def parse_known_args(self, args: Sequence[str] | None = None, namespace: object = None) -> tuple[argparse.Namespace, list[str]]:  # type: ignore[override]
+        argv = list(sys.argv[1:] if args is None else args)
+        named = next((a for a in argv if not a.startswith("-")), None)
+        if named is not None and named not in self.commands.choices:
+            add_plugin_commands(self.commands, "")  # hook gautoao_commands, group ""
+        return super().parse_known_args(argv, namespace)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="gautoao", description="GauTOAO: task-oriented understanding of an in-hand object.")
+    parser = _TopParser(prog="gautoao", description="GauTOAO: task-oriented understanding of an in-hand object.",
+                        epilog="Plugins may add commands: `gautoao plugins` lists them (kind command).")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     parser.add_argument("--version", action="version", version=f"gautoao {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
         importlib.import_module(f"gautoao_core.commands.{name}").register(sub)
-    from .commands._common import add_plugin_commands
-
-    add_plugin_commands(sub, "")  # top-level commands of plugins (hook gautoao_commands)
+    parser.commands = sub
     return parser
 
 

@@ -12,7 +12,10 @@ import inspect
 import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .truth import GroundTruthInfo
 
 #: The core commands a plugin may add sub-commands to ("" = a new top-level command).
 COMMAND_GROUPS: tuple[str, ...] = ("", "bench", "export-onnx")
@@ -38,14 +41,26 @@ class CommandSpec:
     distribution: str = ""
 
 
+def command(group: str, name: str, help: str, configure: Callable[[argparse.ArgumentParser], None] | str,
+            run: Callable[[argparse.Namespace], int] | str, description: str | None = None) -> CommandSpec:
+    """A :class:`CommandSpec` whose ``configure`` and ``run`` may be ``"package.module:function"``:
+    the module is imported when the sub-command is parsed (``configure``) or run, never when the
+    CLI is built, so ``gautoao --help`` and ``gautoao GROUP --help`` import none of them."""
+    from .registry import lazy
+
+    return CommandSpec(group, name, help, lazy(configure) if isinstance(configure, str) else configure,
+                       lazy(run) if isinstance(run, str) else run, description)
+
+
 def benchmark(name: str, help: str, run: Callable[..., Any] | str, description: str | None = None,
               add_arguments: Callable[[argparse.ArgumentParser], None] | str | None = None) -> CommandSpec:
     """``gautoao bench NAME [--json] [--quick] [options]`` around ``run(json: bool[, quick: bool, ...]) -> rows``.
 
-    ``run`` prints its own table unless ``json``; with ``--json`` the CLI prints the rows it returns.
-    ``run`` may be ``"package.module:function"``, imported only when the benchmark runs.
-    ``add_arguments(parser)`` adds the benchmark's own options (a light import: it runs when the
-    parser is built); ``run`` receives every parsed option its signature names.
+    ``help`` says what the benchmark measures (``gautoao bench --help`` lists it). ``run`` prints
+    its own table unless ``json``; with ``--json`` the CLI prints the rows it returns.
+    ``run`` and ``add_arguments(parser)`` (the benchmark's own options) may be
+    ``"package.module:function"``: imported only when this benchmark is parsed or run.
+    ``run`` receives every parsed option its signature names.
     """
 
     def configure(p: argparse.ArgumentParser) -> None:
@@ -81,8 +96,9 @@ class WorldSpec:
     with_strength: ``with_strength(config_data, strength) -> config_data``, a copy whose
     preprocess models run with their corruption scaled by ``strength`` (0 ideal, 1 the defaults);
     it raises a GautoaoError when the configured models are not this world's.
-    object_info: ``object_info(object) -> labels.json dict`` (description, parts, tasks) of an object
-    without capturing it; None when the world cannot say (queries about other objects need it).
+    object_info: ``object_info(object) -> GroundTruthInfo`` (description, parts, tasks: what the
+    object's labels.json would hold) without capturing it; None when the world cannot say (queries
+    about other objects need it).
     """
 
     name: str
@@ -90,5 +106,5 @@ class WorldSpec:
     capture_overrides: Callable[[str], list[str]]
     with_strength: Callable[[dict[str, Any], float], dict[str, Any]]
     summary: str = ""
-    object_info: Callable[[str], dict[str, Any]] | None = None
+    object_info: Callable[[str], GroundTruthInfo] | None = None
     distribution: str = ""

@@ -24,6 +24,7 @@ if TYPE_CHECKING:  # torch stays a lazy import: importing gautoao_core must not 
     import torch
 
     from .capture import Capture
+    from .truth import GroundTruthInfo
 
 
 class Device(abc.ABC):
@@ -93,9 +94,11 @@ class Camera(Device):
         """Known camera pose in the robot base frame (simulation, calibrated rig), else None."""
         return None
 
-    def labels_info(self) -> dict[str, Any] | None:
-        """``labels.json`` content when the source delivers ground-truth labels, else None; ground
-        truth (:mod:`gautoao_core.truth`) that only the simulation and the evaluation read."""
+    def ground_truth(self) -> GroundTruthInfo | None:
+        """The held object's ground truth (part names of the label ids in ``Frame.labels``,
+        synonyms, description, labelled tasks) when the source knows it (a simulation, a replayed
+        labelled capture), else None (real cameras). The capture stage writes it as the capture's
+        ``labels.json``; only the simulated models and the evaluation read it."""
         return None
 
     def depth_scale(self) -> float:

@@ -107,7 +107,7 @@ def _capture(ctx: Any, out: Path) -> Any:
                 sources["tool"] = tool
             try:
                 summary = run_capture(camera, arm, out, T_W_C, trajectory=cc.trajectory, loop=cc.loop,
-                                      resume=ctx.resume, sources=sources, labels_info=camera.labels_info(),
+                                      resume=ctx.resume, sources=sources,
                                       show_progress=True, extra_targets=getattr(ctx, "extra_targets", None))
             except BaseException as exc:
                 summary = getattr(exc, "summary", None)

@@ -17,6 +17,7 @@ from pydantic import BaseModel, Field
 
 from ..capture import atomic_write_bytes, atomic_write_json
 from ..errors import GautoaoError
+from ..truth import GroundTruthInfo
 
 #: The stages a batch task runs (the capture folder exists already).
 BATCH_STAGES = ["preprocess", "reconstruct", "query"]
@@ -61,10 +62,10 @@ def _clean(d: dict[str, float]) -> dict[str, float | None]:
     return {k: (None if isinstance(v, float) and math.isnan(v) else float(v)) for k, v in d.items()}
 
 
-def _task_list(cfg: Any, labels_info: dict[str, Any] | None) -> list[str]:
+def _task_list(cfg: Any, truth: GroundTruthInfo | None) -> list[str]:
     if cfg.query.tasks is not None:
         return [t.task for t in cfg.query.tasks]
-    return [str(t["task"]) for t in (labels_info or {}).get("tasks") or []]
+    return [t.task for t in truth.tasks] if truth is not None else []
 
 
 def read_answers(run_dir: Path, tasks: list[str]) -> list[Answer]:
@@ -99,7 +100,7 @@ def run_capture(job: CaptureJob) -> CaptureRecord:
         atomic_write_bytes(run_dir / "batch.log", ("\n".join(lines) + "\n").encode(), durable=False)
 
     cap = read_capture(job.capture, verify="none")
-    labelled = job.holdout_every > 0 and bool((cap.labels_info or {}).get("tasks"))
+    labelled = job.holdout_every > 0 and cap.ground_truth is not None and bool(cap.ground_truth.tasks)
     reg = load_registry()
     run_pipeline(load_config(data={**job.config, "stages": ["preprocess"]}), reg, run_dir, log=log)
     views = held_out(len(cap), job.holdout_every) if labelled else []
@@ -107,7 +108,7 @@ def run_capture(job: CaptureJob) -> CaptureRecord:
         mark_held_out(run_dir / "preprocess", views)
     cfg = load_config(data={**job.config, "stages": ["reconstruct", "query"]})
     run_pipeline(cfg, reg, run_dir, log=log)
-    answers = read_answers(run_dir, _task_list(cfg, cap.labels_info))
+    answers = read_answers(run_dir, _task_list(cfg, cap.ground_truth))
     evaluation = None
     if labelled:
         resolve(cfg, reg, stages=BATCH_STAGES)

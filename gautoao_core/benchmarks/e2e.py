@@ -26,10 +26,9 @@ from typing import Any
 STAGE_ORDER = ("capture", "preprocess", "reconstruct", "query")
 
 
-def register(bsub: argparse._SubParsersAction) -> None:
-    """Add ``gautoao bench e2e`` to the bench sub-commands."""
-    p = bsub.add_parser("e2e", help="the demo end to end, timed per stage (JSON)",
-                        description=__doc__.split("\n\n")[1] if __doc__ else None)
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``gautoao bench e2e`` (and its description, for ``--help``)."""
+    p.description = __doc__.split("\n\n")[1] if __doc__ else None
     p.add_argument("--frames", type=int, default=None, metavar="N",
                    help="frames to capture (a multiple of the preset's tilt count, 2; default: the preset's 48)")
     p.add_argument("--size", default=None, metavar="WxH", help="capture resolution (default: the preset's 320x240)")
@@ -40,10 +39,9 @@ def register(bsub: argparse._SubParsersAction) -> None:
                    help="keep the run folder here (default: a temporary folder, removed afterwards)")
     p.add_argument("-o", "--override", action="append", default=[], metavar="KEY=VALUE",
                    help="override a preset option (repeatable), e.g. -o reconstruct.iterations=600")
-    p.set_defaults(func=_main)
 
 
-def _main(args: argparse.Namespace) -> int:
+def main(args: argparse.Namespace) -> int:
     over = list(args.override)
     over += frame_overrides(args.frames) + size_overrides(args.size)
     if args.object:
@@ -87,8 +85,7 @@ def size_overrides(size: str | None) -> list[str]:
 
 def run(overrides: list[str], run_dir: Path, *, log: Any = print) -> dict[str, Any]:
     """Run the demo preset's stages one by one into ``run_dir`` and return the timing record."""
-    from gautoao_core.commands.demo import preset_path
-    from gautoao_core.config import load_config
+    from gautoao_core.config import load_config, preset_path
     from gautoao_core.pipeline import run_pipeline
     from gautoao_core.registry import load_registry
 

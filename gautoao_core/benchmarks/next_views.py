@@ -51,6 +51,24 @@ def _config(obj: str, seed: int, overrides: Sequence[str]) -> dict[str, Any]:
                                              f"capture.arm.seed={seed}", f"seed={seed}", *overrides])
 
 
+def turned_joints(cfg: Any, registry: Any, n_joints: int) -> tuple[int, int]:
+    """(wrist, tilt): the joint the configured arm plugin turns the object with (``Arm.wrist_joint``)
+    and the trajectory's ``tilt_joint``; a GautoaoError when either is missing or not one of the
+    arm's ``n_joints`` joints."""
+    from ..errors import GautoaoError
+
+    ref = cfg.capture.arm
+    wrist = getattr(ref.create(registry), "wrist_joint", None)
+    tilt = cfg.capture.trajectory.tilt_joint
+    if not isinstance(wrist, int) or not 0 <= wrist < n_joints:
+        raise GautoaoError(f"bench next_views: arm plugin '{ref.plugin}' gives wrist_joint {wrist!r}, not one of its "
+                           f"{n_joints} joints; set wrist_joint on its Arm class (gautoao_core.interfaces.Arm)")
+    if tilt is None or not 0 <= tilt < n_joints or tilt == wrist:
+        raise GautoaoError(f"bench next_views: capture.trajectory.tilt_joint is {tilt!r}; the test views need a tilt "
+                           f"joint other than the wrist ({wrist}), one of the arm's {n_joints} joints")
+    return wrist, tilt
+
+
 def _relative_poses(q0: np.ndarray, wrist: int, tilt_joint: int, pairs: Sequence[tuple[float, float]]) -> list[list[float]]:
     out = []
     for w, t in pairs:
@@ -128,6 +146,7 @@ def measure(obj: str, seed: int, out: Path, overrides: Sequence[str] = (), log: 
 
     from ..api import Scene
     from ..capture import committed_frames, read_capture
+    from ..config import load_config
     from ..query.next_views import arm_limits, candidates, suggest_for_answer
     from ..registry import load_registry
 
@@ -137,17 +156,19 @@ def measure(obj: str, seed: int, out: Path, overrides: Sequence[str] = (), log: 
     data = _config(obj, seed, overrides)
     cfg_path = root / "config.yaml"
     cfg_path.write_text(yaml.safe_dump({**data, "stages": ["capture"]}))
-    traj = data["capture"].get("trajectory", {})
-    tilts = [float(t) for t in traj.get("tilt_deg", [0.0, 25.0])]
-    wrist_degs = list(np.linspace(float(traj.get("wrist_start_deg", -150.0)), float(traj.get("wrist_stop_deg", 150.0)),
-                                  int(traj.get("steps", 6))))
+    cfg = load_config(data=data)
+    traj = cfg.capture.trajectory
+    tilts = [float(t) for t in traj.tilt_deg]
+    wrist_degs = list(np.linspace(traj.wrist_start_deg, traj.wrist_stop_deg, traj.steps))
     base_cap = root / "sparse" / "capture"
     if not (base_cap / "transforms.json").exists():
         _capture(cfg_path, base_cap, None)
         q0 = np.asarray(committed_frames(base_cap)[2]["start_joints"], np.float64)
-        test_joints = _relative_poses(q0, 5, int(traj.get("tilt_joint", 4)), [(w, TEST_TILT_DEG) for w in TEST_WRIST_DEG])
+        wrist, tilt_joint = turned_joints(cfg, registry, len(q0))
+        test_joints = _relative_poses(q0, wrist, tilt_joint, [(w, TEST_TILT_DEG) for w in TEST_WRIST_DEG])
         _capture(cfg_path, base_cap, _views_file(root / "test_views.json", test_joints))
     q0 = np.asarray(committed_frames(base_cap)[2]["start_joints"], np.float64)
+    wrist, tilt_joint = turned_joints(cfg, registry, len(q0))
     test_joints = json.loads((root / "test_views.json").read_text())["views"]
     n_sparse = len(read_capture(base_cap, verify="none")) - len(test_joints)
     test = list(range(n_sparse, n_sparse + len(test_joints)))
@@ -172,7 +193,7 @@ def measure(obj: str, seed: int, out: Path, overrides: Sequence[str] = (), log: 
         cap_dir = run_dir / "capture"
         if not (cap_dir / "transforms.json").exists():
             shutil.copytree(base_cap, cap_dir)
-            added = _strategy_views(name, doc, cands, rng, q0, 5, int(traj.get("tilt_joint", 4)), tilts, wrist_degs)
+            added = _strategy_views(name, doc, cands, rng, q0, wrist, tilt_joint, tilts, wrist_degs)
             _capture(cfg_path, cap_dir, _views_file(root / f"{name}_views.json", [v["joints"] for v in test_joints] + added))
         _build(data, registry, run_dir, cap_dir, test, sparse_run)
         rows.append({"object": obj, "seed": seed, "strategy": name, "frames": n_sparse + K, "task": task,

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..errors import CaptureError
 from ..geometry import nearest_rigid, rigidity_error
+from ..truth import GroundTruthInfo
 from ..types import Frame, Intrinsics
 from .files import depth_from_png, read_png
 
@@ -66,7 +67,8 @@ class Capture:
     depth_scale: float = 0.001
     T_W_C: np.ndarray | None = None
     sidecar: dict[str, Any] | None = None
-    labels_info: dict[str, Any] | None = None
+    #: ``labels.json``: the ground truth of a labelled capture (simulated), else None.
+    ground_truth: GroundTruthInfo | None = None
     #: ``transforms.json[POSE_SOURCE_KEY]`` of a capture posed by ``gautoao capture poses`` (its poses
     #: are in the estimator's object frame, not E), else None.
     pose_source: dict[str, Any] | None = None

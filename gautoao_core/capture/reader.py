@@ -14,6 +14,7 @@ import numpy as np
 from ..errors import CaptureError
 from ..findings import Findings, Problem
 from ..geometry import CV_TO_GL, ORTHONORMAL_TOL, T_E_C_from_arm, rigidity_error
+from ..truth import GroundTruthInfo
 from ..types import Intrinsics
 from .commit import committed_records
 from .files import RESTORE, json_or_problem, png_size, read_png
@@ -81,36 +82,19 @@ def _depth_scale(root: Path, tf: dict[str, Any], sidecar: dict[str, Any] | None,
     return float(value)
 
 
-def _labels_info(root: Path, found: Findings) -> dict[str, Any] | None:
-    """``labels.json`` checked for the shape the stages read; None if absent or bad (reported)."""
+def _ground_truth(root: Path, found: Findings) -> GroundTruthInfo | None:
+    """``labels.json`` as its model; None if absent or bad (each problem reported)."""
     path = root / LABELS_INFO
     if not path.exists():
         return None
     info = json_or_problem(path, found)
-    fix = 'see docs/capture-format.md: {"object": .., "parts": {"10": "handle"}, "synonyms": {..}, "tasks": [..]}'
-    if not isinstance(info, dict):
-        if info is not None or path.read_bytes().strip() == b"null":
-            found.add(f"{path}: expected an object, got {type(info).__name__}", fix)
-        return None
-    bad: list[str] = []
-    parts = info.get("parts", {})
-    if not isinstance(parts, dict):
-        bad.append(f"'parts' must be an object {{id: name}}, got {type(parts).__name__}")
-    else:
-        bad += [f"'parts' key {k!r} is not an integer label id" for k in parts if not str(k).isdigit()]
-        bad += [f"'parts' {k!r} names no part ({v!r})" for k, v in parts.items() if not isinstance(v, str)]
-    synonyms = info.get("synonyms", {})
-    if not isinstance(synonyms, dict) or not all(
-            isinstance(v, list) and all(isinstance(x, str) for x in v) for v in synonyms.values()):
-        bad.append("'synonyms' must be an object {part: [names]}")
-    tasks = info.get("tasks", [])
-    if not isinstance(tasks, list) or not all(
-            isinstance(t, dict) and isinstance(t.get("task"), str) and isinstance(t.get("part"), str) for t in tasks):
-        bad.append("'tasks' must be a list of {task: .., part: ..}")
-    bad += [f"'{k}' must be text" for k in ("object", "description") if k in info and not isinstance(info[k], str)]
+    if info is None and path.read_bytes().strip() != b"null":
+        return None  # unreadable: reported
+    bad = GroundTruthInfo.problems(info)
     for b in bad:
-        found.add(f"{path}: {b}", fix)
-    return None if bad else info
+        found.add(f"{path}: {b}",
+                  'see docs/capture-format.md: {"object": .., "parts": {"10": "handle"}, "synonyms": {..}, "tasks": [..]}')
+    return None if bad else GroundTruthInfo.model_validate(info)
 
 
 def _inside(root: Path, value: Any, where: str, found: Findings) -> Path | None:
@@ -132,11 +116,6 @@ def _inside(root: Path, value: Any, where: str, found: Findings) -> Path | None:
     return path
 
 
-def _label_ids(labels_info: dict[str, Any] | None) -> set[int] | None:
-    """Label ids a labels image may hold: background, gripper and the parts of labels.json."""
-    if labels_info is None:
-        return None
-    return {0, 1} | {int(k) for k in labels_info.get("parts", {})}
 
 
 def read_capture(root: str | Path, *, verify: str = "full", require_poses: bool = True) -> Capture:
@@ -187,8 +166,8 @@ def _read_capture(root: Path, verify: str, require_poses: bool, found: Findings)
     T_W_C = (_checked_matrix(sidecar["T_W_C"], f"{root / SIDECAR}: T_W_C", found)
              if sidecar and "T_W_C" in sidecar else None)
     raw_frames = committed_records(root, tf["frames"], sidecar, found) if sidecar is not None else None
-    labels_info = _labels_info(root, found)
-    label_ids = _label_ids(labels_info)
+    ground_truth = _ground_truth(root, found)
+    label_ids = ground_truth.label_ids if ground_truth is not None else None
     frames: list[CaptureFrame] = []
     names: dict[str, int] = {}
     for i, entry in enumerate(tf["frames"]):
@@ -206,7 +185,7 @@ def _read_capture(root: Path, verify: str, require_poses: bool, found: Findings)
     pose_source = tf.get(POSE_SOURCE_KEY)
     n_raw = len(sidecar["frames"]) if sidecar is not None and isinstance(sidecar.get("frames"), list) else 0
     return Capture(root=root, intrinsics=intr, frames=frames, depth_scale=depth_scale, T_W_C=T_W_C,
-                   sidecar=sidecar, labels_info=labels_info,
+                   sidecar=sidecar, ground_truth=ground_truth,
                    pose_source=pose_source if isinstance(pose_source, dict) else None,
                    uncommitted=max(0, n_raw - len(tf["frames"])) if raw_frames is not None else 0)
 

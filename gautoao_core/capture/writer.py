@@ -9,6 +9,7 @@ import numpy as np
 
 from ..errors import CaptureError
 from ..geometry import CV_TO_GL, ORTHONORMAL_TOL, T_E_C_from_arm, nearest_rigid, rigidity_error
+from ..truth import GroundTruthInfo
 from ..types import ArmState, Frame, Intrinsics
 from .commit import committed_frames, discard_uncommitted
 from .files import atomic_write_json, atomic_write_png, depth_to_png
@@ -31,8 +32,8 @@ class CaptureWriter:
     """Writes a capture folder frame by frame, atomically.
 
     intrinsics: colour-stream intrinsics; T_W_C: 4x4 static camera pose in the robot base frame;
-    sources: plugins and options used (stored in the sidecar); labels_info: the ``labels.json``
-    content when ground-truth labels are written; start_joints: the arm's joints when the capture
+    sources: plugins and options used (stored in the sidecar); ground_truth: written as
+    ``labels.json`` when the frames carry ground-truth labels; start_joints: the arm's joints when the capture
     began (the capture loop plans its poses from them; a resumed capture keeps the stored ones).
     ``resume=True`` reopens an existing capture (its intrinsics and T_W_C must match), repairs what
     an interrupted write left (see :meth:`write_frame`) and continues after its last committed frame.
@@ -40,7 +41,7 @@ class CaptureWriter:
 
     def __init__(self, root: str | Path, intrinsics: Intrinsics, T_W_C: np.ndarray, *,
                  depth_scale: float = 0.001, camera_serial: str = "", arm_serial: str = "",
-                 sources: dict[str, Any] | None = None, labels_info: dict[str, Any] | None = None,
+                 sources: dict[str, Any] | None = None, ground_truth: GroundTruthInfo | None = None,
                  start_joints: Any = None, resume: bool = False) -> None:
         self.root = Path(root)
         self.intrinsics = intrinsics
@@ -66,9 +67,9 @@ class CaptureWriter:
         }
         if self.start_joints is not None:
             self._meta["start_joints"] = self.start_joints
-        if labels_info is not None:
-            atomic_write_json(self.root / LABELS_INFO, labels_info)
-        self._labels = labels_info is not None or (self.root / LABELS_INFO).exists()
+        if ground_truth is not None:
+            ground_truth.save(self.root / LABELS_INFO)
+        self._labels = ground_truth is not None or (self.root / LABELS_INFO).exists()
         self._commit(self._frames_tf, self._frames_raw)
 
     def _reopen(self) -> None:

@@ -4,7 +4,7 @@
   simulated benchmark's runs (and their thinned variants: a quarter of the views, one side only)
   under DIR and write the per-task records (features, held-out localisation hits) to
   ``DIR/confidence_records.json``. A folder written by ``gautoao eval`` is reused: its runs are the
-  full variant. Logic in :mod:`gautoao_core.query.confidence_bench`.
+  full variant. Logic in :mod:`gautoao_core.benchmarks.confidence`.
 * ``gautoao confidence fit DIR... --test-objects NAME... [--write]``: fit the logistic model on the
   records of the other objects, print the expected calibration error and the reliability table on
   the test objects; ``--write`` stores the coefficients in the package (query/confidence_model.json).
@@ -57,11 +57,11 @@ def _run(args: argparse.Namespace) -> int:
 
 def _collect(args: argparse.Namespace) -> int:
     from gautoao_core.batch.config import base_data
+    from gautoao_core.benchmarks.confidence import RECORDS, VARIANTS, collect_object
     from gautoao_core.capture import atomic_write_json
     from gautoao_core.config import apply_overrides, load_config
     from gautoao_core.errors import GautoaoError
     from gautoao_core.pipeline import run_pipeline
-    from gautoao_core.query.confidence_bench import RECORDS, VARIANTS, collect_object
     from gautoao_core.query.eval_runner import QUICK
     from gautoao_core.query.evaluate import STRENGTHS
 
@@ -92,9 +92,9 @@ def _collect(args: argparse.Namespace) -> int:
 
 
 def _fit(args: argparse.Namespace) -> int:
+    from gautoao_core.benchmarks.confidence import calibration_report, fit_model, load_records, report_markdown
     from gautoao_core.errors import GautoaoError
     from gautoao_core.query.confidence import MODEL_FILE
-    from gautoao_core.query.confidence_bench import calibration_report, fit_model, load_records, report_markdown
 
     records = load_records(args.folders)
     objects = sorted({r["object"] for r in records})

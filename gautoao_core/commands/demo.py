@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..config import preset_path
 from ._common import add_overrides, default_run_dir, registry
 
 
@@ -28,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from gautoao_core.config import load_config
+    from gautoao_core.config import load_config, preset_path
     from gautoao_core.errors import GautoaoError
     from gautoao_core.pipeline import run_pipeline
 

@@ -17,7 +17,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run)
 
 
-def rows(reg) -> list[dict]:
+def core_commands() -> dict[str, set[str]]:
+    """group -> the names the core itself uses there (a plugin's command of such a name is skipped)."""
+    from ..benchmarks import commands
+    from ..cli import build_parser
+
+    return {"": set(build_parser().commands.choices), "bench": {c.name for c in commands()}}  # type: ignore[attr-defined]
+
+
+def rows(reg, reserved: dict[str, set[str]] | None = None) -> list[dict]:
+    reserved = core_commands() if reserved is None else reserved
     out = []
     for spec in reg.specs():
         ok, reason = spec.availability()
@@ -28,8 +37,10 @@ def rows(reg) -> list[dict]:
                     "available": True, "reason": ""})
     for group in COMMAND_GROUPS:
         for c in reg.commands(group):
+            shadowed = c.name in reserved.get(group, set())
             out.append({"kind": "command", "name": f"{group} {c.name}".strip(), "distribution": c.distribution,
-                        "summary": c.help, "available": True, "reason": ""})
+                        "summary": c.help, "available": not shadowed,
+                        "reason": "skipped: the core has a command of that name" if shadowed else ""})
     return out
 
 

@@ -16,8 +16,8 @@ class IsolationOptions(BaseModel):
         "Centre of the held object in the end-effector frame E (m); projected into each image as the segmenter's "
         "point prompt and used as the centre of the depth window."))
     radius_m: float = Field(0.3, gt=0, description=(
-        "Depth window: pixels whose back-projected point lies farther than this from center_E (in E) are background. "
-        "With center_E this fits objects up to about 50 cm long held at the TCP; set both for your objects."))
+        "Depth window radius (m): pixels whose back-projected point lies farther than this from center_E (in E) "
+        "are background; the default fits objects up to about 50 cm long."))
     min_inside: float = Field(0.6, ge=0, le=1, description=(
         "A 'whole'-level mask belongs to the held object when at least this fraction of its valid-depth pixels "
         "lies inside the depth window."))
@@ -45,10 +45,8 @@ class PreprocessConfig(BaseModel):
     feature_stride: int = Field(2, ge=1, le=16, description=(
         "Feature maps are stored at the image size divided by this integer (2: 320x240 -> 160x120)."))
     mask_stride: int = Field(1, ge=1, le=16, description=(
-        "The masks' index maps are stored at the image size divided by this integer (a divisor of feature_stride; "
-        "int16, 0.15 MB per level per 320x240 frame at 1). Lifting then gives each feature pixel every mask's share "
-        "of its area, so thin parts and edges keep their share where taking the centre pixel (mask_stride = "
-        "feature_stride) would drop or widen them."))
+        "The masks' index maps are stored at the image size divided by this integer (a divisor of feature_stride); "
+        "finer than the features, lifting gives each feature pixel each mask's share of its area."))
     dino_pca_dim: int | None = Field(64, ge=1, description=(
         "Store DINO features projected on this many principal components (fitted once per capture on a few "
         "frames); null = keep the model's full dimension (384 for ViT-S: ~6x the disk and lifting cost)."))

@@ -144,7 +144,7 @@ class Preprocessor:
         samples = []
         for i in picks:
             i = int(i)
-            image = ImageInput(rgb=cap.load_rgb(i), truth=GroundTruth.of_view(cap.load_labels(i), i, cap.labels_info))
+            image = ImageInput(rgb=cap.load_rgb(i), truth=GroundTruth.of_view(cap.load_labels(i), i, cap.ground_truth))
             f = self.dino.dense(image).reshape(-1, self.dino.dim)
             samples.append(f[rng.choice(len(f), min(len(f), 4000), replace=False)])
         x = np.concatenate(samples).astype(np.float64)
@@ -172,7 +172,7 @@ class Preprocessor:
         t0 = time.perf_counter()
         K = cap.intrinsics.K
         iso_opts = self.cfg.isolation
-        image = ImageInput(rgb=rgb, truth=GroundTruth.of_view(labels, i, cap.labels_info))
+        image = ImageInput(rgb=rgb, truth=GroundTruth.of_view(labels, i, cap.ground_truth))
         window = depth_window(depth, K, T_E_C, iso_opts)
         prompts = prompts_for(K, T_E_C, depth.shape, iso_opts)
         masks = self.segmenter.segment(image, prompts).validate(*depth.shape)

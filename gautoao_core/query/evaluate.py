@@ -40,7 +40,7 @@ import numpy as np
 from ..capture import Capture
 from ..errors import GautoaoError
 from ..geometry import raster_K
-from ..truth import part_names
+from ..truth import GroundTruthInfo
 from .answer import SceneContext, run_query
 from .config import QueryConfig
 from .engine import render_channels
@@ -72,12 +72,12 @@ def mark_held_out(preprocess_dir: Path, indices: list[int]) -> None:
     index.write(path)
 
 
-def part_ids(labels_info: dict[str, Any], part: str) -> list[int]:
+def part_ids(truth: GroundTruthInfo, part: str) -> list[int]:
     """Label ids of ``part`` (name or synonym, plural-aware)."""
     from ..selection import Vocabulary
 
-    parts = part_names(labels_info)
-    vocab = Vocabulary.build(list(parts.values()), labels_info.get("synonyms") or {})
+    parts = truth.part_names
+    vocab = Vocabulary.build(list(parts.values()), truth.synonyms)
     canonical, _ = vocab.match(part)
     if canonical is None:
         raise GautoaoError(f"eval: part '{part}' is not one of the labelled parts {sorted(parts.values())}")
@@ -192,8 +192,7 @@ def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phras
                   cfg: QueryConfig, mode: str, g_labels: np.ndarray | None) -> TaskEval:
     """Scores of one (task, mode) over the held-out ``views``."""
     Kr = raster_K(sc.K)  # the splatter's pixel convention
-    info = cap.labels_info or {}
-    ids = part_ids(info, part)
+    ids = part_ids(cap.ground_truth or GroundTruthInfo(), part)
     res = run_query(sc, object_phrase, part, cfg, mode=mode)
     (q,), neg = sc.clip.embed_text([part]), sc.clip.embed_text(list(CANONICAL_NEGATIVES))
     if res.part_negatives is not None:  # the negatives the query itself used (GauTOAO: + the other parts or the object phrase)
@@ -303,23 +302,23 @@ def evaluate_run(run_dir: Path, cfg: Any, registry: Any, views: list[int], modes
 
     cap_dir = Path(cfg.capture.input) if cfg.capture.input is not None else run_dir / "capture"
     cap = read_capture(cap_dir, verify="none")
-    info = cap.labels_info
-    if not info or not info.get("tasks"):
+    info = cap.ground_truth
+    if info is None or not info.tasks:
         raise GautoaoError(f"{cap_dir}: no labels.json with tasks; eval needs ground-truth labels (see docs/capture-format.md)")
     # at the capture's own resolution (not the heat maps' width): a part a pixel wide keeps its pixel
     full = cfg.query.model_copy(update={"heatmap_width": cap.intrinsics.width})
     sc = scene_context(run_dir / "scene", cap_dir, registry, cfg.preprocess.clip, cfg.reconstruct.splatter, full)
-    phrase = cfg.query.object or info.get("description") or info.get("object")
+    phrase = cfg.query.object or info.phrase
     if not phrase:
         raise GautoaoError(f"{cap_dir}: labels.json names no object; set query.object or add a description")
-    part_class = str(info.get("class") or UNCLASSED)
+    part_class = info.klass or UNCLASSED
     train = [i for i in range(len(cap)) if i not in set(views)]
     pick = [train[k] for k in np.unique(np.linspace(0, len(train) - 1, min(label_views, len(train))).round().astype(int))]
     g_labels = gaussian_labels(sc, cap, pick)
     out: dict[str, list[TaskEval]] = {m: [] for m in modes}
-    for t in info["tasks"]:
+    for t in info.tasks:
         for m in modes:
-            out[m].append(evaluate_task(sc, cap, views, phrase, t["task"], t["part"], cfg.query, m, g_labels))
+            out[m].append(evaluate_task(sc, cap, views, phrase, t.task, t.part, cfg.query, m, g_labels))
             out[m][-1].part_class = part_class
     return out
 

@@ -15,7 +15,7 @@ from ..errors import GautoaoError
 from ..preprocess.io import load_frames_index
 from ..preprocess.records import FramesIndex
 from ..reconstruct.meta import SceneMeta
-from ..truth import part_names
+from ..truth import GroundTruthInfo
 from .answer import SceneContext, slug
 from .config import QueryConfig
 from .engine import QueryScene
@@ -110,15 +110,15 @@ def scene_context(scene_dir: Path, capture_dir: Path | None, registry: Any, clip
     width = min(cfg.heatmap_width, intr.width)
     height = int(round(intr.height * width / intr.width))
     K = intr.scaled(width, height).K
-    info = (cap.labels_info if cap is not None else None) or meta.labels_info or {}
-    vocab = list(part_names(info).values())
-    syn = {str(k): [str(x) for x in v] for k, v in (info.get("synonyms") or {}).items()}
+    info = (cap.ground_truth if cap is not None else None) or meta.ground_truth or GroundTruthInfo()  # none: a real capture
+    vocab = list(info.part_names.values())
+    syn = {k: list(v) for k, v in info.synonyms.items()}
     T_W_E = cap.frames[-1].T_W_E if cap is not None else None
-    source = AnswerSource(path=str(capture_dir) if capture_dir else None, frames=len(T_E_C), T_E_object=info.get("grasp"))
+    source = AnswerSource(path=str(capture_dir) if capture_dir else None, frames=len(T_E_C), T_E_object=info.grasp)
     return SceneContext(scene=scene, splatter=splatter_for_scene(splatter_ref, registry, meta), clip=clip_ref.create(registry),
                         T_E_C=T_E_C, K=K, width=width, height=height, T_W_E=T_W_E, source=source,
-                        vocabulary=vocab, synonyms=syn, description=info.get("description") or info.get("object"),
-                        tasks=list(info.get("tasks") or []),
+                        vocabulary=vocab, synonyms=syn, description=info.phrase,
+                        tasks=[t.model_dump() for t in info.tasks],
                         tool=tool_from_sidecar(cap.sidecar) if cap is not None else None,
                         fit_views=(meta.frame_indices or None) if cap is not None else None,
                         versions={"gautoao": __version__, "scene": meta.versions.get("gautoao", "")})

@@ -7,8 +7,34 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..components import SplatterRef
-from ..errors import ConfigError
+from ..renamed import refuse_moved
 from ..splat.strategy import DensifyOptions
+
+
+class IcpOptions(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    max_distance_m: float = Field(0.01, gt=0, description="ICP correspondence distance (metres).")
+    rounds: int = Field(2, ge=1, description="Refinement rounds (each re-fuses the model with the corrected poses).")
+    max_correction_m: float = Field(0.03, gt=0, description=(
+        "A correction larger than this (metres) is treated as a failed registration and discarded."))
+
+
+class ExtrinsicOptions(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    optimise: bool = Field(True, description=(
+        "Learn one 6-DoF correction of the camera extrinsic, shared by all frames, with the Gaussians (a hand-eye "
+        "error); saved in meta.json camera_correction and applied to every later view."))
+    lr: float = Field(1e-3, gt=0, description=(
+        "Adam step of the extrinsic correction (radians; translation in units of the object's extent)."))
+    from_step: int = Field(100, ge=0, description="First fit step that optimises the extrinsic (the Gaussians settle first).")
+
+
+#: Flat keys of reconstruct.poses that moved into its sections: old key -> new path under reconstruct.poses.
+RENAMED_POSE_KEYS = {"icp_max_distance_m": "icp.max_distance_m", "icp_rounds": "icp.rounds",
+                     "icp_max_correction_m": "icp.max_correction_m", "optimise_extrinsic": "extrinsic.optimise",
+                     "extrinsic_lr": "extrinsic.lr", "extrinsic_from": "extrinsic.from_step"}
 
 
 class PoseConfig(BaseModel):
@@ -17,18 +43,15 @@ class PoseConfig(BaseModel):
     refine: Literal["none", "icp"] = Field("none", description=(
         "Pose refinement after T_E_C = inv(T_W_E) @ T_W_C: 'icp' registers each frame's masked depth to the "
         "fused model of the other frames (open3d point-to-plane) and reports the correction per frame."))
-    icp_max_distance_m: float = Field(0.01, gt=0, description="ICP correspondence distance (metres).")
-    icp_rounds: int = Field(2, ge=1, description="Refinement rounds (each re-fuses the model with the corrected poses).")
-    icp_max_correction_m: float = Field(0.03, gt=0, description=(
-        "A correction larger than this (metres) is treated as a failed registration and discarded."))
-    optimise_extrinsic: bool = Field(True, description=(
-        "Optimise one correction of the camera extrinsic (6 DoF, shared by all frames) jointly with the "
-        "Gaussians: a hand-eye calibration error shifts every T_E_C the same way in the camera frame. The "
-        "correction is saved (scene meta.json camera_correction) and applied to every view rendered later, "
-        "held-out ones included."))
-    extrinsic_lr: float = Field(1e-3, gt=0, description=(
-        "Adam step of the extrinsic correction (radians; translation in units of the object's extent)."))
-    extrinsic_from: int = Field(100, ge=0, description="First fit step that optimises the extrinsic (the Gaussians settle first).")
+    icp: IcpOptions = Field(default_factory=IcpOptions, description="The ICP refinement (refine: icp).")
+    extrinsic: ExtrinsicOptions = Field(default_factory=ExtrinsicOptions, description=(
+        "The learned correction of the camera extrinsic."))
+
+    @model_validator(mode="before")
+    @classmethod
+    def _renamed(cls, data: Any) -> Any:
+        """Flat keys of the earlier layout fail with the key to set instead (a ConfigError: exit 2)."""
+        return refuse_moved(data, "reconstruct.poses", RENAMED_POSE_KEYS)
 
 
 #: Flat keys of reconstruct.fit that moved into its sections: old key -> new path under reconstruct.fit.
@@ -78,8 +101,8 @@ class FitShadingConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     model: Literal["none", "lambert", "phong"] = Field("phong", description=(
-        "Light fixed in W: 'lambert' learns its direction, ambient and diffuse terms and a normal per Gaussian; "
-        "'phong' adds a white Blinn-Phong highlight per Gaussian. Needs T_W_C; 'none': light moving with E."))
+        "Light fixed in W (needs T_W_C): 'lambert' learns its direction, ambient, diffuse and a normal per "
+        "Gaussian; 'phong' adds a white highlight per Gaussian; 'none' = light moving with E."))
     lr: float = Field(1e-2, gt=0, description="Adam step of the light direction, ambient and diffuse terms.")
     lr_normals: float = Field(5e-3, gt=0, description="Adam step of the per-Gaussian normals.")
     lr_specular: float = Field(5e-2, gt=0, description=(
@@ -96,8 +119,8 @@ class FitBackgroundConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     mode: Literal["static", "black"] = Field("static", description=(
-        "What renders are composited over in the loss: 'static' the scene behind the object, estimated per pixel "
-        "from the frames, the loss covering a band around the mask too; 'black' over black, mask pixels only."))
+        "What renders are composited over in the loss: 'static' = the scene behind the object, estimated per pixel "
+        "from the frames, with a band around the mask compared too; 'black' = black, mask pixels only."))
     band_px: int = Field(2, ge=0, le=16, description=(
         "Width of the band around each mask that mode 'static' compares (pixels at fit resolution); the alpha "
         "loss leaves the band alone."))
@@ -172,23 +195,15 @@ class FitConfig(BaseModel):
     @classmethod
     def _renamed(cls, data: Any) -> Any:
         """Flat keys of the earlier layout fail with the key to set instead (a ConfigError: exit 2)."""
-        if not isinstance(data, dict):
-            return data
-        hints = [f"{k} -> reconstruct.fit.{v}" for k, v in RENAMED_FIT_KEYS.items() if k in data]
-        hints += [f"{k}: {data[k]} -> reconstruct.fit.{k}.{leaf}: {data[k]}" for k, leaf in SECTION_KEYS.items()
-                  if isinstance(data.get(k), str)]
-        if hints:
-            raise ConfigError("reconstruct.fit: options moved into sections; set " + "; ".join(hints))
-        return data
+        return refuse_moved(data, "reconstruct.fit", RENAMED_FIT_KEYS, SECTION_KEYS)
 
 
 class LiftConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     mode: Literal["learning-free", "langsplat", "both", "none"] = Field("learning-free", description=(
-        "Feature lifting: 'learning-free' = blending-weight average of the 2D features over all views (one "
-        "render per view per feature set); 'langsplat' = the optimisation-based baseline (autoencoder to 3-d, "
-        "latent per Gaussian trained through the rasteriser); 'both'; 'none'."))
+        "Feature lifting: 'learning-free' = blending-weight average of the 2D features over all views; "
+        "'langsplat' = the optimised baseline (autoencoder + latent per Gaussian); 'both'; 'none'."))
     storage: Literal["fp16", "pca"] = Field("fp16", description=(
         "How lifted features are stored: 'fp16' full vectors, or 'pca' (fp16 coefficients + basis)."))
     pca_dim: int = Field(64, ge=1, description="Components kept per feature set with storage 'pca'.")
@@ -203,8 +218,7 @@ class ReconstructConfig(BaseModel):
     splatter: SplatterRef = Field(default_factory=lambda: SplatterRef(plugin="cpu"),
                                   description="Gaussian rasteriser backend (cpu, torch-ref, gsplat).")
     iterations: int = Field(1200, ge=1, description=(
-        "Optimisation steps of the RGB-D fit (1200: about 60 s for the demo capture on 2 cores with the cpu "
-        "splatter; 600 gave 1 dB less held-out PSNR, 3000 gave 0.35 dB more)."))
+        "Optimisation steps of the RGB-D fit (the fit's cost grows with them; docs/results.md)."))
     poses: PoseConfig = Field(default_factory=PoseConfig, description="Camera poses in E and their refinement.")
     fit: FitConfig = Field(default_factory=FitConfig, description="Initialisation, losses, densification.")
     lift: LiftConfig = Field(default_factory=LiftConfig, description="Feature lifting and storage.")

@@ -12,6 +12,7 @@ import numpy as np
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field
 
 from ..records import StageRecord
+from ..truth import GroundTruthInfo
 from ..types import Intrinsics
 
 Matrix = list[list[float]]
@@ -60,7 +61,8 @@ class SceneMeta(StageRecord):
     pose_orthonormalisation: dict[str, float] = Field(default_factory=dict)
     intrinsics: Intrinsics | None = Field(default=None, description="The capture's colour intrinsics.")
     fit_size: list[int] | None = Field(default=None, description="[width, height] the fit rendered at.")
-    labels_info: dict[str, Any] | None = Field(default=None, description="The capture's labels.json, if any.")
+    ground_truth: GroundTruthInfo | None = Field(default=None, validation_alias=AliasChoices("ground_truth", "labels_info"),
+                                                 description="The capture's labels.json, if any.")
     shading: dict[str, Any] | None = None
     rasterizer: Rasterizer | None = Field(default=None, description=(
         "None: a scene from before the record (fitted with LEGACY_RASTERIZER), or a splatter without the options."))

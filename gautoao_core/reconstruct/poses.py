@@ -68,7 +68,7 @@ def refine_icp(views: Views, T_E_C: np.ndarray, cfg: PoseConfig) -> tuple[np.nda
     """Point-to-plane ICP of each frame against the others' fused cloud.
 
     Returns (refined T_E_C float64 (V, 4, 4), one PoseCorrection per frame, total over the rounds).
-    A registration that moves a camera more than ``icp_max_correction_m`` or matches fewer than
+    A registration that moves a camera more than ``icp.max_correction_m`` or matches fewer than
     30% of the points is rejected (the pose is kept).
     """
     try:
@@ -76,12 +76,12 @@ def refine_icp(views: Views, T_E_C: np.ndarray, cfg: PoseConfig) -> tuple[np.nda
     except ImportError as exc:  # pragma: no cover - open3d is a core dependency
         raise GautoaoError(f"pose refinement needs open3d ({exc})") from None
     T = np.array(T_E_C, dtype=np.float64)
-    voxel = cfg.icp_max_distance_m / 3
+    voxel = cfg.icp.max_distance_m / 3
     clouds = [_frame_cloud(views, k, voxel) for k in range(len(views))]
     fitness = np.zeros(len(views))
     accepted = np.ones(len(views), bool)
     reg = o3d.pipelines.registration
-    for _ in range(cfg.icp_rounds):
+    for _ in range(cfg.icp.rounds):
         in_e = [np.asarray(c.points) @ T[k, :3, :3].T + T[k, :3, 3] for k, c in enumerate(clouds)]
         for k in range(len(views)):
             others = np.concatenate([p for j, p in enumerate(in_e) if j != k] or [np.zeros((0, 3))])
@@ -90,13 +90,13 @@ def refine_icp(views: Views, T_E_C: np.ndarray, cfg: PoseConfig) -> tuple[np.nda
                 continue
             target = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(others)).voxel_down_sample(voxel)
             target.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * voxel * 3, max_nn=30))
-            res = reg.registration_icp(clouds[k], target, cfg.icp_max_distance_m, T[k],
+            res = reg.registration_icp(clouds[k], target, cfg.icp.max_distance_m, T[k],
                                        reg.TransformationEstimationPointToPlane(),
                                        reg.ICPConvergenceCriteria(max_iteration=30))
             T_new = np.asarray(res.transformation)
             shift_mm, _ = correction_of(T[k], T_new)
             fitness[k] = res.fitness
-            if res.fitness >= 0.3 and shift_mm / 1000.0 <= cfg.icp_max_correction_m:
+            if res.fitness >= 0.3 and shift_mm / 1000.0 <= cfg.icp.max_correction_m:
                 T[k] = T_new
             else:
                 accepted[k] = False

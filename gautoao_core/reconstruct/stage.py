@@ -148,7 +148,7 @@ def build_scene(cap: Capture, rc: ReconstructConfig, registry: Any, *, scene_dir
         pose_refinement={"method": rc.poses.refine, "corrections": [c.as_dict() for c in corrections]},
         pose_orthonormalisation={"largest_correction": cap.pose_correction, "tolerance": ORTHONORMAL_TOL},
         intrinsics=intr,
-        fit_size=[views.width, views.height], labels_info=cap.labels_info, shading=fit.shading,
+        fit_size=[views.width, views.height], ground_truth=cap.ground_truth, shading=fit.shading,
         rasterizer=rasterizer_of(splatter),
         T_W_C=None if cap.T_W_C is None else cap.T_W_C.tolist(),
         camera_correction=None if fit.camera_correction is None else fit.camera_correction.tolist(),

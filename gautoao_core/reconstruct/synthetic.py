@@ -21,6 +21,7 @@ import numpy as np
 from ..capture import CaptureWriter, atomic_write_png, frame_name
 from ..errors import GautoaoError
 from ..geometry import make_T, rotvec_to_matrix
+from ..truth import GroundTruthInfo, part_label
 from ..types import LEVELS, ArmState, Frame, Intrinsics
 
 #: (centre xyz in E, radius, part id) of the spheres: a "head", a "stem" of two spheres, a "leaf".
@@ -128,9 +129,9 @@ def write_synthetic_capture(root: str | Path, n_frames: int = 12, width: int = 6
     f = 1.2 * width
     intr = Intrinsics(width, height, f, f, width / 2, height / 2)
     T_W_C = _camera_pose()
-    info = {"object": "synthetic spheres", "parts": {"10": "head", "11": "stem", "12": "leaf"}}
+    truth = GroundTruthInfo(object="synthetic spheres", parts={part_label(0): "head", part_label(1): "stem", part_label(2): "leaf"})
     reported = T_W_C if T_W_C_error is None else T_W_C @ np.asarray(T_W_C_error, np.float64)
-    w = CaptureWriter(root, intr, reported, labels_info=info, sources={"camera": {"plugin": "synthetic"}})
+    w = CaptureWriter(root, intr, reported, ground_truth=truth, sources={"camera": {"plugin": "synthetic"}})
     for i in range(n_frames):
         angle = 2 * np.pi * i / n_frames
         tilt = 0.35 * np.sin(4 * np.pi * i / n_frames)

@@ -167,9 +167,9 @@ class Fitter:
         # cannot see but the photometric fit can. Applied to the Gaussians per view (the splatters
         # give no gradient to viewmats): rendering M_k @ G with viewmat V_k = rendering G from T_E_C_k @ delta.
         self.cam_xi = None
-        if self.cfg.poses.optimise_extrinsic and len(views) >= 3:
+        if self.cfg.poses.extrinsic.optimise and len(views) >= 3:
             self.cam_xi = torch.nn.Parameter(torch.zeros(6, dtype=torch.float32))
-            self.register(ParamGroup.adam("extrinsic", {"xi": self.cam_xi}, self.cfg.poses.extrinsic_lr))
+            self.register(ParamGroup.adam("extrinsic", {"xi": self.cam_xi}, self.cfg.poses.extrinsic.lr))
             self.T_C_E = torch.from_numpy(world_to_camera(views.T_E_C).astype(np.float32))
             self.T_E_C = torch.from_numpy(np.asarray(views.T_E_C, np.float32))
 
@@ -221,7 +221,7 @@ class Fitter:
         shading = None if self.shading is None else {**self.shading, "model": self.fc.shading.model}
         R_E_W = None if self.R_E_W is None else self.R_E_W[k]
         M = None
-        if self.cam_xi is not None and self.step >= self.cfg.poses.extrinsic_from:
+        if self.cam_xi is not None and self.step >= self.cfg.poses.extrinsic.from_step:
             # extrinsic lr is in (rad, extent units): scale the translation by the object's extent
             xi = torch.cat([self.cam_xi[:3], self.cam_xi[3:] * self.extent])
             M = self.T_E_C[k] @ torch.linalg.inv(se3_exp(xi)) @ self.T_C_E[k]

@@ -21,6 +21,7 @@ import numpy as np
 
 from gautoao_core.capture import SIDECAR, TRANSFORMS, CaptureWriter
 from gautoao_core.geometry import make_T, rotvec_to_matrix
+from gautoao_core.truth import GroundTruthInfo, part_label
 from gautoao_core.types import ArmState, Frame, Intrinsics
 
 #: Default image size and frame count (15 degrees between views).
@@ -106,7 +107,7 @@ def write_textured_capture(root: str | Path, n: int = N_FRAMES, seed: int = 0,
     rng = np.random.default_rng(seed)
     intr = Intrinsics(W, H, 300.0, 300.0, (W - 1) / 2, (H - 1) / 2)
     T_W_C = make_T(np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]), [0.0, -0.22, 0.13])
-    writer = CaptureWriter(root, intr, T_W_C, labels_info={"object": "textured box", "parts": {"10": "box"}})
+    writer = CaptureWriter(root, intr, T_W_C, ground_truth=GroundTruthInfo(object="textured box", parts={part_label(0): "box"}))
     truth = []
     for i in range(n if stop is None else min(stop, n)):
         angle, tilt = 2 * np.pi * i / n, 0.3 * np.sin(4 * np.pi * i / n)

@@ -11,6 +11,7 @@ import numpy as np
 from gautoao_core.capture import Capture, read_capture
 from gautoao_core.errors import CaptureError, FrameTimeoutError, HardwareError
 from gautoao_core.interfaces import Arm, Camera
+from gautoao_core.truth import GroundTruthInfo
 from gautoao_core.types import ArmState, Frame, Intrinsics
 
 # Connected replay arms by resolved capture folder, so a replay camera on the same folder can
@@ -59,8 +60,8 @@ class ReplayCamera(Camera):
     def T_W_C(self) -> np.ndarray | None:
         return None if self._cap is None or self._cap.T_W_C is None else self._cap.T_W_C.copy()
 
-    def labels_info(self) -> dict[str, Any] | None:
-        return None if self._cap is None else self._cap.labels_info
+    def ground_truth(self) -> GroundTruthInfo | None:
+        return None if self._cap is None else self._cap.ground_truth
 
     def _linked_arm(self) -> ReplayArm | None:
         if not self.o.follow_arm:

@@ -59,14 +59,11 @@ class SimCameraOptions(PluginOptions):
     speckle_dropout: float = Field(0.002, ge=0, le=1, description="Probability that any pixel loses depth at random.")
     rgb_noise: float = Field(2.0, ge=0, description="Std of Gaussian RGB noise, grey levels (0-255).")
     pixel_filter_px: float = Field(0.5, ge=0, description=(
-        "Std of the pixel's footprint filter, pixels: textures are averaged over it (a pixel integrates light "
-        "over its area and the lens blurs), so detail finer than the pixels fades instead of aliasing into "
-        "noise that differs from view to view. An optical effect, not a sensor error: noise_strength leaves it "
-        "alone. 0 = point-sampled textures."))
+        "Std (pixels) of the footprint filter textures are averaged over, as a pixel and lens do, so finer detail "
+        "fades instead of aliasing; optical, so noise_strength leaves it alone. 0 = point-sampled."))
     supersample: int = Field(3, ge=1, le=7, description=(
-        "Rays per pixel along each axis (odd) at label and depth edges: such a pixel's colour is the mean of "
-        "supersample^2 rays over its area, so pixels along an edge mix the two surfaces, as a camera's do; depth "
-        "and labels come from the centre ray. Other pixels keep one ray. 1 = one ray everywhere (aliased edges)."))
+        "Rays per pixel along each axis (odd) at label and depth edges, averaged so edge pixels mix both surfaces; "
+        "depth and labels from the centre ray. 1 = one ray everywhere (aliased edges)."))
 
     @field_validator("supersample")
     @classmethod

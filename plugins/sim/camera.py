@@ -11,8 +11,8 @@ model, every effect scaled by ``noise_strength`` (0 = ideal sensor):
   random missing pixels;
 * Gaussian RGB noise of ``rgb_noise`` grey levels.
 
-The frame carries ground-truth ``labels`` (0 background, 1 gripper, 10 + k part k); ``labels_info()``
-gives the matching ``labels.json`` content; ``T_W_C()`` the camera's configured pose.
+The frame carries ground-truth ``labels`` (0 background, 1 gripper, 10 + k part k); ``ground_truth()``
+names them (the capture's ``labels.json``); ``T_W_C()`` the camera's configured pose.
 Randomness is drawn from ``(seed, frame number)``, so the same seed gives the same frames.
 """
 
@@ -25,6 +25,7 @@ import numpy as np
 from gautoao_core.errors import ConfigError
 from gautoao_core.geometry import make_T
 from gautoao_core.interfaces import Camera
+from gautoao_core.truth import GroundTruthInfo
 from gautoao_core.types import Frame, Intrinsics
 
 from . import SimCameraOptions
@@ -115,8 +116,8 @@ class SimCamera(Camera):
     def T_W_C(self) -> np.ndarray:
         return self._T_W_C.copy()
 
-    def labels_info(self) -> dict[str, Any]:
-        return self.scene.obj.labels_info()
+    def ground_truth(self) -> GroundTruthInfo:
+        return GroundTruthInfo.from_json(self.scene.obj.labels_info())
 
     def serial(self) -> str:
         return self.options.serial

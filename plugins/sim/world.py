@@ -8,6 +8,7 @@ from typing import Any
 
 from gautoao_core.contributions import WorldSpec
 from gautoao_core.errors import GautoaoError
+from gautoao_core.truth import GroundTruthInfo
 
 #: preprocess config key -> the simulated model that stands in for it.
 SIM_MODELS = {"segmenter": "sim-sam", "clip": "sim-clip", "dino": "sim-dino"}
@@ -36,11 +37,11 @@ def with_strength(data: dict[str, Any], strength: float) -> dict[str, Any]:
     return d
 
 
-def object_info(name: str) -> dict[str, Any]:
-    """labels.json's content (description, parts, tasks) of object ``name``, without capturing it."""
+def object_info(name: str) -> GroundTruthInfo:
+    """The ground truth (description, parts, tasks) of object ``name``, without capturing it."""
     from .objects import build_object
 
-    return dict(build_object(name).labels_info())
+    return GroundTruthInfo.from_json(build_object(name).labels_info())
 
 
 def world() -> WorldSpec:

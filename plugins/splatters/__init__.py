@@ -54,13 +54,11 @@ from gautoao_core.splat.render import RASTER_EPS2D, RASTER_MODE
 
 class _CommonOptions(PluginOptions):
     eps2d: float = Field(RASTER_EPS2D, ge=0.0, description=(
-        "low-pass added to the 2D covariance diagonal, px^2. 0.1 (Mip-Splatting's 2D filter, about a "
-        "one-pixel box) with rasterize_mode 'antialiased'; gsplat's own default is 0.3 classic, which "
-        "blurs every Gaussian by 0.55 px and cost 1.7 dB of held-out PSNR on the sim demo"))
+        "Low-pass added to the 2D covariance diagonal, px^2 (0.1 with 'antialiased': Mip-Splatting's 2D "
+        "filter, about a one-pixel box; gsplat's own default is 0.3 classic)."))
     rasterize_mode: Literal["classic", "antialiased"] = Field(RASTER_MODE, description=(
-        "'antialiased' scales each opacity by sqrt(det(S) / det(S + eps2d I)) so the low-pass spreads a "
-        "Gaussian's mass instead of adding to it (gsplat's rasterize_mode; Mip-Splatting); 'classic' "
-        "adds eps2d without that (the original 3DGS)"))
+        "'antialiased' scales each opacity by sqrt(det(S) / det(S + eps2d I)), so the low-pass spreads a "
+        "Gaussian's mass (Mip-Splatting); 'classic' adds eps2d without that (the original 3DGS)."))
 
 
 class TorchRefOptions(_CommonOptions):

@@ -6,6 +6,7 @@ import pytest
 from gautoao_core.capture import CaptureWriter, depth_from_png, depth_to_png, read_capture
 from gautoao_core.errors import CaptureError
 from gautoao_core.geometry import CV_TO_GL, invert, make_T, rotvec_to_matrix
+from gautoao_core.truth import GroundTruthInfo
 from gautoao_core.types import ArmState, Frame, Intrinsics
 
 INTR = Intrinsics(16, 12, 20.0, 21.0, 8.0, 6.0)
@@ -17,7 +18,7 @@ def _T_W_C():
 
 def _write(root, n=3, labels=False):
     w = CaptureWriter(root, INTR, _T_W_C(), sources={"camera": {"plugin": "mock"}},
-                      labels_info={"object": "mug", "parts": {"10": "handle"}} if labels else None)
+                      ground_truth=GroundTruthInfo(object="mug", parts={10: "handle"}) if labels else None)
     rng = np.random.default_rng(0)
     for i in range(n):
         rgb = rng.integers(0, 255, (12, 16, 3), dtype=np.uint8)
@@ -40,7 +41,7 @@ def test_roundtrip(tmp_path):
     assert f.t_cam == 12.0 and f.t_arm == 102.0 and f.extra["target"] == 2
     d = cap.load_depth(2)
     assert d.dtype == np.float32 and d[0, 0] == 0 and d[0, 1] == 0  # NaN stored as "no reading"
-    assert cap.load_labels(0)[3, 3] == 10 and cap.labels_info["object"] == "mug"
+    assert cap.load_labels(0)[3, 3] == 10 and cap.ground_truth.object == "mug"
     tf = json.loads((tmp_path / "c" / "transforms.json").read_text())
     # nerfstudio: OpenGL camera axes
     assert np.allclose(np.array(tf["frames"][2]["transform_matrix"]), f.T_E_C @ CV_TO_GL)

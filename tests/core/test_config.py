@@ -105,7 +105,7 @@ def test_show_prints_defaults_and_descriptions(cfg_file, mock_registry):
     text = show(resolve(load_config(cfg_file), mock_registry))
     assert "fail_after: null" in text  # a plugin default not in the file
     assert "# Time out on every read after this many reads" in text  # its description
-    assert "# Optimisation steps of the RGB-D fit (1200" in text and "iterations: 1200" in text
+    assert "# Optimisation steps of the RGB-D fit (" in text and "iterations: 1200" in text
     import yaml
     parsed = yaml.safe_load(text)  # the output is itself a loadable config
     assert parsed["capture"]["camera"]["width"] == 16

@@ -4,6 +4,7 @@ independence from the built-in plugins, and the ground-truth object."""
 from __future__ import annotations
 
 import json
+import re
 import types
 from pathlib import Path
 
@@ -14,7 +15,7 @@ from gautoao_core.contributions import CommandSpec, WorldSpec, benchmark
 from gautoao_core.errors import GautoaoError, PluginError
 from gautoao_core.hookspec import hookimpl
 from gautoao_core.registry import Registry
-from gautoao_core.truth import PART_BASE, GroundTruth, is_part, part_label, part_names
+from gautoao_core.truth import PART_BASE, GroundTruth, GroundTruthInfo, is_part, part_label
 
 CORE = Path(__file__).resolve().parents[2] / "gautoao_core"
 
@@ -63,10 +64,18 @@ def test_plugin_commands_reach_the_cli(monkeypatch, mock_registry, capsys):
 def test_a_plugin_command_never_replaces_a_core_command(monkeypatch, mock_registry, capsys):
     from gautoao_core.cli import main
 
-    mock_registry.register_plugin(_plugin([CommandSpec("", "plugins", "hijack", lambda p: None, lambda a: 7)]), "x")
+    mock_registry.register_plugin(_plugin([CommandSpec("", "plugins", "hijack", lambda p: None, lambda a: 7),
+                                           benchmark("splat", "hijack", lambda json=False: [7])]), "x")
     monkeypatch.setattr("gautoao_core.registry.load_registry", lambda autoload=None: mock_registry)
     assert main(["plugins", "--json"]) == 0
-    assert "'plugins' from x is skipped" in capsys.readouterr().err
+    listed = {(r["kind"], r["name"]): r for r in json.loads(capsys.readouterr().out)}
+    for name in ("plugins", "bench splat"):
+        assert listed[("command", name)]["available"] is False
+        assert listed[("command", name)]["reason"] == "skipped: the core has a command of that name"
+    with pytest.raises(SystemExit):
+        main(["bench", "splat", "--help"])
+    out = capsys.readouterr()
+    assert "'splat' from x is skipped" in out.err and "--backend" in out.out  # the core's splat benchmark
 
 
 def test_duplicate_and_malformed_contributions_are_refused():
@@ -129,14 +138,62 @@ def test_sim_world_sets_the_strength_of_its_three_models():
 
 def test_ground_truth_of_a_view():
     labels = np.array([[0, 1], [PART_BASE, part_label(1)]], np.uint8)
-    info = {"object": "mug", "parts": {"11": "rim", "10": "handle"}}
+    info = GroundTruthInfo.from_json({"object": "mug", "parts": {"11": "rim", "10": "handle"}})
     gt = GroundTruth.of_view(labels, 4, info)
     assert gt.view_id == 4 and gt.object_description == "mug"
     assert gt.label_names == {10: "handle", 11: "rim", 1: "gripper"}
-    assert GroundTruth.of_view(labels, 4, {**info, "description": "a blue mug"}).object_description == "a blue mug"
+    described = info.model_copy(update={"description": "a blue mug"})
+    assert GroundTruth.of_view(labels, 4, described).object_description == "a blue mug"
     assert GroundTruth.of_view(None, 4, info) is None
+    assert GroundTruth.of_view(labels, 4, None).label_names is None  # labels without labels.json
     assert is_part(labels).tolist() == [[False, False], [True, True]]
-    assert part_names({**info, "parts": {**info["parts"], "1": "gripper"}}) == {10: "handle", 11: "rim"}
+    with_gripper = GroundTruthInfo.from_json({"parts": {"10": "handle", "11": "rim", "1": "gripper"}})
+    assert with_gripper.part_names == {10: "handle", 11: "rim"} and with_gripper.label_ids == {0, 1, 10, 11}
+
+
+LABELS_JSON = {"object": "mug", "description": "a white mug", "parts": {"10": "handle", "11": "body"},
+               "synonyms": {"handle": ["grip"]}, "tasks": [{"task": "drink", "part": "body", "note": "kept"}],
+               "class": "touching", "labels": {"0": "background", "1": "gripper"}, "source": "a hand"}
+
+
+def test_labels_json_round_trips_through_its_model(tmp_path):
+    truth = GroundTruthInfo.from_json(LABELS_JSON)
+    assert truth.klass == "touching" and truth.phrase == "a white mug" and truth.tasks[0].part == "body"
+    assert truth.parts == {10: "handle", 11: "body"}
+    truth.save(tmp_path / GroundTruthInfo.FILE)
+    assert json.loads((tmp_path / "labels.json").read_text()) == LABELS_JSON  # same JSON, unknown keys kept
+    assert GroundTruthInfo(object="cup").to_json() == {"object": "cup"}  # nothing the caller did not give
+
+
+@pytest.mark.parametrize(("edit", "problem"), [
+    ({"parts": ["handle"]}, "'parts' must be an object {id: name}, got list"),
+    ({"parts": {"ten": "handle"}}, "'parts' key 'ten' is not an integer label id"),
+    ({"tasks": [{"task": "drink"}]}, "'tasks' must be a list of {task: .., part: ..}"),
+    ({"class": 3}, "'class' must be text"),
+])
+def test_a_bad_labels_json_names_its_problem(edit, problem):
+    with pytest.raises(ValueError, match=re.escape(f"labels.json: {problem}")):
+        GroundTruthInfo.from_json({**LABELS_JSON, **edit})
+
+
+def test_meta_json_keeps_the_ground_truth_and_reads_the_old_key():
+    from gautoao_core.reconstruct.meta import SceneMeta
+
+    old = SceneMeta.model_validate({"labels_info": LABELS_JSON})
+    assert old.ground_truth is not None and old.ground_truth.klass == "touching"
+    again = SceneMeta.model_validate(json.loads(json.dumps(old.model_dump(mode="json"))))
+    assert again.ground_truth == old.ground_truth
+
+
+def test_a_camera_knows_no_ground_truth_unless_it_says():
+    import gautoao_plugins.sim as sim
+    from mock_plugins import MockCamera, MockCameraOptions
+
+    assert MockCamera(MockCameraOptions()).ground_truth() is None  # the interface's default
+    reg = Registry()
+    reg.register_plugin(sim, "gautoao")
+    truth = reg.create("camera", "sim", {"object": "mug", "width": 64, "height": 48}).ground_truth()
+    assert isinstance(truth, GroundTruthInfo) and truth.object == "mug" and truth.part_names
 
 
 def test_lazy_factory_imports_the_implementation_on_first_build(monkeypatch):

@@ -44,7 +44,7 @@ def _overrides(cap: Path, clip: Path, dino: Path, sam: Path) -> list[str]:
             "preprocess.theta_d": 0.0, "preprocess.isolation.min_inside": 0.0,
             "preprocess.isolation.min_part_overlap": 0.0,
             "reconstruct.iterations": 20, "reconstruct.fit.downscale": 8, "reconstruct.fit.init_max_points": 1500,
-            "reconstruct.fit.densify.refine_start_iter": 1000, "reconstruct.poses.optimise_extrinsic": "false",
+            "reconstruct.fit.densify.refine_start_iter": 1000, "reconstruct.poses.extrinsic.optimise": "false",
             "reconstruct.fit.background.mode": "black", "query.heatmap_views": 1, "query.heatmap_width": 64,
             "query.two_stage.view_size": 32}
     out: list[str] = []

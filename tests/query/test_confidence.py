@@ -83,9 +83,9 @@ def test_selector_agreement_is_the_share_naming_the_part():
 def mug(tmp_path_factory):
     """The mug at a cut-down size: its full run and one rebuilt from a quarter of the training views."""
     from gautoao_core.batch.config import base_data
+    from gautoao_core.benchmarks.confidence import collect_object
     from gautoao_core.config import apply_overrides, load_config
     from gautoao_core.pipeline import run_pipeline
-    from gautoao_core.query.confidence_bench import collect_object
     from gautoao_core.registry import load_registry
 
     root = tmp_path_factory.mktemp("conf") / "mug"
@@ -123,8 +123,8 @@ def test_confidence_drops_with_a_quarter_of_the_views(mug):
 
 @pytest.mark.slow
 def test_confidence_drops_for_a_part_seen_from_one_side(mug):
+    from gautoao_core.benchmarks.confidence import variant_drops
     from gautoao_core.query.answer import run_query
-    from gautoao_core.query.confidence_bench import variant_drops
 
     sc, cfg = _context(mug)
     fitted = list(sc.fit_views)
@@ -183,7 +183,7 @@ def test_suggested_views_are_captured_and_the_old_frames_come_from_the_cache(mug
 
     root, data, reg, _ = mug
     run = root / "default"
-    task = read_capture(root / "capture", verify="none").labels_info["tasks"][1]["task"]
+    task = read_capture(root / "capture", verify="none").ground_truth.tasks[1].task
     views_file = tmp_path / "views.json"
     assert main(["suggest-views", str(run), "--task", task, "--count", "2", "--step-deg", "45", "--out", str(views_file)]) == 0
     doc = json.loads(views_file.read_text())
@@ -235,8 +235,8 @@ def test_a_low_confidence_result_gets_suggested_views_in_result_json_and_the_rep
 
 
 def test_fit_command_scores_held_out_objects(tmp_path, capsys):
+    from gautoao_core.benchmarks.confidence import RECORDS
     from gautoao_core.cli import main
-    from gautoao_core.query.confidence_bench import RECORDS
 
     rng = np.random.default_rng(1)
     recs = []

@@ -71,8 +71,8 @@ def _fit_and_score(root, optimise: bool, splatter, **fit):
     cap = read_capture(root)
     views = load_views(cap, [i for i in range(len(cap)) if i not in HELD])
     held = load_views(cap, HELD)
-    rc = load_config(data={"reconstruct": {"iterations": 300, "poses": {"optimise_extrinsic": optimise,
-                                                                        "extrinsic_from": 50, "extrinsic_lr": 3e-3},
+    rc = load_config(data={"reconstruct": {"iterations": 300, "poses": {"extrinsic": {"optimise": optimise,
+                                                                                      "from_step": 50, "lr": 3e-3}},
                                            "fit": {"checkpoint_every": 1000, **fit}}}).reconstruct
     fit, _ = fit_views(views, rc, splatter, log=lambda s: None, T_W_C=cap.T_W_C)
     T = held.T_E_C if fit.camera_correction is None else held.T_E_C @ fit.camera_correction

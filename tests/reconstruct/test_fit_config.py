@@ -8,30 +8,50 @@ import pytest
 from gautoao_core.cli import main
 from gautoao_core.config import load_config
 from gautoao_core.errors import ConfigError
-from gautoao_core.reconstruct.config import RENAMED_FIT_KEYS, SECTION_KEYS, FitConfig, FitDensifyConfig
+from gautoao_core.reconstruct.config import (
+    RENAMED_FIT_KEYS,
+    RENAMED_POSE_KEYS,
+    SECTION_KEYS,
+    FitConfig,
+    FitDensifyConfig,
+    PoseConfig,
+)
 from gautoao_core.splat.strategy import DensifyOptions
 
 
-def test_every_renamed_key_points_at_an_option_of_its_section():
-    for old, new in RENAMED_FIT_KEYS.items():
+@pytest.mark.parametrize(("model", "table"), [(FitConfig, RENAMED_FIT_KEYS), (PoseConfig, RENAMED_POSE_KEYS)])
+def test_every_renamed_key_points_at_an_option_of_its_section(model, table):
+    for old, new in table.items():
         section, leaf = new.split(".")
-        assert old not in FitConfig.model_fields, old
-        assert leaf in FitConfig.model_fields[section].annotation.model_fields, new
+        assert old not in model.model_fields, old
+        assert leaf in model.model_fields[section].annotation.model_fields, new
     for key, leaf in SECTION_KEYS.items():
         assert leaf in FitConfig.model_fields[key].annotation.model_fields
 
 
 @pytest.mark.parametrize(("data", "hint"), [
-    ({"lr_means": 1e-3}, "lr_means -> reconstruct.fit.optim.lr_means"),
-    ({"densify_from": 5, "ssim_weight": 0.1}, "ssim_weight -> reconstruct.fit.loss.ssim_weight; "
-                                              "densify_from -> reconstruct.fit.densify.refine_start_iter"),
-    ({"shading": "none"}, "shading: none -> reconstruct.fit.shading.model: none"),
-    ({"background": "black"}, "background: black -> reconstruct.fit.background.mode: black"),
+    ({"fit": {"lr_means": 1e-3}}, "reconstruct.fit.lr_means -> reconstruct.fit.optim.lr_means"),
+    ({"fit": {"densify_from": 5, "ssim_weight": 0.1}},
+     "reconstruct.fit.ssim_weight -> reconstruct.fit.loss.ssim_weight; "
+     "reconstruct.fit.densify_from -> reconstruct.fit.densify.refine_start_iter"),
+    ({"fit": {"shading": "none"}}, "reconstruct.fit.shading: none -> reconstruct.fit.shading.model: none"),
+    ({"fit": {"background": "black"}}, "reconstruct.fit.background: black -> reconstruct.fit.background.mode: black"),
+    ({"poses": {"icp_rounds": 3, "optimise_extrinsic": False}},
+     "reconstruct.poses.icp_rounds -> reconstruct.poses.icp.rounds; "
+     "reconstruct.poses.optimise_extrinsic -> reconstruct.poses.extrinsic.optimise"),
 ])
 def test_a_flat_key_fails_naming_the_new_one(data, hint):
-    with pytest.raises(ConfigError, match="options moved into sections") as exc:
-        load_config(data={"reconstruct": {"fit": data}})
+    with pytest.raises(ConfigError, match="options moved; set") as exc:
+        load_config(data={"reconstruct": data})
     assert hint in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_the_pose_sections_take_their_values():
+    poses = load_config(data={"reconstruct": {"poses": {"refine": "icp", "icp": {"rounds": 3},
+                                                        "extrinsic": {"optimise": False, "from_step": 7}}}}
+                        ).reconstruct.poses
+    assert (poses.icp.rounds, poses.icp.max_distance_m, poses.extrinsic.optimise, poses.extrinsic.from_step) == (
+        3, 0.01, False, 7)
 
 
 def test_an_old_override_exits_2_on_the_cli(capsys):

@@ -63,6 +63,6 @@ def test_the_fitter_registers_each_group_once_and_checkpoints_them(tiny_views, s
     state = torch.load(tmp_path / "ckpt.pt", weights_only=True)
     assert set(state["groups"]) == {"extrinsic"}
     assert torch.equal(state["groups"]["extrinsic"]["tensors"]["xi"], f.groups["extrinsic"].tensors["xi"].detach())
-    assert float(state["groups"]["extrinsic"]["tensors"]["xi"].abs().sum()) == 0.0  # extrinsic_from is step 100
+    assert float(state["groups"]["extrinsic"]["tensors"]["xi"].abs().sum()) == 0.0  # extrinsic.from_step is 100
     again = _fitter(views, splatter, tmp_path / "ckpt.pt")
     assert again.load_checkpoint() and again.step == 2

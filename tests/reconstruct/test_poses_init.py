@@ -99,7 +99,7 @@ def test_icp_recovers_an_injected_pose_error_on_real_depth(apc_capture):
     err = make_T(rotvec_to_matrix([0.0, 0.01, 0.005]), [0.006, -0.004, 0.003])
     T_bad = T.copy()
     T_bad[k] = err @ T[k]
-    T_ref, report = refine_icp(views, T_bad, PoseConfig(refine="icp", icp_max_distance_m=0.02, icp_rounds=2))
+    T_ref, report = refine_icp(views, T_bad, PoseConfig(refine="icp", icp={"max_distance_m": 0.02, "rounds": 2}))
     before = correction_of(T[k], T_bad[k])
     after = correction_of(T[k], T_ref[k])
     assert report[k].accepted and report[k].translation_mm > 3.0  # the reported correction is real

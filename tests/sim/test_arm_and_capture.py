@@ -79,7 +79,7 @@ def _capture(reg, out, camera=None, arm=None, steps=3):
     cam, a = make_devices(reg, camera=camera, arm=arm)
     with cam, a:
         return run_capture(cam, a, out, cam.T_W_C(), trajectory=TrajectoryOptions(steps=steps, tilt_deg=[0.0, 25.0]),
-                           loop=FAST_LOOP, labels_info=cam.labels_info(), show_progress=False)
+                           loop=FAST_LOOP, show_progress=False)
 
 
 def _without_host_times(path):
@@ -110,11 +110,11 @@ def test_same_seed_gives_the_same_capture(sim_registry, tmp_path):
     assert (a / "depth/frame_00000.png").read_bytes() != (c / "depth/frame_00000.png").read_bytes()
     assert (a / "labels/frame_00000.png").read_bytes() == (c / "labels/frame_00000.png").read_bytes()
     cap = read_capture(a)
-    assert cap.labels_info["object"] == "sunflowers" and cap.load_labels(0) is not None
+    assert cap.ground_truth.object == "sunflowers" and cap.load_labels(0) is not None
 
 
 def test_preset_shipped_in_the_package_equals_configs_copy():
-    from gautoao_core.commands.demo import preset_path
+    from gautoao_core.config import preset_path
 
     assert preset_path().read_bytes() == (REPO / "configs" / "demo.yaml").read_bytes()
 
@@ -130,10 +130,10 @@ def test_demo_preset_smoke_runs_on_a_cut_down_size(tmp_path, capsys):
     assert str(out) in printed
     cap = read_capture(out / "capture")  # full validation of every file
     assert len(cap) == 4 and cap.intrinsics.width == 80
-    info = cap.labels_info
-    assert info["description"] == "a bouquet of sunflowers"
-    assert {"task": "enjoy it", "part": "blossoms"} in info["tasks"]
-    assert {"task": "put it into the vase", "part": "stems"} in info["tasks"]
+    info = cap.ground_truth
+    assert info.description == "a bouquet of sunflowers"
+    tasks = [t.model_dump() for t in info.tasks]
+    assert {"task": "enjoy it", "part": "blossoms"} in tasks and {"task": "put it into the vase", "part": "stems"} in tasks
     labels = [cap.load_labels(i) for i in range(len(cap))]
     assert all(lab is not None and (lab >= 10).any() for lab in labels)
     assert (out / "config.yaml").exists() and (out / "run.json").exists()
@@ -145,7 +145,7 @@ def test_demo_object_option_selects_another_object(tmp_path):
     rc = main(["demo", "--out", str(tmp_path / "r"), "--object", "mug", "-o", "capture.camera.width=64",
                "-o", "capture.camera.height=48", "-o", "capture.trajectory.steps=1", "-o", "capture.trajectory.tilt_deg=[0]"])
     assert rc == 0
-    assert read_capture(tmp_path / "r" / "capture").labels_info["object"] == "mug"
+    assert read_capture(tmp_path / "r" / "capture").ground_truth.object == "mug"
     assert main(["demo", "--out", str(tmp_path / "bad"), "--object", "teapot"]) == 2
 
 

@@ -24,8 +24,8 @@ def views():
     cam, arm = make_devices(reg, camera={"width": 320, "height": 240, "world": "models"}, arm={"world": "models"})
     out = []
     with cam, arm:
-        info = cam.labels_info()
-        names = {0: "background", 1: "gripper", **{int(k): v for k, v in info["parts"].items()}}
+        info = cam.ground_truth()
+        names = {0: "background", 1: "gripper", **info.parts}
         q0 = arm.state().joints.copy()
         for k in range(8):
             q = q0.copy()
@@ -33,7 +33,7 @@ def views():
             q[4] += np.radians(25 * (k % 2))
             arm.move_joints(q)
             f = cam.read()
-            out.append(ImageInput(f.rgb, GroundTruth(f.labels, k, names, info["description"])))
+            out.append(ImageInput(f.rgb, GroundTruth(f.labels, k, names, info.description)))
     return out
 
 

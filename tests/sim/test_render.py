@@ -120,7 +120,7 @@ def test_every_object_renders_with_every_part_visible_in_some_frame(sim_registry
     cam, arm = make_devices(sim_registry, camera={"object": name, "world": name, "width": 320, "height": 240})
     seen: dict[int, int] = {}
     with cam, arm:
-        info = cam.labels_info()
+        info = cam.ground_truth()
         for tilt in (0.0, 25.0):
             for wrist in range(-150, 151, 50):
                 _turn(arm, wrist, tilt)
@@ -128,9 +128,9 @@ def test_every_object_renders_with_every_part_visible_in_some_frame(sim_registry
                 ids, counts = np.unique(f.labels, return_counts=True)
                 for i, c in zip(ids, counts, strict=True):
                     seen[int(i)] = max(seen.get(int(i), 0), int(c))
-    parts = {int(k): v for k, v in info["parts"].items()}
-    assert len(parts) >= 2 and len(info["tasks"]) >= 2
-    assert {t["part"] for t in info["tasks"]} <= set(parts.values())
+    parts = info.part_names
+    assert len(parts) >= 2 and len(info.tasks) >= 2
+    assert {t.part for t in info.tasks} <= set(parts.values())
     for k, part in parts.items():
         assert seen.get(k, 0) >= 12, f"{name}: part {part} (label {k}) never visible (max {seen.get(k, 0)} px)"
     assert seen.get(1, 0) > 0 and seen.get(0, 0) > 0  # gripper and background in view

@@ -22,18 +22,7 @@ def test_bench_splat_quick_json(capsys):
 
 
 def test_bench_is_a_group_of_subcommands(capsys):
-    from gautoao_core.commands import bench
+    from gautoao_core.benchmarks import commands
 
-    assert "splat" in bench.BENCH_SUBCOMMANDS
-    calls = []
-
-    def reg(sub):
-        p = sub.add_parser("toy")
-        p.set_defaults(func=lambda args: calls.append(1) or 0)
-
-    bench.add_bench_subcommand("toy", reg)
-    try:
-        assert main(["bench", "toy"]) == 0 and calls == [1]
-    finally:
-        bench.BENCH_SUBCOMMANDS.pop("toy")
+    assert "splat" in [c.name for c in commands()]  # the core's benchmarks, registered as plugins' are
     assert main(["bench"]) == 2

@@ -30,7 +30,7 @@ import numpy as np
 
 from ..capture import atomic_write_json, read_capture
 from ..errors import GautoaoError
-from .confidence import FEATURES, ConfidenceModel, expected_calibration_error, fit_logistic, reliability
+from ..query.confidence import FEATURES, ConfidenceModel, expected_calibration_error, fit_logistic, reliability
 
 VARIANTS = ("full", "quarter", "one-side")
 #: Azimuth window (deg) of the one-side variant's training frames.
@@ -83,20 +83,20 @@ def wrong_object_records(sc: Any, cfg: Any, world: Any, obj: str, n_views: int, 
     if world.object_info is None:
         raise GautoaoError(f"the evaluation world '{world.name}' describes no objects; wrong-object queries need it")
     names_all = list(world.objects())
-    from .answer import run_query
+    from ..query.answer import run_query
 
     here = world.object_info(obj)
-    own_part = str(here["tasks"][0]["part"])
+    own_part = here.tasks[0].part
     names = [n for n in names_all if n != obj]
     start = names_all.index(obj)
     out = []
     for other in [names[(start + k * 5) % len(names)] for k in range(others)]:
         info = world.object_info(other)
-        vocab = {str(v).lower() for v in here["parts"].values()}
-        theirs = [str(t["part"]) for t in info["tasks"] if str(t["part"]).lower() not in vocab][:1]
+        vocab = {v.lower() for v in here.parts.values()}
+        theirs = [t.part for t in info.tasks if t.part.lower() not in vocab][:1]
         for part in [own_part, *theirs]:
             for mode in ("gautoao", "langsplat"):
-                res = run_query(sc, str(info["description"]), part, cfg.query, mode=mode)
+                res = run_query(sc, str(info.phrase), part, cfg.query, mode=mode)
                 c = res.info["confidence"]
                 out.append({**tags, "mode": mode, "task": f"({other}) {part}", "part": part, "kind": "wrong-object",
                             "p": c["p"], "features": c["features"], "hits": [False] * n_views})
@@ -116,8 +116,8 @@ def collect_object(data: dict[str, Any], registry: Any, root: Path, obj: str, st
     world: the evaluation world the object comes from (None: the only installed one)."""
     from ..config import load_config, resolve
     from ..pipeline import run_pipeline
-    from .evaluate import evaluate_run, held_out, mark_held_out
-    from .stage import scene_context
+    from ..query.evaluate import evaluate_run, held_out, mark_held_out
+    from ..query.stage import scene_context
 
     cap = read_capture(Path(data["capture"]["input"]), verify="none")
     views = held_out(len(cap), every)
