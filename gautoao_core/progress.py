@@ -1,4 +1,5 @@
-"""Progress bars for long work (tqdm), quiet when not attached to a terminal or when disabled."""
+"""Progress bars for long work (tqdm), quiet when not attached to a terminal, under ``gautoao -q``
+or when disabled."""
 
 from __future__ import annotations
 
@@ -6,6 +7,8 @@ import os
 import sys
 from collections.abc import Iterable
 from typing import TypeVar
+
+from .logs import quiet
 
 T = TypeVar("T")
 
@@ -16,7 +19,7 @@ NO_PROGRESS_ENV = "GAUTOAO_NO_PROGRESS"
 def progress(items: Iterable[T], *, desc: str = "", unit: str = "it", total: int | None = None,
              disable: bool = False) -> Iterable[T]:
     """Wrap ``items`` in a tqdm bar on stderr; a plain iterator when disabled."""
-    if disable or os.environ.get(NO_PROGRESS_ENV) or not sys.stderr.isatty():
+    if disable or quiet() or os.environ.get(NO_PROGRESS_ENV) or not sys.stderr.isatty():
         return items
     from tqdm import tqdm
 
