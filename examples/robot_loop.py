@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 from dataclasses import dataclass
 from importlib import resources
@@ -124,8 +125,7 @@ def robot_loop(args: argparse.Namespace) -> LoopResult:
     config = args.config or Path(str(resources.files("gautoao_core") / "presets" / "demo.yaml"))
     out = Path(args.out)
     if not args.skip_build:
-        run(config, out, overrides=[*args.override, "stages=[capture,preprocess,reconstruct]"],
-            log=(lambda m: None) if args.json else print)
+        run(config, out, overrides=[*args.override, "stages=[capture,preprocess,reconstruct]"])
     scene = Scene.load(out, overrides=args.override)
     cfg = resolve(scene.config, scene.registry, stages=["capture"])
     plugin = cfg.capture.arm.plugin
@@ -170,6 +170,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    # the library only logs (logger "gautoao"); a program shows what it wants of it
+    logging.basicConfig(level=logging.WARNING if args.json else logging.INFO, format="%(name)s: %(message)s")
     try:
         res = robot_loop(args)
     except GautoaoError as exc:

@@ -8,14 +8,16 @@
     ans = scene.answer("a bouquet of sunflowers", "put it into the vase", T_W_E=arm_pose)
     print(ans.part, ans.T_E_O, ans.T_W_O)                        # nothing was written
 
-See docs/python-api.md. Every error is a :class:`~gautoao_core.errors.GautoaoError` subclass.
+See docs/python-api.md. Every error is a :class:`~gautoao_core.errors.GautoaoError` subclass. The API
+prints nothing: progress goes to the ``gautoao`` logger (``logging.basicConfig(level=logging.INFO)``
+shows it; :mod:`gautoao_core.logs`).
 """
 
 from __future__ import annotations
 
 import time
 from collections import OrderedDict
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,6 +26,7 @@ import numpy as np
 
 from .config import RunConfig, load_config, resolve
 from .errors import ConfigError, GautoaoError, ShapeError
+from .logs import get_logger
 from .pipeline import RunContext, run_pipeline
 from .query.answer import SceneContext, run_query, slug, write_result
 from .query.confidence import selector_agreement
@@ -35,6 +38,7 @@ from .types import check_shape
 
 #: The stages :meth:`Scene.load` resolves the config for (capture needs no devices to answer).
 _QUERY_STAGES = ["preprocess", "reconstruct", "query"]
+_query_log = get_logger("gautoao.query")  # the task lines are the query stage's
 
 
 @dataclass(frozen=True)
@@ -251,10 +255,11 @@ class Scene:
                       pose=pose, query=res)
 
     def answer_tasks(self, tasks: Sequence[tuple[str, str | None]] | None = None, *, object: str | None = None,
-                     T_W_E: Any = None, out: str | Path, log: Callable[[str], None] = print) -> list[ResultRecord]:
+                     T_W_E: Any = None, out: str | Path) -> list[ResultRecord]:
         """Answer several tasks and write ``out/results/<task>/`` for each (the query stage and
         `gautoao query`). tasks: (task, forced part or None) pairs; None = the config's
-        ``query.tasks``, else the capture's labelled tasks. Returns the result.json records."""
+        ``query.tasks``, else the capture's labelled tasks. Returns the result.json records; logs one
+        line per task on ``gautoao.query``."""
         todo = list(tasks) if tasks is not None else self.configured_tasks()
         if not todo:
             raise GautoaoError("query: no tasks; list them under query.tasks (or pass --task), or use a capture "
@@ -265,8 +270,8 @@ class Scene:
             ans = self._answer(object, task, T_W_E=T_W_E, part=forced, log_path=results_dir / "selection_log.jsonl")
             results.append(self._write(ans, results_dir / slug(task)))
             o = ans.T_E_O[:3, 3] * 100
-            log(f"task '{task}': part '{ans.part}' ({len(ans.indices)} Gaussians, confidence "
-                f"{ans.confidence:.2f}), origin in E [{o[0]:+.1f}, {o[1]:+.1f}, {o[2]:+.1f}] cm")
+            _query_log.info(f"task '{task}': part '{ans.part}' ({len(ans.indices)} Gaussians, confidence "
+                            f"{ans.confidence:.2f}), origin in E [{o[0]:+.1f}, {o[1]:+.1f}, {o[2]:+.1f}] cm")
         return results
 
     def configured_tasks(self) -> list[tuple[str, str | None]]:
@@ -299,7 +304,7 @@ def load_context(ctx: RunContext, scene_dir: Path) -> SceneContext:
 
 
 def run(config: str | Path | RunConfig | Mapping[str, Any], out: str | Path, *, overrides: Sequence[str] = (),
-        registry: Any = None, log: Callable[[str], None] = print, resume: bool = False) -> RunContext:
+        registry: Any = None, resume: bool = False) -> RunContext:
     """Run a config's stages into the run folder ``out`` (as `gautoao run CONFIG --out OUT`).
 
     config: a YAML path, a loaded :class:`RunConfig`, or a mapping of sections. Returns the run's
@@ -317,4 +322,4 @@ def run(config: str | Path | RunConfig | Mapping[str, Any], out: str | Path, *, 
         from .registry import load_registry
 
         registry = load_registry()
-    return run_pipeline(cfg, registry, out, log=log, resume=resume)
+    return run_pipeline(cfg, registry, out, resume=resume)

@@ -15,7 +15,10 @@ from typing import TypeVar
 
 import numpy as np
 
+from .logs import get_logger
+
 T = TypeVar("T")
+log = get_logger("gautoao.cache")
 
 #: What numpy, scipy and json raise on a damaged or foreign file (BadZipFile is no OSError; a
 #: pickled array under allow_pickle=False, bad UTF-8 and bad JSON are ValueErrors).
@@ -27,8 +30,8 @@ class StaleCache(ValueError):
     """Raised by a cache reader for a file that reads but does not fit (wrong shape or type)."""
 
 
-def read_cache(path: Path, read: Callable[[Path], T], log: Callable[[str], None] | None = print) -> T | None:
-    """``read(path)``, or None when the file is absent or does not read (then noted through ``log``).
+def read_cache(path: Path, read: Callable[[Path], T]) -> T | None:
+    """``read(path)``, or None when the file is absent or does not read (then a warning on ``gautoao.cache``).
 
     ``read`` returns None for a well-formed cache of other inputs (a key mismatch: no note) and
     raises any of :data:`UNREADABLE` (or :class:`StaleCache`) for a damaged one.
@@ -38,8 +41,7 @@ def read_cache(path: Path, read: Callable[[Path], T], log: Callable[[str], None]
     try:
         return read(path)
     except UNREADABLE as exc:
-        if log is not None:
-            log(f"cache {path} does not read ({type(exc).__name__}); rebuilding it")
+        log.warning(f"cache {path} does not read ({type(exc).__name__}); rebuilding it")
         return None
 
 

@@ -27,6 +27,9 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from .errors import ConfigError, GautoaoError
 from .geometry import invert, make_T, rigidity_error
+from .logs import get_logger
+
+log = get_logger(__name__)
 
 CALIBRATION_FORMAT = "gautoao-calibration"
 
@@ -225,7 +228,7 @@ class CalibrationRun:
 
 
 def run_calibration(camera: Any, arm: Any, opts: CalibrationOptions, loop: Any, *,
-                    images_dir: Path | None = None, log: Any = print, dry_run: bool = False) -> CalibrationRun:
+                    images_dir: Path | None = None, dry_run: bool = False) -> CalibrationRun:
     """Visit the poses with connected devices, detect the board, solve. Returns to the start pose.
 
     ``dry_run`` (the arm only prints its motions): the poses are checked and visited, nothing is
@@ -267,9 +270,9 @@ def run_calibration(camera: Any, arm: Any, opts: CalibrationOptions, loop: Any, 
                 T_W_E.append(np.asarray(state.T_W_E, dtype=np.float64))
                 T_C_B.append(view.T_C_B)
                 rec.update(T_C_B=view.T_C_B.tolist(), corners=view.n_corners, reproj_px=view.reproj_px)
-                log(f"pose {k}: board found, {view.n_corners} corners, reprojection {view.reproj_px:.2f} px")
+                log.info(f"pose {k}: board found, {view.n_corners} corners, reprojection {view.reproj_px:.2f} px")
             else:
-                log(f"pose {k}: no board (fewer than {opts.min_corners} corners)")
+                log.info(f"pose {k}: no board (fewer than {opts.min_corners} corners)")
             views.append(rec)
         arm.move_joints(q0, loop.speed, loop.acceleration)
     except BaseException:

@@ -35,7 +35,10 @@ from .capture import atomic_write_bytes
 from .config import STAGES, RunConfig, resolve, resolve_path, to_dict
 from .errors import FolderError, GautoaoError
 from .folders import RUN_ENTRIES, check_output_dir, folder_lock, make_dir
+from .logs import get_logger
 from .records import StageRecord
+
+log = get_logger(__name__)
 
 #: stage name -> "module:function"; each function takes a RunContext.
 STAGE_FUNCTIONS = {
@@ -48,12 +51,12 @@ STAGE_FUNCTIONS = {
 
 @dataclass
 class RunContext:
-    """What a stage gets: the resolved config, the registry, the run folder, a log."""
+    """What a stage gets: the resolved config, the registry, the run folder (stages log through
+    their module's logger, :mod:`gautoao_core.logs`)."""
 
     cfg: RunConfig
     registry: Any
     run_dir: Path
-    log: Callable[[str], None] = print
     timings: dict[str, float] = field(default_factory=dict)
     resume: bool = False
 
@@ -86,19 +89,20 @@ def _stage_fn(name: str) -> Callable[[RunContext], Any]:
     return getattr(module, fn)
 
 
-def run_pipeline(cfg: RunConfig, registry: Any, run_dir: str | Path, *, log: Callable[[str], None] = print,
-                 resume: bool = False) -> RunContext:
+def run_pipeline(cfg: RunConfig, registry: Any, run_dir: str | Path, *, resume: bool = False) -> RunContext:
     """Resolve the config, check and lock the run folder, write the config into it, and run its
-    stages in order (the lock is held until the last stage ends)."""
+    stages in order (the lock is held until the last stage ends). Each stage logs ``[stage] ...`` and
+    ``[stage] done in S s`` on the logger ``gautoao.<stage>``."""
     resolve(cfg, registry)
     order = [s for s in STAGES if s in cfg.stages]
-    ctx = RunContext(cfg, registry, Path(run_dir), log=log, resume=resume)
+    ctx = RunContext(cfg, registry, Path(run_dir), resume=resume)
     check_output_dir(ctx.run_dir, RUN_ENTRIES, "run")
     make_dir(ctx.run_dir)
     with folder_lock(ctx.run_dir):
         _preflight(ctx, order)  # every refusal a stage can know of before the config is written
         try:
             atomic_write_bytes(ctx.run_dir / "config.yaml", yaml.safe_dump(to_dict(cfg), sort_keys=False).encode())
+            log.debug(f"run folder {ctx.run_dir}: stages {', '.join(order)}, resolved config in config.yaml")
             _run_stages(ctx, order)
         except OSError as exc:  # a file of the run is not what it should be, or the disk refuses
             where = exc.filename2 or exc.filename or ctx.run_dir  # a rename names its target second
@@ -115,15 +119,16 @@ def _preflight(ctx: RunContext, order: Sequence[str]) -> None:
 
 
 def _run_stages(ctx: RunContext, order: Sequence[str]) -> None:
-    log = ctx.log
     for name in order:
         fn = _stage_fn(name)
+        stage_log = get_logger(f"gautoao.{name}")
         t0 = time.perf_counter()
-        log(f"[{name}] ...")
+        stage_log.info("...")
         fn(ctx)
         ctx.timings[name] = round(time.perf_counter() - t0, 3)
-        log(f"[{name}] done in {ctx.timings[name]:.1f} s")
+        stage_log.info(f"done in {ctx.timings[name]:.1f} s")
         _write_run_json(ctx, order)
+        log.debug(f"{RunRecord.FILE} records {name}")
 
 
 #: Version of the run.json layout; readers refuse a newer one.

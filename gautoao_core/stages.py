@@ -24,7 +24,9 @@ from .capture import SIDECAR, TRANSFORMS, atomic_write_json, read_capture
 from .config import resolve_path
 from .errors import CaptureError, ConfigError
 from .folders import CAPTURE_ENTRIES, check_output_dir, folder_lock, make_dir
+from .logs import get_logger
 
+log = get_logger("gautoao.capture")  # the capture stage's lines are tagged [capture]
 SUMMARY_FILE = "capture_summary.json"
 
 
@@ -79,7 +81,7 @@ def capture_stage(ctx: Any) -> Any:
     out: Path = ctx.capture_dir
     if cc.input is not None:
         cap = read_capture(out)
-        ctx.log(f"capture: using the existing capture {out} ({len(cap)} frames); no device is used")
+        log.info(f"using the existing capture {out} ({len(cap)} frames); no device is used")
         return cap
     if cc.T_W_C is not None or cc.T_W_C_file is not None:  # a bad calibration file fails before any motion
         resolve_T_W_C(cc, ctx.cfg, None)
@@ -115,10 +117,10 @@ def _capture(ctx: Any, out: Path) -> Any:
     finally:
         if summary is not None:
             for line in summary.lines():
-                ctx.log(line)
+                log.info(line)
             if out.exists():
                 try:
                     atomic_write_json(out / SUMMARY_FILE, summary.to_json())
                 except OSError as exc:  # a full disk must not hide the capture's own error
-                    ctx.log(f"capture: could not write {out / SUMMARY_FILE} ({exc.strerror or exc})")
+                    log.warning(f"could not write {out / SUMMARY_FILE} ({exc.strerror or exc})")
     return summary

@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import copy
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 from ..capture import atomic_write_bytes
 from ..config import apply_overrides, load_config
 from ..errors import GautoaoError
+from ..logs import get_logger
 from ..pipeline import config_digest, read_run_record
 from ..progress import progress
 from .config import Manifest, base_data
@@ -18,6 +19,7 @@ from .runner import Backend
 from .summary import BatchSummary, summarise, write_summary
 from .task import BATCH_STAGES, RECORD_FILE, CaptureJob, CaptureRecord, run_capture
 
+log = get_logger(__name__)
 #: Least seconds between two summary rewrites while tasks finish (the last one is always written):
 #: a summary of 10,000 captures is megabytes, rewritten on every finish it would cost gigabytes.
 SUMMARY_EVERY_S = 2.0
@@ -83,8 +85,7 @@ def _failed(job: CaptureJob, error: str, detail: str | None) -> CaptureRecord:
                          timings_s=run.timings_s if run else {}, config_sha256=job.config_sha256)
 
 
-def run_batch(jobs: list[CaptureJob], out: Path, backend: Backend, *, resume: bool = False,
-              log: Callable[[str], None] = print) -> BatchSummary:
+def run_batch(jobs: list[CaptureJob], out: Path, backend: Backend, *, resume: bool = False) -> BatchSummary:
     """Run every job not finished yet; returns the final summary (also in out/summary.json, .md)."""
     out.mkdir(parents=True, exist_ok=True)
     records: dict[str, CaptureRecord] = {}
@@ -97,7 +98,7 @@ def run_batch(jobs: list[CaptureJob], out: Path, backend: Backend, *, resume: bo
                                                   config_sha256=job.config_sha256)
     todo = [(j.name, j) for j in jobs if records[j.name].status == "pending"]
     if len(todo) < len(jobs):
-        log(f"[batch] resume: {len(jobs) - len(todo)} of {len(jobs)} captures are complete, running {len(todo)}")
+        log.info(f"resume: {len(jobs) - len(todo)} of {len(jobs)} captures are complete, running {len(todo)}")
     by_name = {j.name: j for j in jobs}
     summary = summarise(list(records.values()), backend.name)
     write_summary(out, summary)
@@ -105,10 +106,10 @@ def run_batch(jobs: list[CaptureJob], out: Path, backend: Backend, *, resume: bo
     for name, outcome in progress(backend.map(run_capture, todo), total=len(todo), desc="batch", unit="capture"):
         if outcome.ok:
             records[name] = outcome.value
-            log(f"[batch] {name}: ok ({len(outcome.value.answers)} answers, {outcome.value.seconds:.0f} s)")
+            log.info(f"{name}: ok ({len(outcome.value.answers)} answers, {outcome.value.seconds:.0f} s)")
         else:
             records[name] = _failed(by_name[name], outcome.error or "failed", outcome.detail)
-            log(f"[batch] {name}: failed: {outcome.error}")
+            log.warning(f"{name}: failed: {outcome.error}")
         summary = summarise(list(records.values()), backend.name)
         if time.monotonic() - written >= SUMMARY_EVERY_S:
             write_summary(out, summary)

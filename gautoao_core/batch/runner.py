@@ -17,8 +17,10 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from ..errors import GautoaoError, MissingDependencyError
+from ..logs import get_logger
 from .config import BatchConfig, LocalCluster
 
+log = get_logger(__name__)
 #: Errors worth retrying inside a task: the same input may succeed a moment later.
 TRANSIENT: tuple[type[BaseException], ...] = (OSError,)
 
@@ -131,7 +133,7 @@ def _init_kwargs(address: str | None, local: LocalCluster) -> dict[str, Any]:
             "object_store_memory": local.object_store_mb * 2**20}
 
 
-def make_backend(ray_address: str | None, opts: BatchConfig, log: Callable[[str], None] = print) -> Backend:
+def make_backend(ray_address: str | None, opts: BatchConfig) -> Backend:
     """``none`` -> in-process; ``None``/``local`` -> a local Ray cluster (in-process with a note when ray is
     not installed); anything else -> the Ray cluster at that address (``auto``, ``HOST:PORT``, ``ray://...``)."""
     if ray_address == "none":
@@ -142,7 +144,7 @@ def make_backend(ray_address: str | None, opts: BatchConfig, log: Callable[[str]
     except ImportError:
         if not local:
             raise MissingDependencyError("ray", "ray", f"--ray {ray_address}") from None
-        log("note: ray is not installed, so the captures run one after another in this process; "
-            "pip install 'gautoao[ray]' to spread them over a cluster")
+        log.warning("ray is not installed, so the captures run one after another in this process; "
+                    "pip install 'gautoao[ray]' to spread them over a cluster")
         return InProcess(opts)
     return RayBackend(opts, None if local else ray_address)

@@ -17,6 +17,7 @@ from pydantic import BaseModel, Field
 
 from ..capture import atomic_write_bytes, atomic_write_json
 from ..errors import GautoaoError
+from ..logs import detail, to_file
 
 #: The stages a batch task runs (the capture folder exists already).
 BATCH_STAGES = ["preprocess", "reconstruct", "query"]
@@ -80,33 +81,34 @@ def read_answers(run_dir: Path, tasks: list[str]) -> list[Answer]:
 
 
 def run_capture(job: CaptureJob) -> CaptureRecord:
-    """Run the batch stages on one capture into ``job.run_dir``; evaluate when it has labels."""
+    """Run the batch stages on one capture into ``job.run_dir``; evaluate when it has labels. The stages'
+    log lines go to ``job.run_dir/batch.log``."""
+    t0 = time.perf_counter()
+    run_dir = Path(job.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / RECORD_FILE).unlink(missing_ok=True)
+    atomic_write_json(run_dir / TASK_FILE, {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time()})
+    # the task's own log, beside its outputs (a worker's stderr is not the user's; in process only -v shows it)
+    with to_file(run_dir / "batch.log"), detail():
+        return _run_stages(job, run_dir, t0)
+
+
+def _run_stages(job: CaptureJob, run_dir: Path, t0: float) -> CaptureRecord:
     from ..capture import read_capture
     from ..config import load_config, resolve
     from ..pipeline import read_run_record, run_pipeline
     from ..query.evaluate import evaluate_run, held_out, mark_held_out, summarise_tasks
     from ..registry import load_registry
 
-    t0 = time.perf_counter()
-    run_dir = Path(job.run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / RECORD_FILE).unlink(missing_ok=True)
-    atomic_write_json(run_dir / TASK_FILE, {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time()})
-    lines: list[str] = []
-
-    def log(msg: str) -> None:  # the task's own log, beside its outputs (worker stdout is not the user's)
-        lines.append(msg)
-        atomic_write_bytes(run_dir / "batch.log", ("\n".join(lines) + "\n").encode(), durable=False)
-
     cap = read_capture(job.capture, verify="none")
     labelled = job.holdout_every > 0 and bool((cap.labels_info or {}).get("tasks"))
     reg = load_registry()
-    run_pipeline(load_config(data={**job.config, "stages": ["preprocess"]}), reg, run_dir, log=log)
+    run_pipeline(load_config(data={**job.config, "stages": ["preprocess"]}), reg, run_dir)
     views = held_out(len(cap), job.holdout_every) if labelled else []
     if views:
         mark_held_out(run_dir / "preprocess", views)
     cfg = load_config(data={**job.config, "stages": ["reconstruct", "query"]})
-    run_pipeline(cfg, reg, run_dir, log=log)
+    run_pipeline(cfg, reg, run_dir)
     answers = read_answers(run_dir, _task_list(cfg, cap.labels_info))
     evaluation = None
     if labelled:

@@ -16,6 +16,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ..logs import detail
+
 OBJECTS = ("mug", "hammer", "knife", "screwdriver", "spray_bottle", "sunflowers")
 SMALL = ["reconstruct.iterations=10", "reconstruct.fit.init_max_points=800", "reconstruct.fit.shading.model=none",
          "query.heatmap_views=0", "reconstruct.splatter={plugin: cpu, threads: 1}"]
@@ -34,7 +36,8 @@ def _captures(root: Path, objects: tuple[str, ...]) -> list[Path]:
         data = apply_overrides(base_data(None), ["stages=[capture]", f"capture.camera.object={obj}",
                                                  "capture.camera.width=64", "capture.camera.height=48",
                                                  "capture.trajectory.steps=4"])
-        run_pipeline(load_config(data=data), load_registry(), root / f"{obj}-run", log=lambda m: None)
+        with detail():  # the stages' own lines show at -v
+            run_pipeline(load_config(data=data), load_registry(), root / f"{obj}-run")
         shutil.move(root / f"{obj}-run" / "capture", root / obj)
         out.append(root / obj)
     return out
@@ -47,7 +50,8 @@ def _batch(captures: list[Path], out: Path, backend: Any) -> tuple[float, float]
 
     jobs = plan_jobs(Manifest(captures=[CaptureEntry(path=p) for p in captures]), out, SMALL)
     t0 = time.perf_counter()
-    summary = run_batch(jobs, out, backend, log=lambda m: None)
+    with detail():
+        summary = run_batch(jobs, out, backend)
     wall = time.perf_counter() - t0
     bad = [c.name for c in summary.captures if c.status != "ok"]
     if bad:

@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -48,12 +47,11 @@ def _main(args: argparse.Namespace) -> int:
     over += frame_overrides(args.frames) + size_overrides(args.size)
     if args.object:
         over[:0] = [f"capture.camera.object={args.object}", "query.tasks=null"]
-    log = lambda s: print(s, file=sys.stderr)  # noqa: E731 - stdout carries the JSON only
-    if args.out is not None:
-        result = run(over, args.out, log=log)
+    if args.out is not None:  # the stages log to stderr; stdout carries the JSON only
+        result = run(over, args.out)
     else:
         with tempfile.TemporaryDirectory(prefix="gautoao-bench-e2e-") as tmp:
-            result = run(over, Path(tmp) / "run", log=log)
+            result = run(over, Path(tmp) / "run")
     text = json.dumps(result, indent=2)
     print(text)
     if args.json_file is not None:
@@ -85,7 +83,7 @@ def size_overrides(size: str | None) -> list[str]:
     return [f"capture.camera.width={int(w)}", f"capture.camera.height={int(h)}"]
 
 
-def run(overrides: list[str], run_dir: Path, *, log: Any = print) -> dict[str, Any]:
+def run(overrides: list[str], run_dir: Path) -> dict[str, Any]:
     """Run the demo preset's stages one by one into ``run_dir`` and return the timing record."""
     from gautoao_core.commands.demo import preset_path
     from gautoao_core.config import load_config
@@ -101,7 +99,7 @@ def run(overrides: list[str], run_dir: Path, *, log: Any = print) -> dict[str, A
         for name in (s for s in STAGE_ORDER if s in cfg.stages):
             w, c = time.perf_counter(), time.process_time()
             n_compiled, t_compiled = len(compiled.records), compiled.seconds
-            run_pipeline(cfg.model_copy(update={"stages": [name]}), registry, run_dir, log=log)
+            run_pipeline(cfg.model_copy(update={"stages": [name]}), registry, run_dir)
             stages[name] = {"wall_s": round(time.perf_counter() - w, 3), "cpu_s": round(time.process_time() - c, 3),
                             "kernels_compiled": len(compiled.records) - n_compiled,
                             "compile_s": round(compiled.seconds - t_compiled, 3)}

@@ -25,12 +25,15 @@ import argparse
 import copy
 import json
 import shutil
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..logs import cli_logging, detail, get_logger
+
+log = get_logger("gautoao.bench.next_views")
 OBJECTS = ("mug", "hammer", "knife", "screwdriver")
 SEEDS = (0, 1, 2)
 STRATEGIES = ("suggested", "random", "even")
@@ -91,9 +94,10 @@ def _build(data: dict[str, Any], registry: Any, run_dir: Path, cap_dir: Path, te
     d["capture"]["input"] = str(cap_dir)
     if cache_from is not None and not (run_dir / "preprocess").exists():
         shutil.copytree(cache_from / "preprocess", run_dir / "preprocess")  # the per-frame cache of the sparse run
-    run_pipeline(load_config(data={**d, "stages": ["preprocess"]}), registry, run_dir, log=lambda m: None)
-    mark_held_out(run_dir / "preprocess", test)
-    run_pipeline(load_config(data={**d, "stages": ["reconstruct"]}), registry, run_dir, log=lambda m: None)
+    with detail():  # the stages' own lines show at -v
+        run_pipeline(load_config(data={**d, "stages": ["preprocess"]}), registry, run_dir)
+        mark_held_out(run_dir / "preprocess", test)
+        run_pipeline(load_config(data={**d, "stages": ["reconstruct"]}), registry, run_dir)
 
 
 def _score(data: dict[str, Any], registry: Any, run_dir: Path, cap_dir: Path, test: list[int], task: str
@@ -121,8 +125,7 @@ def _strategy_views(name: str, doc: dict[str, Any], cands: list[Any], rng: np.ra
     return _relative_poses(q0, wrist, tilt_joint, [(mids[k % len(mids)], tilts[k % len(tilts)]) for k in range(K)])
 
 
-def measure(obj: str, seed: int, out: Path, overrides: Sequence[str] = (), log: Callable[[str], None] = print
-            ) -> list[dict[str, Any]]:
+def measure(obj: str, seed: int, out: Path, overrides: Sequence[str] = ()) -> list[dict[str, Any]]:
     """Rows (object, seed, strategy, miou, accuracy, confidence) for one object and seed; 'before' is the sparse run."""
     import yaml
 
@@ -159,7 +162,7 @@ def measure(obj: str, seed: int, out: Path, overrides: Sequence[str] = (), log: 
     task = ans.task
     rows = [{"object": obj, "seed": seed, "strategy": "before", "frames": n_sparse, "task": task,
              **_score(data, registry, sparse_run, base_cap, test, task)}]
-    log(f"[next_views] {obj} seed {seed} before: {rows[-1]}")
+    log.info(f"{obj} seed {seed} before: {rows[-1]}")
     doc = suggest_for_answer(scene, ans, K)
     cap = read_capture(base_cap, verify="none")
     fit = [i for i in range(len(cap)) if i not in test]
@@ -177,7 +180,7 @@ def measure(obj: str, seed: int, out: Path, overrides: Sequence[str] = (), log: 
         _build(data, registry, run_dir, cap_dir, test, sparse_run)
         rows.append({"object": obj, "seed": seed, "strategy": name, "frames": n_sparse + K, "task": task,
                      **_score(data, registry, run_dir, cap_dir, test, task)})
-        log(f"[next_views] {obj} seed {seed} {name}: {rows[-1]}")
+        log.info(f"{obj} seed {seed} {name}: {rows[-1]}")
     return rows
 
 
@@ -201,14 +204,14 @@ def table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def run_all(objects: Sequence[str], seeds: Sequence[int], out: Path, overrides: Sequence[str] = (),
-            log: Callable[[str], None] = print) -> list[dict[str, Any]]:
+def run_all(objects: Sequence[str], seeds: Sequence[int], out: Path,
+            overrides: Sequence[str] = ()) -> list[dict[str, Any]]:
     from ..capture import atomic_write_json
 
     rows: list[dict[str, Any]] = []
     for seed in seeds:
         for obj in objects:
-            rows += measure(obj, seed, out, overrides, log)
+            rows += measure(obj, seed, out, overrides)
             atomic_write_json(out / "next_views.json", {"small": SMALL, "k": K, "rows": rows})
     (out / "next_views.md").write_text(table(rows))
     return rows
@@ -219,8 +222,7 @@ def run(json: bool = False, quick: bool = False) -> list[dict[str, Any]]:
     from ..commands._common import default_run_dir
 
     out = default_run_dir("bench-next-views")
-    rows = run_all(OBJECTS[:1] if quick else OBJECTS, SEEDS[:1] if quick else SEEDS, out,
-                   log=(lambda m: None) if json else print)
+    rows = run_all(OBJECTS[:1] if quick else OBJECTS, SEEDS[:1] if quick else SEEDS, out)
     if not json:
         print(table(rows), end="")
         print(f"saved: {out / 'next_views.json'}")
@@ -234,7 +236,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("-o", "--override", action="append", default=[], metavar="KEY=VALUE")
     args = p.parse_args(argv)
-    rows = run_all(args.objects, args.seeds, args.out, args.override, log=lambda m: print(m, flush=True))
+    with cli_logging():  # run as a script: its progress lines on stderr, as under `gautoao bench`
+        rows = run_all(args.objects, args.seeds, args.out, args.override)
     print(table(rows), end="")
     return 0
 

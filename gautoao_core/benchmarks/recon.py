@@ -32,10 +32,9 @@ def run(json: bool = False, quick: bool = False, out: str | None = None) -> list
                  "reconstruct.iterations=50", "reconstruct.lift.ae_iterations=50", "reconstruct.lift.latent_iterations=20"]
     over += ["reconstruct.lift.mode=both"]
     cfg = load_config(preset_path(), over)
-    quiet = (lambda s: None) if json else print
     t0 = time.perf_counter()
     if not (work / "preprocess" / "frames.json").exists():
-        run_pipeline(cfg, registry, work, log=quiet)
+        run_pipeline(cfg, registry, work)
     t_inputs = time.perf_counter() - t0
     resolve(cfg, registry, stages=["reconstruct"])
     from gautoao_core.capture import read_capture
@@ -43,7 +42,7 @@ def run(json: bool = False, quick: bool = False, out: str | None = None) -> list
     cap = read_capture(work / "capture", verify="header")
     t0 = time.perf_counter()
     res = build_scene(cap, cfg.reconstruct, registry, scene_dir=work / "scene", preprocess_dir=work / "preprocess",
-                      seed=cfg.seed, log=quiet)
+                      seed=cfg.seed)
     wall = time.perf_counter() - t0
     t = res.timings
     # The stage as a learning-free run waits for it: the whole wall time but the LangSplat lifting

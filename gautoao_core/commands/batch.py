@@ -42,6 +42,7 @@ def _run(args: argparse.Namespace) -> int:
     from gautoao_core import batch as b
     from gautoao_core.config import _format
     from gautoao_core.errors import ConfigError, GautoaoError
+    from gautoao_core.logs import get_logger
 
     if args.resume and args.out is None:
         raise GautoaoError("batch --resume needs --out DIR, the batch folder to continue")
@@ -56,11 +57,10 @@ def _run(args: argparse.Namespace) -> int:
         raise ConfigError("batch: " + "; ".join(_format(exc))) from None
     out = (args.out or default_run_dir("batch")).resolve()
     jobs = b.plan_jobs(manifest, out, args.override)
-    say = (lambda m: None) if args.json else (lambda m: print(m, flush=True))
-    backend = b.make_backend(args.ray, manifest.batch, log=say)
+    backend = b.make_backend(args.ray, manifest.batch)
     try:
-        say(f"[batch] {len(jobs)} captures -> {out} ({backend.name})")
-        summary = b.run_batch(jobs, out, backend, resume=args.resume, log=say)
+        get_logger("gautoao.batch").info(f"{len(jobs)} captures -> {out} ({backend.name})")
+        summary = b.run_batch(jobs, out, backend, resume=args.resume)
     finally:
         backend.close()
     if args.json:

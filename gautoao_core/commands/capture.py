@@ -96,7 +96,9 @@ def _run_poses(args: argparse.Namespace) -> int:
     from gautoao_core.capture import POSE_SOURCE_KEY, read_capture, require_new_output, write_posed_capture
     from gautoao_core.config import apply_overrides
     from gautoao_core.errors import ConfigError
+    from gautoao_core.logs import get_logger
 
+    log = get_logger("gautoao.capture")
     if args.src is None:
         raise ConfigError("usage: gautoao capture poses SRC --out DST [--estimator NAME] [--set KEY=VALUE ...]")
     if args.resume or args.override or args.views:
@@ -112,11 +114,11 @@ def _run_poses(args: argparse.Namespace) -> int:
     except pydantic.ValidationError as exc:
         raise ConfigError(f"--set: invalid options for pose_estimator '{args.estimator}': {exc}") from None
     estimator = reg.create("pose_estimator", args.estimator, opts)
-    print(f"[capture poses] {len(cap)} frames from {args.src}; estimator {args.estimator}")
+    log.info(f"poses: {len(cap)} frames from {args.src}; estimator {args.estimator}")
     result = estimator.estimate(cap).validate(len(cap))
     report = result.report
     if report.get("warning"):
-        print(f"warning: {report['warning']}")
+        log.warning(report["warning"])
     source = {"estimator": args.estimator, "options": opts.model_dump(mode="json"), "source_capture": str(args.src),
               "source_had_poses": [f.T_E_C is not None for f in cap.frames].count(True), "report": report}
     write_posed_capture(cap, np.nan_to_num(result.T_E_C), result.registered, args.out, json.loads(json.dumps(source)))

@@ -60,6 +60,7 @@ def _collect(args: argparse.Namespace) -> int:
     from gautoao_core.capture import atomic_write_json
     from gautoao_core.config import apply_overrides, load_config
     from gautoao_core.errors import GautoaoError
+    from gautoao_core.logs import detail
     from gautoao_core.pipeline import run_pipeline
     from gautoao_core.query.confidence_bench import RECORDS, VARIANTS, collect_object
     from gautoao_core.query.eval_runner import QUICK
@@ -80,12 +81,13 @@ def _collect(args: argparse.Namespace) -> int:
         cap = out / obj / "capture"
         if not (cap / "transforms.json").exists():
             data = apply_overrides(copy.deepcopy(base), [*world.capture_overrides(obj), "stages=[capture]"])
-            run_pipeline(load_config(data=data), reg, out / obj, log=lambda m: None)
+            with detail():  # the capture's own lines show at -v
+                run_pipeline(load_config(data=data), reg, out / obj)
         for sname in args.strengths or list(STRENGTHS):
             data = world.with_strength(base, STRENGTHS[sname])
             data.setdefault("capture", {})["input"] = str(cap)
             records += collect_object(data, reg, out / obj, obj, sname, every=args.every,
-                                      variants=args.variants or VARIANTS, world=world.name, log=lambda m: print(m, flush=True))
+                                      variants=args.variants or VARIANTS, world=world.name)
             atomic_write_json(out / RECORDS, {"overrides": overrides, "holdout_every": args.every, "records": records})
     print(f"saved: {out / RECORDS} ({len(records)} records)")
     return 0

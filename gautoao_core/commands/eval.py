@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import tempfile
-from collections.abc import Callable
 from pathlib import Path
 
 from ._common import add_overrides, default_run_dir, registry
@@ -62,9 +61,8 @@ def _parts(args: argparse.Namespace, every: int) -> int:
     overrides = (QUICK if args.quick else []) + list(args.override)
     base = apply_overrides(base_data(args.config), overrides)
     out = (args.out or default_run_dir("eval")).resolve()
-    log = (lambda m: None) if args.json else (lambda m: print(m, flush=True))
     res = evaluate_parts(base, out, captures=[Path(p) for p in args.targets], world=args.world, objects=args.objects,
-                         strengths=args.strengths, every=every, ray=args.ray, overrides=overrides, log=log)
+                         strengths=args.strengths, every=every, ray=args.ray, overrides=overrides)
     if args.json:
         print(json.dumps(res.json_summary(), indent=2))
     else:
@@ -79,11 +77,10 @@ def _recon(args: argparse.Namespace, path: Path | None, every: int) -> int:
     from gautoao_core.reconstruct.eval_recon import build_demo_capture, evaluate_capture
 
     reg = registry()
-    log: Callable[[str], None] = (lambda s: None) if args.json else print
     overrides = list(args.override)
     if path is None:
         out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="gautoao-eval-recon-"))
-        capture_dir, cfg = build_demo_capture(out, reg, overrides, log=log)
+        capture_dir, cfg = build_demo_capture(out, reg, overrides)
         cfg = load_config(data=None, overrides=[]) if cfg is None else cfg
         work: Path | None = out
     else:
@@ -96,7 +93,7 @@ def _recon(args: argparse.Namespace, path: Path | None, every: int) -> int:
     pre_dir = capture_dir.parent / "preprocess"
     pre = pre_dir if (pre_dir / "frames.json").exists() else None
     res = evaluate_capture(capture_dir, cfg.reconstruct, reg, every=every, preprocess_dir=pre,
-                           seed=cfg.seed, log=log, work_dir=work)
+                           seed=cfg.seed, work_dir=work)
     if args.json:
         print(json.dumps(res))
         return 0

@@ -8,6 +8,7 @@ import argparse
 import json
 
 from ..contributions import COMMAND_GROUPS
+from ..logs import get_logger
 from ._common import registry
 
 
@@ -49,6 +50,6 @@ def _run(args: argparse.Namespace) -> int:
             if not r["available"]:
                 print(" " * (sum(widths) + 6) + f"  -> {r['reason']}")
     for f in reg.failures:  # never hidden, never fatal
-        print(f"warning: plugin '{f.entry_point}' from distribution '{f.distribution}' failed to load: {f.error}",
-              file=__import__("sys").stderr)
+        get_logger("gautoao.plugins").warning(f"plugin '{f.entry_point}' from distribution '{f.distribution}' "
+                                              f"failed to load: {f.error}")
     return 0

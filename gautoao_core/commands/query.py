@@ -36,8 +36,7 @@ def _run(args: argparse.Namespace) -> int:
         if args.part:
             tasks = [(t, args.part) for t, _ in tasks]
     out = args.out or args.run
-    results = scene.answer_tasks(tasks, object=args.object, T_W_E=scene.capture_T_W_E, out=out,
-                                 log=(lambda m: None) if args.json else print)
+    results = scene.answer_tasks(tasks, object=args.object, T_W_E=scene.capture_T_W_E, out=out)
     write_report(out, results, [out / "results" / slug(r.task) for r in results], capture_views=[],
                  scene_dir=args.run / "scene" if (args.run / "scene").is_dir() else args.run)
     if args.json:

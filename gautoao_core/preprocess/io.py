@@ -23,7 +23,6 @@ preprocessing also keeps): exact, and ~100x smaller than dense 512-d maps.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -71,11 +70,11 @@ def save_frame_features(path: Path, seg: dict[str, np.ndarray], emb: dict[str, n
     atomic_write_bytes(path, buf.getvalue(), durable=False)
 
 
-def cached_key(path: Path, log: Callable[[str], None] | None = None) -> str | None:
+def cached_key(path: Path) -> str | None:
     """The cache key stored in a features file, or None if absent or damaged (every array is read,
     so a damaged one is found here and recomputed, not later by the reconstruct stage)."""
     names = ["key", "dino", *(f"{p}_{lv}" for lv in LEVELS for p in ("seg", "emb"))]
-    z = read_cache(path, lambda p: npz_arrays(p, *names), log)
+    z = read_cache(path, lambda p: npz_arrays(p, *names))
     return None if z is None else str(z["key"])
 
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +21,7 @@ import numpy as np
 from ..cachefile import StaleCache, npz_arrays, read_cache
 from ..capture import Capture, atomic_write_bytes, atomic_write_json, atomic_write_png, read_capture
 from ..errors import ConfigError
+from ..logs import get_logger
 from ..progress import progress
 from ..truth import GroundTruth
 from ..types import LEVELS, ImageInput
@@ -31,6 +31,7 @@ from .io import cached_key, save_frame_features
 from .isolation import depth_window, isolate, prompts_for
 from .records import FrameReport, FramesIndex, FrameStatus, PreprocessReport
 
+log = get_logger(__name__)
 _ENTRY_KEYS = {"index", "name", "key", "used", "reason", "n_masks", "masks"}
 
 
@@ -75,11 +76,8 @@ class Preprocessor:
         self.cfg, self.segmenter, self.clip, self.dino = cfg, segmenter, clip, dino
         self.identities = [segmenter.identity(), clip.identity(), dino.identity()]
         self.options = cfg.model_dump(mode="json", exclude={"segmenter", "clip", "dino"})
-        self.log: Callable[[str], None] = print
 
-    def run(self, cap: Capture, out: Path, show_progress: bool = True,
-            log: Callable[[str], None] = print) -> FramesIndex:
-        self.log = log
+    def run(self, cap: Capture, out: Path, show_progress: bool = True) -> FramesIndex:
         (out / "masks").mkdir(parents=True, exist_ok=True)
         (out / "features").mkdir(parents=True, exist_ok=True)
         (out / "frames").mkdir(parents=True, exist_ok=True)
@@ -137,7 +135,7 @@ class Preprocessor:
             return z["components"].astype(np.float32)
 
         path = out / "dino_pca.npz"
-        comps = read_cache(path, cached, self.log)
+        comps = read_cache(path, cached)
         if comps is not None:
             return comps
         rng = np.random.default_rng(0)
@@ -166,8 +164,9 @@ class Preprocessor:
         key = frame_key(rgb, depth, labels, T_E_C, self.identities + [basis_id], self.options)
         entry_path = out / "frames" / f"{f.name}.json"
         feat_path = out / "features" / f"{f.name}.npz"
-        cached = read_cache(entry_path, _cached_entry, self.log)
-        if cached is not None and cached["key"] == key and (not cached["used"] or cached_key(feat_path, self.log) == key):
+        cached = read_cache(entry_path, _cached_entry)
+        if cached is not None and cached["key"] == key and (not cached["used"] or cached_key(feat_path) == key):
+            log.debug(f"{f.name}: from the cache")
             return cached, True
         t0 = time.perf_counter()
         K = cap.intrinsics.K
@@ -226,10 +225,10 @@ def run(ctx: Any) -> FramesIndex:
     cap = read_capture(ctx.capture_dir, verify="header")
     pre = Preprocessor(cfg, cfg.segmenter.create(ctx.registry), cfg.clip.create(ctx.registry),
                        cfg.dino.create(ctx.registry))
-    index = pre.run(cap, ctx.preprocess_dir, log=ctx.log)
+    index = pre.run(cap, ctx.preprocess_dir)
     used = len(index.used())
-    ctx.log(f"preprocess: {used}/{len(index.frames)} frames usable ({index.reused_from_cache} from cache); "
-            f"report: {ctx.preprocess_dir / 'report.md'}")
+    log.info(f"{used}/{len(index.frames)} frames usable ({index.reused_from_cache} from cache); "
+             f"report: {ctx.preprocess_dir / 'report.md'}")
     if used == 0:
         from ..errors import GautoaoError
 

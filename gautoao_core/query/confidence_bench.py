@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import json
 import shutil
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +30,10 @@ import numpy as np
 
 from ..capture import atomic_write_json, read_capture
 from ..errors import GautoaoError
+from ..logs import detail, get_logger
 from .confidence import FEATURES, ConfidenceModel, expected_calibration_error, fit_logistic, reliability
+
+log = get_logger("gautoao.confidence")
 
 VARIANTS = ("full", "quarter", "one-side")
 #: Azimuth window (deg) of the one-side variant's training frames.
@@ -109,8 +112,7 @@ def variant_dir(root: Path, strength: str, variant: str) -> Path:
 
 
 def collect_object(data: dict[str, Any], registry: Any, root: Path, obj: str, strength: str, *, every: int,
-                   variants: Sequence[str] = VARIANTS, world: str | None = None,
-                   log: Callable[[str], None] = print) -> list[dict[str, Any]]:
+                   variants: Sequence[str] = VARIANTS, world: str | None = None) -> list[dict[str, Any]]:
     """Build (or reuse) and evaluate every variant of one (object, strength) under ``root`` (the
     object's folder); returns its records. data: the run config (a mapping) with ``capture.input`` set;
     world: the evaluation world the object comes from (None: the only installed one)."""
@@ -125,7 +127,8 @@ def collect_object(data: dict[str, Any], registry: Any, root: Path, obj: str, st
     T_E_C = np.stack([np.asarray(f.T_E_C) for f in cap.frames])
     full = variant_dir(root, strength, "full")
     if not (full / "preprocess" / "frames.json").exists():
-        run_pipeline(load_config(data={**data, "stages": ["preprocess"]}), registry, full, log=lambda m: None)
+        with detail():  # the stages' own lines show at -v
+            run_pipeline(load_config(data={**data, "stages": ["preprocess"]}), registry, full)
         mark_held_out(full / "preprocess", views)
     out: list[dict[str, Any]] = []
     for variant in variants:
@@ -135,7 +138,8 @@ def collect_object(data: dict[str, Any], registry: Any, root: Path, obj: str, st
             drop_frames(run_dir / "preprocess", variant_drops(T_E_C, train, variant), f"left out ({variant} variant)")
         cfg = load_config(data={**data, "stages": ["reconstruct"]})
         if not (run_dir / "scene" / "point_cloud.ply").exists():
-            run_pipeline(cfg, registry, run_dir, log=lambda m: None)
+            with detail():
+                run_pipeline(cfg, registry, run_dir)
         resolve(cfg, registry, stages=["preprocess", "reconstruct", "query"])
         tags = {"object": obj, "strength": strength, "variant": variant}
         evals = evaluate_run(run_dir, cfg, registry, views)
@@ -144,8 +148,8 @@ def collect_object(data: dict[str, Any], registry: Any, root: Path, obj: str, st
                            cfg.reconstruct.splatter, cfg.query)
         recs += wrong_object_records(sc, cfg, registry.world(world), obj, len(views), tags)
         hit = [np.mean(r["hits"]) for r in recs if r["kind"] == "true" and r["hits"]]
-        log(f"[confidence] {obj} / {strength} / {variant}: {len(recs)} records, true-phrase hit rate "
-            f"{100 * float(np.mean(hit)) if hit else float('nan'):.0f}%")
+        log.info(f"{obj} / {strength} / {variant}: {len(recs)} records, true-phrase hit rate "
+                 f"{100 * float(np.mean(hit)) if hit else float('nan'):.0f}%")
         out += recs
     return out
 

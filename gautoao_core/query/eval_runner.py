@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import copy
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -18,6 +18,7 @@ from typing import Any
 from ..capture import atomic_write_bytes, atomic_write_json
 from ..config import apply_overrides
 from ..errors import GautoaoError
+from ..logs import detail, get_logger
 from .evaluate import (
     STRENGTHS,
     TaskEval,
@@ -28,6 +29,7 @@ from .evaluate import (
     table_markdown,
 )
 
+log = get_logger("gautoao.eval")
 #: Overrides of --quick: a smaller capture and fit (for a first look; figures differ from the full run).
 QUICK = ["capture.camera.width=160", "capture.camera.height=120", "capture.trajectory.steps=12",
          "reconstruct.iterations=300"]
@@ -65,16 +67,18 @@ def _capture(job: _Job) -> None:
     from ..pipeline import run_pipeline
     from ..registry import load_registry
 
-    run_pipeline(load_config(data=job.data), load_registry(), Path(job.run_dir), log=lambda m: None)
+    with detail():  # the stages' own lines show at -v
+        run_pipeline(load_config(data=job.data), load_registry(), Path(job.run_dir))
 
 
 def _evaluate(job: _Job) -> dict[str, list[TaskEval]]:
     from ..registry import load_registry
 
-    return build_and_evaluate(job.data, load_registry(), Path(job.run_dir), holdout_every=job.every, log=lambda m: None)
+    with detail():
+        return build_and_evaluate(job.data, load_registry(), Path(job.run_dir), holdout_every=job.every)
 
 
-def _run_all(backend: Any, fn: Any, jobs: dict[str, _Job], say: Any) -> dict[str, Any]:
+def _run_all(backend: Any, fn: Any, jobs: dict[str, _Job]) -> dict[str, Any]:
     """Every job's value by key; the first failure stops the evaluation with its message."""
     done: dict[str, Any] = {}
     t0 = time.perf_counter()
@@ -84,15 +88,14 @@ def _run_all(backend: Any, fn: Any, jobs: dict[str, _Job], say: Any) -> dict[str
         done[key] = out.value
         if out.value is not None:
             s = {m: summarise_tasks(lst) for m, lst in out.value.items()}
-            say(f"[eval] {key}: " + ", ".join(f"{m} mIoU {v['miou']:.1f} acc {v['accuracy']:.1f}" for m, v in s.items())
-                + f" ({time.perf_counter() - t0:.0f} s since start)")
+            log.info(f"{key}: " + ", ".join(f"{m} mIoU {v['miou']:.1f} acc {v['accuracy']:.1f}" for m, v in s.items())
+                     + f" ({time.perf_counter() - t0:.0f} s since start)")
     return done
 
 
 def evaluate_parts(base: dict[str, Any], out: Path, *, captures: Sequence[Path] = (), world: str | None = None,
                    objects: Sequence[str] | None = None, strengths: Sequence[str] | None = None, every: int = 6,
-                   ray: str | None = None, overrides: Sequence[str] = (),
-                   log: Callable[[str], None] = lambda m: None) -> EvalOutcome:
+                   ray: str | None = None, overrides: Sequence[str] = ()) -> EvalOutcome:
     """Evaluate ``captures`` (folders with labels) or, without them, the objects of ``world`` (default:
     the only installed one) at ``strengths`` (names of :data:`STRENGTHS`); write eval.json and eval.md
     into ``out``. ``base``: the config data every job starts from."""
@@ -105,7 +108,7 @@ def evaluate_parts(base: dict[str, Any], out: Path, *, captures: Sequence[Path] 
     t0 = time.perf_counter()
     todo: list[tuple[str, Path, dict[str, float | None]]]
     spec = None
-    backend = make_backend(ray or "none", BatchConfig(), log=log)
+    backend = make_backend(ray or "none", BatchConfig())
     try:
         if captures:
             todo = [(p.resolve().name, p.resolve(), {"as-configured": None}) for p in captures]
@@ -121,15 +124,15 @@ def evaluate_parts(base: dict[str, Any], out: Path, *, captures: Sequence[Path] 
             shots = {obj: _Job(apply_overrides(copy.deepcopy(base), [*spec.capture_overrides(obj), "stages=[capture]"]),
                                str(out / obj)) for obj, cap, _ in todo if not (cap / "transforms.json").exists()}
             if shots:
-                log(f"[eval] capturing {', '.join(shots)} ({backend.name}) ...")
-                _run_all(backend, _capture, shots, log)
+                log.info(f"capturing {', '.join(shots)} ({backend.name}) ...")
+                _run_all(backend, _capture, shots)
         jobs: dict[str, _Job] = {}
         for name, cap_dir, each in todo:
             for sname, value in each.items():
                 data = copy.deepcopy(base) if value is None or spec is None else spec.with_strength(base, value)
                 data.setdefault("capture", {})["input"] = str(cap_dir)
                 jobs[f"{name} / {sname}"] = _Job(data, str(out / name / sname), every)
-        results = _run_all(backend, _evaluate, jobs, log)
+        results = _run_all(backend, _evaluate, jobs)
     finally:
         backend.close()
     for name, _, each in todo:  # in job order, whatever order the tasks finished in

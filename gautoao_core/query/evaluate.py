@@ -324,22 +324,22 @@ def evaluate_run(run_dir: Path, cfg: Any, registry: Any, views: list[int], modes
     return out
 
 
-def build_and_evaluate(cfg_data: dict[str, Any], registry: Any, run_dir: Path, *, holdout_every: int,
-                       log: Any = print) -> dict[str, list[TaskEval]]:
+def build_and_evaluate(cfg_data: dict[str, Any], registry: Any, run_dir: Path, *,
+                       holdout_every: int) -> dict[str, list[TaskEval]]:
     """Preprocess + reconstruct a capture (``cfg_data['capture']['input']``) with held-out views, then evaluate."""
     from ..capture import read_capture
     from ..config import load_config
     from ..pipeline import run_pipeline
 
     cfg = load_config(data={**cfg_data, "stages": ["preprocess"]})
-    run_pipeline(cfg, registry, run_dir, log=log)
+    run_pipeline(cfg, registry, run_dir)
     if cfg.capture.input is None:
         raise GautoaoError("eval: capture.input must name the capture to evaluate")
     n = len(read_capture(Path(cfg.capture.input), verify="none"))
     views = held_out(n, holdout_every)
     mark_held_out(run_dir / "preprocess", views)
     cfg = load_config(data={**cfg_data, "stages": ["reconstruct"]})
-    run_pipeline(cfg, registry, run_dir, log=log)
+    run_pipeline(cfg, registry, run_dir)
     from ..config import resolve
 
     resolve(cfg, registry, stages=["preprocess", "reconstruct", "query"])

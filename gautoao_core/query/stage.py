@@ -3,7 +3,6 @@ results/ and report.html) and the loader of a built scene for queries."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +11,7 @@ import numpy as np
 from ..cachefile import StaleCache, read_cache
 from ..capture import read_capture
 from ..errors import GautoaoError
+from ..logs import get_logger
 from ..preprocess.io import load_frames_index
 from ..preprocess.records import FramesIndex
 from ..reconstruct.meta import SceneMeta
@@ -23,10 +23,10 @@ from .report import write_report
 from .result import AnswerSource, ResultRecord
 
 GRAPH_FILE = "knn_graph.npz"
+log = get_logger(__name__)
 
 
-def cached_graph(scene: QueryScene, scene_dir: Path, k: int, radius: float,
-                 log: Callable[[str], None] | None = print) -> None:
+def cached_graph(scene: QueryScene, scene_dir: Path, k: int, radius: float) -> None:
     """Load the kNN graph of ``scene`` from ``scene_dir`` (or build and save it), so repeated queries
     on a built scene skip the neighbour search. The file is keyed by the means and (k, radius); a
     damaged one is rebuilt (:mod:`gautoao_core.cachefile`)."""
@@ -52,7 +52,7 @@ def cached_graph(scene: QueryScene, scene_dir: Path, k: int, radius: float,
         g.check_format(full_check=True)  # indices in range, sorted pointers: ValueError otherwise
         return g
 
-    g = read_cache(path, cached, log)
+    g = read_cache(path, cached)
     if g is not None:
         scene.graphs[(int(k), float(radius))] = g
         return
@@ -131,7 +131,7 @@ def run(ctx: Any) -> list[ResultRecord]:
     scene = Scene.from_context(load_context(ctx, ctx.scene_dir), ctx.cfg, ctx.registry, run_dir=ctx.run_dir,
                                capture_dir=ctx.capture_dir)
     # result.json's T_W_O is for the arm pose of the capture's last frame (the arm has not moved since)
-    results = scene.answer_tasks(T_W_E=scene.capture_T_W_E, out=ctx.run_dir, log=ctx.log)
+    results = scene.answer_tasks(T_W_E=scene.capture_T_W_E, out=ctx.run_dir)
     views = []
     cap_dir = ctx.capture_dir
     if cap_dir.exists():
@@ -143,5 +143,5 @@ def run(ctx: Any) -> list[ResultRecord]:
         pre = f"{len(index.used())} of {len(index.frames)} frames used after the depth-coverage filter."
     path = write_report(ctx.run_dir, results, [ctx.results_dir / slug(r.task) for r in results],
                         capture_views=views, preprocess_summary=pre)
-    ctx.log(f"report: {path}")
+    log.info(f"report: {path}")
     return results

@@ -25,7 +25,6 @@ first through the pipeline.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -33,11 +32,14 @@ import numpy as np
 
 from ..capture import read_capture
 from ..errors import GautoaoError
+from ..logs import get_logger
 from .config import ReconstructConfig
 from .data import used_indices
 from .losses import masked_psnr
 from .stage import correction_summary, fit_views, prepare_views
 from .views import dilate_masks, render
+
+log = get_logger("gautoao.eval.recon")  # tagged [eval], as `gautoao eval`
 
 
 def error_regions(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray,
@@ -83,8 +85,7 @@ def outside_rim(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray,
 
 
 def evaluate_capture(capture_dir: Path, rc: ReconstructConfig, registry: Any, *, every: int = 8,
-                     preprocess_dir: Path | None = None, seed: int = 0, log: Callable[[str], None] = print,
-                     work_dir: Path | None = None) -> dict[str, Any]:
+                     preprocess_dir: Path | None = None, seed: int = 0, work_dir: Path | None = None) -> dict[str, Any]:
     """Fit on all but every ``every``-th frame, score the held-out ones (module docstring)."""
     if every < 2:
         raise GautoaoError(f"--every must be at least 2 (got {every}): every k-th frame is held out")
@@ -96,12 +97,12 @@ def evaluate_capture(capture_dir: Path, rc: ReconstructConfig, registry: Any, *,
     if not train or not test:
         raise GautoaoError(f"{capture_dir}: {len(indices)} usable frames are too few to hold out every {every}th")
     masks_dir = preprocess_dir / "masks" if preprocess_dir is not None else None
-    views, _, _ = prepare_views(cap, train, rc, masks_dir=masks_dir, log=log)
+    views, _, _ = prepare_views(cap, train, rc, masks_dir=masks_dir)
     held, _, _ = prepare_views(cap, test, rc.model_copy(update={"poses": rc.poses.model_copy(update={"refine": "none"})}),
-                               masks_dir=masks_dir, log=log)
+                               masks_dir=masks_dir)
     splatter = rc.splatter.create(registry)
     ckpt = None if work_dir is None else Path(work_dir) / "eval_recon_ckpt.pt"
-    fit, _ = fit_views(views, rc, splatter, seed=seed, ckpt_path=ckpt, log=log, T_W_C=cap.T_W_C)
+    fit, _ = fit_views(views, rc, splatter, seed=seed, ckpt_path=ckpt, T_W_C=cap.T_W_C)
     if fit.camera_correction is not None:  # the learned extrinsic correction holds for every frame
         held.T_E_C = held.T_E_C @ fit.camera_correction
     per_frame = []
@@ -138,8 +139,7 @@ def evaluate_capture(capture_dir: Path, rc: ReconstructConfig, registry: Any, *,
             "camera_correction": correction_summary(fit.camera_correction), "seconds": round(time.perf_counter() - t0, 2), "per_frame": per_frame}
 
 
-def build_demo_capture(out: Path, registry: Any, overrides: list[str] | None = None,
-                       log: Callable[[str], None] = print) -> tuple[Path, Any]:
+def build_demo_capture(out: Path, registry: Any, overrides: list[str] | None = None) -> tuple[Path, Any]:
     """Capture the demo default (sim sunflowers) into ``out`` with the pipeline; returns (capture dir, config)."""
     from ..config import load_config, preset_path
     from ..pipeline import run_pipeline
@@ -147,7 +147,7 @@ def build_demo_capture(out: Path, registry: Any, overrides: list[str] | None = N
     cfg = load_config(preset_path(), list(overrides or []) + ["stages=[capture]"])
     cap_dir = Path(out) / "capture"
     if (cap_dir / "transforms.json").exists():
-        log(f"[eval recon] using the demo capture already in {cap_dir}")
+        log.info(f"using the demo capture already in {cap_dir}")
         return cap_dir, cfg
-    ctx = run_pipeline(cfg, registry, out, log=log)
+    ctx = run_pipeline(cfg, registry, out)
     return ctx.capture_dir, cfg

@@ -38,11 +38,14 @@ import numpy as np
 
 from ..cachefile import UNREADABLE
 from ..errors import GautoaoError
+from ..logs import get_logger
 from ..progress import progress
 from ..types import LEVELS, Intrinsics
 from .config import LiftConfig
 from .gaussians import GaussianModel, activated
 from .views import camera_tensors, crop_view, view_boxes
+
+log = get_logger(__name__)
 
 #: Below this weight sum a Gaussian counts as unobserved (feature left at zero).
 MIN_WEIGHT = 1e-6
@@ -213,7 +216,7 @@ def _targets(vf: ViewFeatures, group: list[str], box: tuple[int, int, int, int],
 
 
 def lift_learning_free(splatter: Any, model: GaussianModel, inputs: LiftInputs, sets: list[str] | None = None, *,
-                       crop: bool = True, margin: float = 0.25, log: Callable[[str], None] = print) -> Lifted:
+                       crop: bool = True, margin: float = 0.25) -> Lifted:
     """Blending-weight average of the 2D features of every set over all views (module docstring)."""
     import torch
 
@@ -257,8 +260,8 @@ def lift_learning_free(splatter: Any, model: GaussianModel, inputs: LiftInputs, 
         feats[s] = mean.numpy().astype(np.float32)
         weights[s] = w.numpy().astype(np.float32)
     secs = time.perf_counter() - t0
-    log(f"[reconstruct] learning-free lifting of {', '.join(sets)}: {len(inputs.names)} views, {renders} renders, "
-        f"{secs:.1f} s")
+    log.info(f"learning-free lifting of {', '.join(sets)}: {len(inputs.names)} views, {renders} renders, "
+             f"{secs:.1f} s")
     return Lifted(feats, weights, secs, renders)
 
 
@@ -351,7 +354,7 @@ def decode_latents(decoder_state: dict[str, np.ndarray], latents: np.ndarray) ->
 
 
 def lift_langsplat(splatter: Any, model: GaussianModel, inputs: LiftInputs, cfg: LiftConfig, *, seed: int = 0,
-                   crop: bool = True, margin: float = 0.25, log: Callable[[str], None] = print) -> LangSplatResult:
+                   crop: bool = True, margin: float = 0.25) -> LangSplatResult:
     """Train the autoencoder, then the per-Gaussian latents of all levels (module docstring)."""
     import torch
 
@@ -376,8 +379,8 @@ def lift_langsplat(splatter: Any, model: GaussianModel, inputs: LiftInputs, cfg:
         probe = data[: min(len(data), 20000)]
         cos = float(torch.cosine_similarity(ae.decode(ae.encode(probe)), probe, -1).mean())
     ae_secs = time.perf_counter() - t0
-    log(f"[reconstruct] LangSplat autoencoder: {cfg.ae_iterations} steps on {len(data)} vectors, mean cosine "
-        f"{cos:.3f}, {ae_secs:.1f} s")
+    log.info(f"LangSplat autoencoder: {cfg.ae_iterations} steps on {len(data)} vectors, mean cosine "
+             f"{cos:.3f}, {ae_secs:.1f} s")
 
     # Encoded latent maps per view: (h, w, 3L) targets and (h, w, L) validity.
     targets, valids = [], []
@@ -426,5 +429,5 @@ def lift_langsplat(splatter: Any, model: GaussianModel, inputs: LiftInputs, cfg:
     lat_np = latents.numpy().astype(np.float32)
     feats = {f"clip_{lv}": decode_latents(dec_state, lat_np[:, i]) for i, lv in enumerate(levels)}
     secs = time.perf_counter() - t0
-    log(f"[reconstruct] LangSplat lifting ({len(levels)} levels, {cfg.latent_iterations} latent steps): {secs:.1f} s")
+    log.info(f"LangSplat lifting ({len(levels)} levels, {cfg.latent_iterations} latent steps): {secs:.1f} s")
     return LangSplatResult(lat_np, levels, dec_state, feats, secs, ae_secs, cos)

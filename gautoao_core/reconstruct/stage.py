@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import platform
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,6 +19,7 @@ import numpy as np
 from ..capture import Capture, read_capture
 from ..errors import GautoaoError
 from ..geometry import ORTHONORMAL_TOL
+from ..logs import get_logger
 from .config import ReconstructConfig
 from .data import Views, load_views, preprocess_frames, used_indices
 from .gaussians import GaussianModel
@@ -28,6 +28,8 @@ from .meta import FitRecord, SceneMeta
 from .poses import PoseCorrection, correction_of, poses_from_capture, refine_icp
 from .scene import CKPT_NAME, META_NAME, bytes_per_gaussian, feature_arrays, rasterizer_of, save_fit_history, save_scene
 from .trainer import FitResult, Fitter, torch_threads
+
+log = get_logger(__name__)
 
 
 @dataclass
@@ -43,8 +45,7 @@ class BuildResult:
     meta: SceneMeta = field(default_factory=SceneMeta)
 
 
-def prepare_views(cap: Capture, indices: list[int], rc: ReconstructConfig, *, masks_dir: Path | None,
-                  log: Callable[[str], None] = print) -> tuple[Views, list[PoseCorrection], float]:
+def prepare_views(cap: Capture, indices: list[int], rc: ReconstructConfig, *, masks_dir: Path | None) -> tuple[Views, list[PoseCorrection], float]:
     """Load the frames at fit resolution with their poses (refined if configured). Returns
     (views, corrections, seconds spent on poses)."""
     t0 = time.perf_counter()
@@ -56,23 +57,22 @@ def prepare_views(cap: Capture, indices: list[int], rc: ReconstructConfig, *, ma
         views.T_E_C = T_ref
         moved = [c for c in corrections if c.accepted]
         if moved:
-            log(f"[reconstruct] ICP pose refinement: median correction "
-                f"{np.median([c.translation_mm for c in moved]):.2f} mm / {np.median([c.rotation_deg for c in moved]):.3f} deg, "
-                f"max {max(c.translation_mm for c in moved):.2f} mm; {len(corrections) - len(moved)} frames kept their arm pose")
+            log.info(f"ICP pose refinement: median correction "
+                     f"{np.median([c.translation_mm for c in moved]):.2f} mm / {np.median([c.rotation_deg for c in moved]):.3f} deg, "
+                     f"max {max(c.translation_mm for c in moved):.2f} mm; {len(corrections) - len(moved)} frames kept their arm pose")
     return views, corrections, time.perf_counter() - t0
 
 
 def fit_views(views: Views, rc: ReconstructConfig, splatter: Any, *, seed: int = 0, ckpt_path: Path | None = None,
-              resume: bool = False, log: Callable[[str], None] = print,
-              T_W_C: np.ndarray | None = None) -> tuple[FitResult, float]:
+              resume: bool = False, T_W_C: np.ndarray | None = None) -> tuple[FitResult, float]:
     """Initialise from depth and fit. Returns (fit result, seconds spent on initialisation)."""
     t0 = time.perf_counter()
     cloud = fused_cloud(views, max_points=rc.fit.init_max_points)
     init = GaussianModel.from_cloud(cloud, rc.fit.init_opacity, rc.fit.sh_degree)
     t_init = time.perf_counter() - t0
-    log(f"[reconstruct] init: {cloud.n_raw} masked depth points -> {len(init)} Gaussians (voxel {cloud.voxel * 1000:.1f} mm, "
-        f"extent {cloud.extent:.3f} m)")
-    fitter = Fitter(views, splatter, rc, init, cloud.extent, seed=seed, ckpt_path=ckpt_path, log=log,
+    log.info(f"init: {cloud.n_raw} masked depth points -> {len(init)} Gaussians (voxel {cloud.voxel * 1000:.1f} mm, "
+             f"extent {cloud.extent:.3f} m)")
+    fitter = Fitter(views, splatter, rc, init, cloud.extent, seed=seed, ckpt_path=ckpt_path,
                     R_W_C=None if T_W_C is None else np.asarray(T_W_C)[:3, :3])
     return fitter.run(resume=resume), t_init
 
@@ -95,39 +95,38 @@ def _versions(splatter_ref: Any) -> dict[str, str]:
 
 
 def build_scene(cap: Capture, rc: ReconstructConfig, registry: Any, *, scene_dir: Path, preprocess_dir: Path | None,
-                seed: int = 0, resume: bool = False, log: Callable[[str], None] = print,
-                config: dict[str, Any] | None = None) -> BuildResult:
+                seed: int = 0, resume: bool = False, config: dict[str, Any] | None = None) -> BuildResult:
     """The whole stage on a capture: poses, init, fit, lifting, scene files in ``scene_dir``."""
     timings: dict[str, float] = {}
     if cap.pose_correction > 0:
-        log(f"[reconstruct] capture poses re-orthonormalised (float-precision data): largest entry change "
-            f"{cap.pose_correction:.2e} (accepted up to rigidity error {ORTHONORMAL_TOL:g})")
+        log.info(f"capture poses re-orthonormalised (float-precision data): largest entry change "
+                 f"{cap.pose_correction:.2e} (accepted up to rigidity error {ORTHONORMAL_TOL:g})")
     pre_meta = preprocess_frames(preprocess_dir)
     indices = used_indices(cap, preprocess_dir)
     masks_dir = preprocess_dir / "masks" if preprocess_dir is not None else None
-    views, corrections, timings["poses"] = prepare_views(cap, indices, rc, masks_dir=masks_dir, log=log)
+    views, corrections, timings["poses"] = prepare_views(cap, indices, rc, masks_dir=masks_dir)
     splatter = rc.splatter.create(registry)
     t0 = time.perf_counter()
     fit, timings["init"] = fit_views(views, rc, splatter, seed=seed, ckpt_path=Path(scene_dir) / CKPT_NAME,
-                                     resume=resume, log=log, T_W_C=cap.T_W_C)
+                                     resume=resume, T_W_C=cap.T_W_C)
     # the fit's own setup (background estimate, optimiser) counts too, not only its steps
     timings["fit"] = round(time.perf_counter() - t0 - timings["init"], 3)
     model = fit.model
     if fit.camera_correction is not None:
         views.T_E_C = views.T_E_C @ fit.camera_correction
         c = correction_summary(fit.camera_correction) or {}
-        log(f"[reconstruct] extrinsic correction: {c['translation_mm']:.2f} mm, {c['rotation_deg']:.3f} deg")
+        log.info(f"extrinsic correction: {c['translation_mm']:.2f} mm, {c['rotation_deg']:.3f} deg")
     features: dict[str, np.ndarray] = {}
     weights: dict[str, np.ndarray] = {}
     langsplat = None
     lift_info: dict[str, Any] = {"mode": rc.lift.mode, "storage": rc.lift.storage}
     if rc.lift.mode != "none" and pre_meta is None:
-        log("[reconstruct] no preprocess output (RUN/preprocess/frames.json): the scene is saved without features")
+        log.info("no preprocess output (RUN/preprocess/frames.json): the scene is saved without features")
         lift_info["mode"] = "none"
     elif rc.lift.mode != "none" and preprocess_dir is not None:  # pre_meta is None without it
         with torch_threads(rc.fit.torch_threads):
             features, weights, langsplat = _lift_all(splatter, model, views, cap, rc, preprocess_dir, timings,
-                                                     lift_info, seed, log)
+                                                     lift_info, seed)
     arrays = feature_arrays(features, weights, storage=rc.lift.storage, pca_dim=rc.lift.pca_dim,
                             langsplat=langsplat) if (features or langsplat) else None
     if arrays is not None:
@@ -163,13 +162,13 @@ def build_scene(cap: Capture, rc: ReconstructConfig, registry: Any, *, scene_dir
     timings["save"] = round(time.perf_counter() - t0, 3)
     meta = meta.model_copy(update={"files_bytes": sizes, "timings_s": timings})
     meta.write(Path(scene_dir) / META_NAME)
-    log(f"[reconstruct] scene: {len(model)} Gaussians, files {', '.join(f'{k} {v / 1e6:.1f} MB' for k, v in sizes.items())}")
+    log.info(f"scene: {len(model)} Gaussians, files {', '.join(f'{k} {v / 1e6:.1f} MB' for k, v in sizes.items())}")
     return BuildResult(model, views, fit, timings, corrections, features, meta)
 
 
 def _lift_all(splatter: Any, model: GaussianModel, views: Views, cap: Capture, rc: ReconstructConfig,
-              preprocess_dir: Path, timings: dict[str, float], lift_info: dict[str, Any], seed: int,
-              log: Callable[[str], None]) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], Any]:
+              preprocess_dir: Path, timings: dict[str, float], lift_info: dict[str, Any],
+              seed: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], Any]:
     """Learning-free and/or LangSplat lifting as configured; fills ``timings`` and ``lift_info``."""
     from .lift import lift_inputs, lift_langsplat, lift_learning_free
 
@@ -182,7 +181,7 @@ def _lift_all(splatter: Any, model: GaussianModel, views: Views, cap: Capture, r
     sets = inputs.features[0].sets()
     crop, margin = rc.fit.crop, rc.fit.crop_margin
     if rc.lift.mode in ("learning-free", "both"):
-        lf = lift_learning_free(splatter, model, inputs, sets, crop=crop, margin=margin, log=log)
+        lf = lift_learning_free(splatter, model, inputs, sets, crop=crop, margin=margin)
         features, weights = lf.features, lf.weights
         timings["lift_learning_free"] = round(lf.seconds, 3)
         lift_info["learning_free_renders"] = lf.renders
@@ -190,10 +189,10 @@ def _lift_all(splatter: Any, model: GaussianModel, views: Views, cap: Capture, r
         if rc.lift.mode == "langsplat":  # DINO still comes from the learning-free lift
             dino = [s for s in sets if s == "dino"]
             if dino:
-                lf = lift_learning_free(splatter, model, inputs, dino, crop=crop, margin=margin, log=log)
+                lf = lift_learning_free(splatter, model, inputs, dino, crop=crop, margin=margin)
                 features, weights = lf.features, lf.weights
                 timings["lift_dino"] = round(lf.seconds, 3)
-        langsplat = lift_langsplat(splatter, model, inputs, rc.lift, seed=seed, crop=crop, margin=margin, log=log)
+        langsplat = lift_langsplat(splatter, model, inputs, rc.lift, seed=seed, crop=crop, margin=margin)
         timings["lift_langsplat"] = round(langsplat.seconds, 3)
         lift_info["langsplat_autoencoder_cosine"] = round(langsplat.ae_cosine, 4)
     lift_info["feature_size"] = [inputs.intrinsics.width, inputs.intrinsics.height]
@@ -220,4 +219,4 @@ def run(ctx: Any) -> BuildResult:
     pre = ctx.preprocess_dir if (ctx.preprocess_dir / "frames.json").exists() else None
     cfg_dict = to_dict(ctx.cfg).get("reconstruct")
     return build_scene(cap, rc, ctx.registry, scene_dir=ctx.scene_dir, preprocess_dir=pre, seed=ctx.cfg.seed,
-                       resume=ctx.resume, log=ctx.log, config=cfg_dict)
+                       resume=ctx.resume, config=cfg_dict)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import GautoaoError
+from ..logs import get_logger
 from ..progress import progress
 from .appearance import moved_colours, se3_exp
 from .background import StaticBackground
@@ -69,6 +70,7 @@ class FitResult:
     background: StaticBackground | None = None
 
 
+log = get_logger(__name__)
 #: Memory the fit may spend on the SSIM statistics of its targets (kept per view).
 SSIM_CACHE_BYTES = 512 * 2**20
 #: Layout of the checkpoint; one of another layout is from another fit (started over).
@@ -83,8 +85,8 @@ class Fitter:
     """
 
     def __init__(self, views: Views, splatter: Any, cfg: ReconstructConfig, init: GaussianModel, extent: float, *,
-                 seed: int = 0, ckpt_path: Path | None = None, log: Callable[[str], None] = print,
-                 iterations: int | None = None, R_W_C: np.ndarray | None = None) -> None:
+                 seed: int = 0, ckpt_path: Path | None = None, iterations: int | None = None,
+                 R_W_C: np.ndarray | None = None) -> None:
         import torch
 
         from ..splat.strategy import DensifyStrategy
@@ -92,7 +94,7 @@ class Fitter:
         self.views, self.splatter, self.cfg, self.fc = views, splatter, cfg, cfg.fit
         self.iterations = iterations or cfg.iterations
         self.extent = float(extent)
-        self.ckpt_path, self.log, self.seed = ckpt_path, log, seed
+        self.ckpt_path, self.seed = ckpt_path, seed
         self.rng = np.random.default_rng(seed)
         torch.manual_seed(seed)  # the strategy samples split positions with torch's global generator
         self.step = 0
@@ -142,13 +144,13 @@ class Fitter:
                     band &= background.valid[None]
                 self.band = torch.from_numpy(band)[..., None].float()
                 learned = "; the others are learned" if self.bg_unseen is not None else ""
-                log(f"[reconstruct] static background known at {100 * background.valid.mean():.0f} % of the "
-                    f"pixels (median of {len(views)} frames){learned}")
+                log.info(f"static background known at {100 * background.valid.mean():.0f} % of the "
+                         f"pixels (median of {len(views)} frames){learned}")
             else:
-                log(f"[reconstruct] the camera seems to have moved: only {100 * background.agreement:.0f} % of "
-                    f"the pixels clear of the object look the same across frames (reconstruct.fit.background."
-                    f"min_agreement {bc.min_agreement}); fitting over black as with reconstruct.fit.background.mode: "
-                    "black")
+                log.warning(f"the camera seems to have moved: only {100 * background.agreement:.0f} % of "
+                            f"the pixels clear of the object look the same across frames (reconstruct.fit.background."
+                            f"min_agreement {bc.min_agreement}); fitting over black as with reconstruct.fit.background.mode: "
+                            "black")
         self.centres = torch.from_numpy(views.T_E_C[:, :3, 3].astype(np.float32))
         # Shading with a light fixed in W needs the camera's rotation in W (static camera captures).
         self.R_E_W = None
@@ -326,8 +328,8 @@ class Fitter:
             raise GautoaoError(f"checkpoint {self.ckpt_path} does not load as plain tensors and containers "
                                f"({type(exc).__name__}); delete it, or rerun without --resume to start the fit over") from exc
         if not isinstance(state, dict) or state.get("fingerprint") != self._fingerprint():
-            self.log(f"[reconstruct] checkpoint {self.ckpt_path} is from another fit (frames or iterations differ); "
-                     "starting over")
+            log.warning(f"checkpoint {self.ckpt_path} is from another fit (frames or iterations differ); "
+                        "starting over")
             return False
         missing = sorted({"step", "extent", "params", "opts", "strategy", "groups", "rng", "torch_rng", "order",
                           "history", "densify_log"} - set(state))
@@ -347,7 +349,7 @@ class Fitter:
         torch.set_rng_state(state["torch_rng"])
         self.order = list(state["order"])
         self.history, self.densify_log = list(state["history"]), list(state["densify_log"])
-        self.log(f"[reconstruct] resumed the fit at step {self.step}/{self.iterations} from {self.ckpt_path}")
+        log.info(f"resumed the fit at step {self.step}/{self.iterations} from {self.ckpt_path}")
         return True
 
     # -- the loop
@@ -411,10 +413,10 @@ class Fitter:
                 self.save_checkpoint()
         seconds = time.perf_counter() - t0
         if self.step == first:  # no step ran: the checkpoint already held the finished fit
-            self.log(f"[reconstruct] fit: the checkpoint is at step {self.step} of {self.iterations}, nothing left "
+            log.info(f"fit: the checkpoint is at step {self.step} of {self.iterations}, nothing left "
                      f"to fit; {self.params['means'].shape[0]} Gaussians")
         else:
-            self.log(f"[reconstruct] fit: {self.step} steps, {self.params['means'].shape[0]} Gaussians, "
+            log.info(f"fit: {self.step} steps, {self.params['means'].shape[0]} Gaussians, "
                      f"last loss {loss_f:.4f}, batch PSNR {psnr:.2f} dB, {seconds:.1f} s")
         return FitResult(GaussianModel.from_torch(self.model_params()), self.extent, self.step, seconds,
                          self.history, self.densify_log, self.shading_dict(), self.camera_correction(),

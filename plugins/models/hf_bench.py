@@ -22,15 +22,17 @@ threads on otherwise idle cores the wall time is about the CPU time divided by t
 
 from __future__ import annotations
 
-import sys
 import time
 from typing import Any
 
 import numpy as np
 
 from gautoao_core.errors import ConfigError
+from gautoao_core.logs import get_logger
 from gautoao_core.masks import AmgOptions
 from gautoao_core.types import ImageInput, Prompts
+
+log = get_logger(__name__)
 
 #: SAM image encoders ``gautoao bench models --sam`` builds: name -> (checkpoint whose size it has,
 #: vision width, vision MLP width). All have SAM ViT-B's 12 layers, 12 heads, 16 px patches, 14 px
@@ -112,7 +114,7 @@ def bench_frame(image: np.ndarray, masks: np.ndarray, clip: Any, dino: Any, sam:
         out[name] = time.perf_counter() - t0
         # CPU seconds of this process: on a busy shared machine the wall time mostly measures the others
         out[f"{name}_cpu"] = time.process_time() - c0
-        print(f"  {name}: {out[name]:.3f} s wall, {out[name + '_cpu']:.3f} s CPU", file=sys.stderr, flush=True)
+        log.info(f"{name}: {out[name]:.3f} s wall, {out[name + '_cpu']:.3f} s CPU")
         return res
 
     # the preprocess stage's work first, the automatic-mask alternative (the longest) last

@@ -65,13 +65,15 @@ def bench_demo(overrides: list[str] | None = None) -> dict:
     """Wall time of the demo preset's capture stage (config load, devices, 48 frames, files)."""
     from gautoao_core.capture import read_capture
     from gautoao_core.config import load_config, preset_path
+    from gautoao_core.logs import detail
     from gautoao_core.pipeline import run_pipeline
     from gautoao_core.registry import load_registry
 
     with tempfile.TemporaryDirectory(prefix="gautoao-bench-sim-") as tmp:
         t0, c0 = time.perf_counter(), time.process_time()
         cfg = load_config(preset_path(), ["stages=[capture]", *(overrides or [])])
-        run_pipeline(cfg, load_registry(), Path(tmp) / "run", log=lambda s: None)
+        with detail():  # the stage's own lines show at -v
+            run_pipeline(cfg, load_registry(), Path(tmp) / "run")
         seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
         cap = read_capture(Path(tmp) / "run" / "capture")
         n, w, h = len(cap), cap.intrinsics.width, cap.intrinsics.height

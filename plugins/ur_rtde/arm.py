@@ -11,9 +11,12 @@ import numpy as np
 from gautoao_core.errors import ArmFaultError, HardwareError, JointLimitError, MissingDependencyError
 from gautoao_core.geometry import ur_pose_to_T
 from gautoao_core.interfaces import Arm
+from gautoao_core.logs import get_logger
 from gautoao_core.types import ArmState
 
 from .kinematics import tcp_offset, tcp_path
+
+log = get_logger(__name__)  # gautoao.plugins.ur_rtde.arm: lines tagged [ur_rtde]
 
 #: RTDE safety_mode values (UR Client Interface / RTDE guide) that allow motion.
 MOTION_OK_SAFETY_MODES = {1: "NORMAL", 2: "REDUCED"}
@@ -56,11 +59,10 @@ class UrRtdeArm(Arm):
     """
 
     def __init__(self, o: Any, *, receive_factory: Callable[[str, float], Any] | None = None,
-                 control_factory: Callable[[str, float], Any] | None = None, log: Callable[[str], None] = print) -> None:
+                 control_factory: Callable[[str, float], Any] | None = None) -> None:
         self.o = o
         self._receive_factory = receive_factory or _default_receive
         self._control_factory = control_factory or _default_control
-        self.log = log
         self._recv: Any = None
         self._ctrl: Any = None
         self._last_ts: float | None = None
@@ -199,7 +201,7 @@ class UrRtdeArm(Arm):
         self.planned.append((start.copy(), q.copy(), speed, acceleration))
         if self.o.dry_run:
             self._dry_q = q.copy()
-            self.log(f"[dry run] moveJ {_deg(start)} -> {_deg(q)} at {speed:.2f} rad/s, "
+            log.info(f"dry run: moveJ {_deg(start)} -> {_deg(q)} at {speed:.2f} rad/s, "
                      f"{acceleration:.2f} rad/s^2 (not moving)")
             return
         if self._ctrl is None:

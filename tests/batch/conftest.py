@@ -27,7 +27,7 @@ def captures(tmp_path_factory):
         data = apply_overrides(base_data(None), ["stages=[capture]", f"capture.camera.object={obj}",
                                                  "capture.camera.width=64", "capture.camera.height=48",
                                                  "capture.trajectory.steps=4"])
-        run_pipeline(load_config(data=data), reg, root / f"{obj}-run", log=lambda m: None)
+        run_pipeline(load_config(data=data), reg, root / f"{obj}-run")
         shutil.move(root / f"{obj}-run" / "capture", root / obj)
     bad = root / "broken"
     shutil.copytree(root / "mug", bad)

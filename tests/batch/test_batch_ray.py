@@ -140,7 +140,7 @@ def test_resume_after_the_driver_is_killed_finishes_the_rest(cluster, captures, 
     assert done and len(done) < 3, f"the driver was to be killed mid-batch: {done}"
     stamps = {n: (out / n / "batch.json").stat().st_mtime_ns for n in done}
     assert main(["batch", *args, "--out", str(out), "--resume", "--ray", cluster, *OVERRIDES]) == 0
-    assert f"resume: {len(done)} of 3 captures are complete" in capsys.readouterr().out
+    assert f"[batch] resume: {len(done)} of 3 captures are complete" in capsys.readouterr().err
     s = _summary(out)
     assert [c["name"] for c in s["captures"]] == list(OBJECTS) and s["counts"] == {"ok": 3, "failed": 0, "pending": 0}
     assert {n: (out / n / "batch.json").stat().st_mtime_ns for n in done} == stamps  # not run again

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from log_capture import log_lines
 
 from gautoao_core.batch import BatchConfig, InProcess, Manifest, attempt, load_manifest, make_backend
 from gautoao_core.batch.driver import plan_jobs, run_batch
@@ -112,8 +113,8 @@ def test_resume_refuses_a_folder_of_another_config(tmp_path):
 
 def test_without_ray_local_runs_in_process_with_a_note_and_an_address_fails(monkeypatch):
     monkeypatch.setitem(__import__("sys").modules, "ray", None)  # what an install without the extra sees
-    notes: list[str] = []
-    assert isinstance(make_backend(None, BatchConfig(), log=notes.append), InProcess)
+    with log_lines() as notes:
+        assert isinstance(make_backend(None, BatchConfig()), InProcess)
     assert "pip install 'gautoao[ray]'" in notes[0]
     with pytest.raises(GautoaoError, match=r"gautoao\[ray\]"):
         make_backend("10.0.0.5:6379", BatchConfig())

@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from log_capture import log_lines
 
 from gautoao_core.capture import SIDECAR, TRANSFORMS, read_capture
 from gautoao_core.errors import CaptureError
@@ -116,8 +117,8 @@ def test_the_run_records_the_largest_correction(capture_dir, tmp_path):
     cfg = load_config(data={"stages": ["reconstruct"], "capture": {"input": str(root)},
                             "reconstruct": {"iterations": 2, "splatter": {"plugin": "cpu", "threads": 1},
                                             "fit": {"init_max_points": 100}, "lift": {"mode": "none"}}})
-    logs: list[str] = []
-    run_pipeline(cfg, load_registry(), tmp_path / "run", log=logs.append)
+    with log_lines() as logs:
+        run_pipeline(cfg, load_registry(), tmp_path / "run")
     rec = load_scene(tmp_path / "run" / "scene").meta.pose_orthonormalisation
     assert rec["largest_correction"] == read_capture(root).pose_correction > 1e-5
     assert rec["tolerance"] == ORTHONORMAL_TOL

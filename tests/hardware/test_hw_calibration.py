@@ -168,6 +168,6 @@ def test_calibrate_dry_run_with_the_ur_arm_solves_nothing(calib_config, tmp_path
     path.write_text(yaml.safe_dump(cfg))
     out = tmp_path / "calibration.json"
     assert main(["calibrate", str(path), "--out", str(out)]) == 0
-    text = capsys.readouterr().out
-    assert text.count("[dry run] moveJ") == 14  # 13 poses and the return to the start
+    text, err = capsys.readouterr()
+    assert err.count("[ur_rtde] dry run: moveJ") == 14  # 13 poses and the return to the start
     assert "no calibration computed" in text and not out.exists()

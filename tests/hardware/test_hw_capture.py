@@ -9,6 +9,7 @@ import hw_plugins
 import numpy as np
 import pytest
 import yaml
+from log_capture import log_lines
 
 from gautoao_core.acquisition import CaptureLoopOptions, TrajectoryOptions, run_capture
 from gautoao_core.capture import read_capture
@@ -53,7 +54,7 @@ def test_uninterrupted_capture_writes_summary(tmp_path, capsys):
     assert len(cap) == N_POSES
     summary = json.loads((out / "capture_summary.json").read_text())
     assert summary["frames_total"] == N_POSES and summary["dropped"] == [] and summary["stopped"] is None
-    assert "coverage: wrist -60..60 deg, 5 distinct angles" in capsys.readouterr().out
+    assert "[capture] coverage: wrist -60..60 deg, 5 distinct angles" in capsys.readouterr().err
     # Both clocks are kept; the kept frame arrived after the arm was steady (host clock).
     for f in cap.frames:
         assert f.t_cam is not None and f.t_arm is not None
@@ -182,11 +183,12 @@ def test_capture_input_only_validates(tmp_path, capsys):
     src = tmp_path / "src"
     assert main(["capture", str(_config(tmp_path)), "--out", str(src)]) == 0
     cfg = load_config(data={"capture": {"input": str(src), "camera": {"plugin": "nonexistent"}}})
-    cap = capture_stage(RunContext(cfg, None, tmp_path / "run", log=print))
-    assert len(cap) == N_POSES and "no device is used" in capsys.readouterr().out
+    with log_lines() as logs:
+        cap = capture_stage(RunContext(cfg, None, tmp_path / "run"))
+    assert len(cap) == N_POSES and any("no device is used" in m for m in logs)
     (src / "depth" / "frame_00003.png").write_bytes(b"broken")
     with pytest.raises(Exception, match="frame 3"):
-        capture_stage(RunContext(cfg, None, tmp_path / "run", log=print))
+        capture_stage(RunContext(cfg, None, tmp_path / "run"))
 
 
 def test_replay_arm_needs_a_sidecar(tmp_path, _registry):

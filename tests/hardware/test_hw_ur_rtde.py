@@ -10,6 +10,7 @@ import pytest
 from gautoao_plugins.ur_rtde import UrRtdeOptions
 from gautoao_plugins.ur_rtde.arm import UrRtdeArm
 from gautoao_plugins.ur_rtde.kinematics import flange_pose
+from log_capture import log_lines
 
 from gautoao_core.acquisition import CaptureLoopOptions, TrajectoryOptions, run_capture
 from gautoao_core.capture import read_capture
@@ -76,16 +77,15 @@ def _arm(server, *, stop_at_move=None, **opts):
         return made[0]
 
     o = UrRtdeOptions(host=server.host, model="ur3", **opts)
-    arm = UrRtdeArm(o, control_factory=control, log=lambda s: logs.append(s))
-    logs: list[str] = []
+    arm = UrRtdeArm(o, control_factory=control)
     ref.append(arm)
-    return arm, made, logs
+    return arm, made
 
 
 def test_receive_side_reports_pose_and_joints(fake_rtde):
     q = Q0 + 0.1
     _put(fake_rtde, q)
-    arm, _, _ = _arm(fake_rtde)
+    arm, _ = _arm(fake_rtde)
     with arm:
         s = arm.state()
         np.testing.assert_allclose(s.joints, q, atol=1e-12)
@@ -100,7 +100,7 @@ def test_receive_side_reports_pose_and_joints(fake_rtde):
                                                (1, 5, "SAFEGUARD_STOP")])
 def test_safety_stops_raise_arm_fault(fake_rtde, bits, mode, match):
     _put(fake_rtde, Q0)
-    arm, made, _ = _arm(fake_rtde)
+    arm, made = _arm(fake_rtde)
     with arm:
         arm.state()
         fake_rtde.send(f"safety_status_bits {bits}")
@@ -115,7 +115,7 @@ def test_safety_stops_raise_arm_fault(fake_rtde, bits, mode, match):
 
 def test_lost_and_hung_connections_raise_arm_fault(fake_rtde):
     _put(fake_rtde, Q0)
-    arm, _, _ = _arm(fake_rtde, stale_s=0.2)
+    arm, _ = _arm(fake_rtde, stale_s=0.2)
     with arm:
         arm.state()
         fake_rtde.send("freeze")
@@ -123,7 +123,7 @@ def test_lost_and_hung_connections_raise_arm_fault(fake_rtde):
         time.sleep(0.35)
         with pytest.raises(ArmFaultError, match="no new RTDE state"):
             arm.state()
-    arm2, _, _ = _arm(fake_rtde)
+    arm2, _ = _arm(fake_rtde)
     fake_rtde.close()  # the next connection attempt finds nobody
     with pytest.raises(HardwareError, match="cannot reach the robot"):
         arm2.connect()
@@ -131,7 +131,7 @@ def test_lost_and_hung_connections_raise_arm_fault(fake_rtde):
 
 def test_dropped_connection_raises_arm_fault(fake_rtde):
     _put(fake_rtde, Q0)
-    arm, _, _ = _arm(fake_rtde)
+    arm, _ = _arm(fake_rtde)
     with arm:
         arm.state()
         fake_rtde.send("drop")
@@ -142,7 +142,7 @@ def test_dropped_connection_raises_arm_fault(fake_rtde):
 
 def test_moves_are_capped_and_checked_before_motion(fake_rtde):
     _put(fake_rtde, Q0)
-    arm, made, _ = _arm(fake_rtde, max_speed=0.4, max_acceleration=0.8,
+    arm, made = _arm(fake_rtde, max_speed=0.4, max_acceleration=0.8,
                         joint_lower_deg=[-360, -360, -360, -360, -360, -90], joint_upper_deg=[360] * 5 + [90])
     with arm:
         ctrl = made[0]
@@ -165,7 +165,7 @@ def test_moves_are_capped_and_checked_before_motion(fake_rtde):
 
 def test_wrist_move_refused_when_tcp_outside_box(fake_rtde):
     _put(fake_rtde, Q0)
-    arm, made, _ = _arm(fake_rtde, workspace_min=[-0.5, -0.5, 0.5], workspace_max=[0.5, 0.5, 0.9])
+    arm, made = _arm(fake_rtde, workspace_min=[-0.5, -0.5, 0.5], workspace_max=[0.5, 0.5, 0.9])
     with arm:
         x, y, z = (flange_pose("ur3", Q0) @ TCP)[:3, 3]  # a wrist turn keeps the TCP where it is
         with pytest.raises(JointLimitError, match=rf"TCP \[{x:.3f}, {y:.3f}, {z:.3f}\] m is outside the workspace box"):
@@ -175,13 +175,13 @@ def test_wrist_move_refused_when_tcp_outside_box(fake_rtde):
 
 def test_dry_run_prints_and_never_opens_control(fake_rtde):
     _put(fake_rtde, Q0)
-    arm, made, logs = _arm(fake_rtde, dry_run=True)
-    with arm:
+    arm, made = _arm(fake_rtde, dry_run=True)
+    with arm, log_lines() as logs:
         arm.move_wrist(0.3)
         arm.move_wrist(-0.3)
         np.testing.assert_allclose(arm.state().joints, Q0, atol=1e-12)  # nothing moved
     assert made == []
-    assert len(logs) == 2 and logs[0].startswith("[dry run] moveJ") and "17.2] deg" in logs[0]
+    assert len(logs) == 2 and logs[0].startswith("dry run: moveJ") and "17.2] deg" in logs[0]
     assert "-> " in logs[1] and logs[1].split("->")[0].strip().endswith("17.2] deg")
 
 
@@ -192,7 +192,7 @@ def test_capture_through_rtde_and_protective_stop(fake_rtde, tmp_path):
     traj = TrajectoryOptions(wrist_start_deg=-30, wrist_stop_deg=30, steps=3, tilt_joint=None)
     loop = CaptureLoopOptions(settle_s=0.02, poll_s=0.005, frames_per_pose=1, retries=0)
     cam = hw_plugins.FlakyCamera(hw_plugins.FlakyCameraOptions())
-    arm, made, _ = _arm(fake_rtde)
+    arm, made = _arm(fake_rtde)
     with cam, arm:
         s = run_capture(cam, arm, tmp_path / "ok", cam.T_W_C(), trajectory=traj, loop=loop, show_progress=False)
     assert s.frames_total == 3
@@ -202,7 +202,7 @@ def test_capture_through_rtde_and_protective_stop(fake_rtde, tmp_path):
     np.testing.assert_allclose(np.degrees([f.joints[5] for f in cap.frames]), [-30, 0, 30], atol=1e-9)
 
     _put(fake_rtde, Q0)
-    arm, made, _ = _arm(fake_rtde, stop_at_move=1)
+    arm, made = _arm(fake_rtde, stop_at_move=1)
     with cam, arm:
         with pytest.raises(ArmFaultError, match="protective stop.*1 complete frames.*--resume"):
             run_capture(cam, arm, tmp_path / "stop", cam.T_W_C(), trajectory=traj, loop=loop, show_progress=False)

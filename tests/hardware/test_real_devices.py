@@ -9,6 +9,7 @@ import os
 
 import numpy as np
 import pytest
+from log_capture import log_lines
 
 from gautoao_core.registry import load_registry
 
@@ -37,12 +38,12 @@ def test_realsense_streams_aligned_frames():
 
 
 @pytest.mark.skipif(not os.environ.get("GAUTOAO_UR_HOST"), reason="set GAUTOAO_UR_HOST to the robot's IP")
-def test_ur_state_and_dry_run(capsys):
+def test_ur_state_and_dry_run():
     arm = load_registry().create("arm", "ur_rtde", {"host": os.environ["GAUTOAO_UR_HOST"], "dry_run": True,
                                                     "model": os.environ.get("GAUTOAO_UR_MODEL", "ur3")})
-    with arm:
+    with arm, log_lines() as logs:
         s = arm.state()
         assert s.joints.shape == (6,) and abs(np.linalg.det(s.T_W_E[:3, :3]) - 1) < 1e-6
-        arm.move_wrist(s.joints[5] + 0.1)  # dry run: printed, not moved
+        arm.move_wrist(s.joints[5] + 0.1)  # dry run: logged, not moved
         assert np.abs(arm.state().joints - s.joints).max() < 1e-3
-    assert "[dry run] moveJ" in capsys.readouterr().out
+    assert any(m.startswith("dry run: moveJ") for m in logs)

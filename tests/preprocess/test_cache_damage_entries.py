@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from log_capture import log_lines
 
 from gautoao_core.cachefile import npz_arrays
 from gautoao_core.config import load_config
@@ -22,8 +23,8 @@ CFG = {
 
 
 def _preprocess(reg, out, stages):
-    logs: list[str] = []
-    run_pipeline(load_config(data={**CFG, "stages": stages}), reg, out, log=logs.append)
+    with log_lines() as logs:
+        run_pipeline(load_config(data={**CFG, "stages": stages}), reg, out)
     return logs
 
 

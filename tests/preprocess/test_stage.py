@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from log_capture import log_lines
 
 from gautoao_core.config import load_config
 from gautoao_core.pipeline import run_pipeline
@@ -25,8 +26,8 @@ def _run(reg, out, stages=("capture", "preprocess"), **over):
     data["stages"] = list(stages)
     for k, v in over.items():
         data["preprocess"][k] = v
-    logs = []
-    run_pipeline(load_config(data=data), reg, out, log=logs.append)
+    with log_lines() as logs:
+        run_pipeline(load_config(data=data), reg, out)
     return logs
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from log_capture import log_lines
 
 from gautoao_core.query.engine import QueryScene, knn_graph
 from gautoao_core.query.stage import GRAPH_FILE, cached_graph
@@ -22,12 +23,13 @@ def _same(a, b):
 
 
 def test_a_good_graph_cache_is_reused_without_a_note(tmp_path):
-    logs = []
-    cached_graph(_scene(), tmp_path, 4, 0.01, log=logs.append)
+    with log_lines() as logs:
+        cached_graph(_scene(), tmp_path, 4, 0.01)
     assert (tmp_path / GRAPH_FILE).is_file() and logs == []
     before = (tmp_path / GRAPH_FILE).stat().st_mtime_ns
     s = _scene()
-    cached_graph(s, tmp_path, 4, 0.01, log=logs.append)
+    with log_lines() as logs:
+        cached_graph(s, tmp_path, 4, 0.01)
     assert logs == [] and (tmp_path / GRAPH_FILE).stat().st_mtime_ns == before
     assert _same(s.graphs[(4, 0.01)], knn_graph(s.means, 4, 0.01))
 
@@ -38,7 +40,7 @@ def test_a_damaged_graph_cache_is_rebuilt_with_a_note(tmp_path, damage):
 
     import scipy.sparse as sps
 
-    cached_graph(_scene(), tmp_path, 4, 0.01, log=None)
+    cached_graph(_scene(), tmp_path, 4, 0.01)
     path = tmp_path / GRAPH_FILE
     good = path.read_bytes()
     if damage == "truncated":
@@ -58,9 +60,9 @@ def test_a_damaged_graph_cache_is_rebuilt_with_a_note(tmp_path, damage):
         buf = io.BytesIO()
         sps.save_npz(buf, g)
         path.write_bytes(buf.getvalue())
-    logs = []
     s = _scene()
-    cached_graph(s, tmp_path, 4, 0.01, log=logs.append)
+    with log_lines() as logs:
+        cached_graph(s, tmp_path, 4, 0.01)
     assert len(logs) == 1 and str(path) in logs[0] and "rebuilding it" in logs[0]
     assert _same(s.graphs[(4, 0.01)], knn_graph(s.means, 4, 0.01))
     assert path.read_bytes() == good  # rewritten: the next query reads it again

@@ -92,9 +92,9 @@ def mug(tmp_path_factory):
     reg = load_registry()
     base = apply_overrides(base_data(None), TINY)
     run_pipeline(load_config(data=apply_overrides(copy.deepcopy(base), ["capture.camera.object=mug", "stages=[capture]"])), reg,
-                 root, log=lambda m: None)
+                 root)
     data = apply_overrides(copy.deepcopy(base), ["capture.camera.object=mug", f"capture.input={root / 'capture'}"])
-    records = collect_object(data, reg, root, "mug", "default", every=6, variants=("full", "quarter"), log=lambda m: None)
+    records = collect_object(data, reg, root, "mug", "default", every=6, variants=("full", "quarter"))
     return root, data, reg, records
 
 
@@ -208,7 +208,7 @@ def test_suggested_views_are_captured_and_the_old_frames_come_from_the_cache(mug
     shutil.copytree(run / "preprocess", rebuilt / "preprocess")
     d = copy.deepcopy(data)
     d["capture"]["input"] = str(cap)
-    run_pipeline(load_config(data={**d, "stages": ["preprocess"]}), reg, rebuilt, log=lambda m: None)
+    run_pipeline(load_config(data={**d, "stages": ["preprocess"]}), reg, rebuilt)
     index = json.loads((rebuilt / "preprocess" / "frames.json").read_text())
     assert index["reused_from_cache"] == before and len(index["frames"]) == before + 2
 

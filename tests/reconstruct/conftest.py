@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from log_capture import log_lines
 
 W, H, N_FRAMES = 48, 36, 10
 
@@ -57,6 +58,6 @@ def built_scene(tiny_run, tiny_capture, registry):
     cfg = load_config(data={"stages": ["reconstruct"], "capture": {"input": str(tiny_capture)},
                             "reconstruct": {"iterations": 80, "splatter": {"plugin": "cpu", "threads": 1}, "fit": {"checkpoint_every": 40},
                                             "lift": {"mode": "both", "ae_iterations": 150, "latent_iterations": 120}}})
-    logs: list[str] = []
-    ctx = run_pipeline(cfg, registry, tiny_run, log=logs.append)
+    with log_lines() as logs:
+        ctx = run_pipeline(cfg, registry, tiny_run)
     return ctx, logs

@@ -74,7 +74,7 @@ def _fit_and_score(root, optimise: bool, splatter, **fit):
     rc = load_config(data={"reconstruct": {"iterations": 300, "poses": {"optimise_extrinsic": optimise,
                                                                         "extrinsic_from": 50, "extrinsic_lr": 3e-3},
                                            "fit": {"checkpoint_every": 1000, **fit}}}).reconstruct
-    fit, _ = fit_views(views, rc, splatter, log=lambda s: None, T_W_C=cap.T_W_C)
+    fit, _ = fit_views(views, rc, splatter, T_W_C=cap.T_W_C)
     T = held.T_E_C if fit.camera_correction is None else held.T_E_C @ fit.camera_correction
     pred = render(splatter, fit.model, T, held.intrinsics.K, held.width, held.height, shading=fit.shading,
                   R_W_C=cap.T_W_C[:3, :3]).colors.numpy()
@@ -160,7 +160,7 @@ def _glossy_fit(root, splatter, smoothness: float):
     held = load_views(cap, held_idx)
     rc = load_config(data={"reconstruct": {"iterations": 300, "fit": {
         "checkpoint_every": 10 ** 6, "shading": {"specular_smoothness": smoothness}}}}).reconstruct
-    fit, _ = fit_views(views, rc, splatter, log=lambda s: None, T_W_C=cap.T_W_C)
+    fit, _ = fit_views(views, rc, splatter, T_W_C=cap.T_W_C)
     T = held.T_E_C @ fit.camera_correction
     out = render(splatter, fit.model, T, held.intrinsics.K, held.width, held.height, shading=fit.shading,
                  R_W_C=cap.T_W_C[:3, :3])
@@ -200,8 +200,7 @@ def test_specular_prior_gradient_matches_autograd_and_follows_the_model(tiny_cap
     views = load_views(cap, list(range(len(cap))))
     rc = load_config(data={"reconstruct": {"fit": {"shading": {"specular_neighbours": 4}}}}).reconstruct
     cloud = fused_cloud(views, max_points=rc.fit.init_max_points)
-    fitter = Fitter(views, splatter, rc, GaussianModel.from_cloud(cloud, sh_degree=1), cloud.extent,
-                    log=lambda s: None, R_W_C=cap.T_W_C)
+    fitter = Fitter(views, splatter, rc, GaussianModel.from_cloud(cloud, sh_degree=1), cloud.extent, R_W_C=cap.T_W_C)
     n = fitter.params["means"].shape[0]
     value, grad = fitter._specular_prior()
     assert value == 0.0 and not grad.any()  # every Gaussian starts with the same highlight

@@ -40,7 +40,7 @@ def test_resume_refuses_a_pickled_payload_and_still_resumes_its_own_checkpoints(
     # a checkpoint written by this code resumes (here: the finished fit, nothing left to do)
     capsys.readouterr()
     assert main(["run", str(cfg), "--out", str(run), "--resume"]) == 0
-    assert "resumed the fit at step 20/20" in capsys.readouterr().out
+    assert "[reconstruct] resumed the fit at step 20/20" in capsys.readouterr().err
 
     marker = tmp_path / "code-ran"
     state = torch.load(ckpt, weights_only=True)
@@ -75,8 +75,7 @@ def test_a_checkpoint_of_this_fit_missing_entries_is_named(tiny_views, splatter,
     cloud = fused_cloud(views, max_points=100)
 
     def fitter():
-        return Fitter(views, splatter, cfg, GaussianModel.from_cloud(cloud, 0.5), cloud.extent, seed=0,
-                      log=lambda s: None, ckpt_path=tmp_path / "ckpt.pt")
+        return Fitter(views, splatter, cfg, GaussianModel.from_cloud(cloud, 0.5), cloud.extent, seed=0, ckpt_path=tmp_path / "ckpt.pt")
 
     fitter().run()
     state = torch.load(tmp_path / "ckpt.pt", weights_only=True)

@@ -131,7 +131,7 @@ def test_posed_capture_reconstructs(posable, posed, registry):
                                             "lift": {"mode": "none"}}})
     rc: ReconstructConfig = cfg.reconstruct
     res = build_scene(read_capture(dst, verify="header"), rc, registry, scene_dir=dst.parent / "scene",
-                      preprocess_dir=None, log=lambda _m: None)
+                      preprocess_dir=None)
     assert len(res.model) > 100 and (dst.parent / "scene" / "point_cloud.ply").exists()
     assert res.meta.pose_source is not None and res.meta.pose_source["estimator"] == "colmap"
     assert "not the end-effector frame" in res.meta.frame
@@ -187,7 +187,7 @@ def test_unregistered_frames_dropped_on_request(spoiled, tmp_path, capsys):
     assert main(["capture", "poses", str(spoiled), "--out", str(out), "--set", "on_unregistered=drop",
                  "--set", "min_registered_fraction=0.5", "--set", "mask_source=depth",
                  "--set", "matcher=sequential"]) == 0
-    assert "did not register" in capsys.readouterr().out
+    assert "did not register" in capsys.readouterr().err
     cap = read_capture(out)
     assert [f.name for f in cap.frames] == [f"frame_{i:05d}" for i in range(10)]
     rep = json.loads((out / TRANSFORMS).read_text())[POSE_SOURCE_KEY]["report"]

@@ -108,7 +108,7 @@ def test_one_pixel_of_clearance_keeps_the_edge_light_out_and_knows_more_of_the_s
     cfg = ReconstructConfig(iterations=1, fit={"init_max_points": 300, "background": {"clearance_px": 1}})
     cloud = fused_cloud(v, max_points=cfg.fit.init_max_points)
     init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)
-    fitter = Fitter(v, splatter, cfg, init, cloud.extent, seed=0, log=lambda s: None)
+    fitter = Fitter(v, splatter, cfg, init, cloud.extent, seed=0)
     assert np.array_equal(fitter.background.valid, est[1].valid)
 
 
@@ -119,7 +119,7 @@ def _fit(views, splatter, background):
                                                  "init_max_points": 600, "background": {"mode": background}})
     cloud = fused_cloud(train, max_points=cfg.fit.init_max_points)
     init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)
-    res = Fitter(train, splatter, cfg, init, cloud.extent, seed=0, log=lambda s: None).run()
+    res = Fitter(train, splatter, cfg, init, cloud.extent, seed=0).run()
     return res, render(splatter, res.model, test.T_E_C, test.intrinsics.K, test.width, test.height), test
 
 
@@ -196,7 +196,7 @@ def test_the_unseen_background_is_learned_from_the_edge_pixels_the_frames_share(
                                                                 "lr": 0.05}})
     cloud = fused_cloud(train, max_points=cfg.fit.init_max_points)
     init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)
-    bg = Fitter(train, splatter, cfg, init, cloud.extent, seed=0, log=lambda s: None).run().background
+    bg = Fitter(train, splatter, cfg, init, cloud.extent, seed=0).run().background
     assert bg.learned is not None and bg.valid.all()
     # reference: the median wherever a pixel is clear at all (the fit was denied these pixels' medians)
     ref = StaticBackground.estimate(train.rgb, train.mask, cfg.fit.background.clearance_px, min_frames=1)

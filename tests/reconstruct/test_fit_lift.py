@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from log_capture import log_lines
 
 from gautoao_core.reconstruct.config import ReconstructConfig
 from gautoao_core.reconstruct.gaussians import GaussianModel
@@ -27,7 +28,7 @@ def _fit(views, splatter, iterations, tmp_path=None, stop_at=None, resume=False,
                                                         "checkpoint_every": 10, **fit_opts})
     cloud = fused_cloud(views, max_points=cfg.fit.init_max_points)
     init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)
-    f = Fitter(views, splatter, cfg, init, cloud.extent, seed=0, log=lambda s: None,
+    f = Fitter(views, splatter, cfg, init, cloud.extent, seed=0,
                ckpt_path=None if tmp_path is None else tmp_path / "ckpt.pt")
     return init, f.run(resume=resume, stop_at=stop_at)
 
@@ -82,7 +83,7 @@ def test_learning_free_lifting_matches_the_blending_weight_oracle(tiny_views, sp
         feats.append(ViewFeatures(indexed={"clip_part": (seg, emb)}, dense={"dino": dense}))
         seg_views.append((seg, emb, dense))
     inputs = LiftInputs(views.T_E_C, views.intrinsics, views.mask, feats, views.names)
-    got = lift_learning_free(splatter, model, inputs, crop=True, log=lambda s: None)
+    got = lift_learning_free(splatter, model, inputs, crop=True)
     # Oracle: render the identity colours (N, N): channel g at pixel p is w_gp.
     num_c, num_d, den_c, den_d = np.zeros((n, 4)), np.zeros((n, 5)), np.zeros(n), np.zeros(n)
     for k in range(len(views)):
@@ -125,7 +126,7 @@ def test_finer_index_maps_lift_at_their_own_resolution(tiny_views, splatter):
         F = np.where((seg >= 0)[..., None], emb[np.clip(seg, 0, None)], 0).reshape(-1, 4)
         oracle.append((F, (seg >= 0).reshape(-1).astype(np.float64)))
     inputs = LiftInputs(views.T_E_C, views.intrinsics, views.mask, feats, views.names)
-    got = lift_learning_free(splatter, model, inputs, crop=True, log=lambda s: None)
+    got = lift_learning_free(splatter, model, inputs, crop=True)
     num, den, den_d = np.zeros((n, 4)), np.zeros(n), np.zeros(n)
     for k in range(len(views)):
         W = render(splatter, model, views.T_E_C[k:k + 1], fine_K, 2 * w, 2 * h, colors=torch.eye(n))
@@ -195,8 +196,8 @@ def test_resume_of_a_finished_stage_reuses_the_checkpoint(built_scene, tiny_run,
     cfg = load_config(data={"stages": ["reconstruct"], "capture": {"input": str(tiny_capture)},
                             "reconstruct": {"iterations": 80, "splatter": {"plugin": "cpu", "threads": 1},
                                             "fit": {"checkpoint_every": 40}, "lift": {"mode": "none"}}})
-    logs: list[str] = []
-    run_pipeline(cfg, registry, tiny_run, log=logs.append, resume=True)
+    with log_lines() as logs:
+        run_pipeline(cfg, registry, tiny_run, resume=True)
     assert any("resumed the fit at step 80/80" in ln for ln in logs)
     assert any("nothing left to fit" in ln for ln in logs) and not any("last loss nan" in ln for ln in logs)
     after = load_scene(tiny_run / "scene")

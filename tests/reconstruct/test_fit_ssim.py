@@ -35,7 +35,7 @@ def _fit(views, splatter, steps=30):
                                                    "fused_cpu": False})  # the kept stats serve the torch loss
     cloud = fused_cloud(views, max_points=cfg.fit.init_max_points)
     init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)
-    fitter = Fitter(views, splatter, cfg, init, cloud.extent, seed=0, log=lambda s: None)
+    fitter = Fitter(views, splatter, cfg, init, cloud.extent, seed=0)
     return fitter, fitter.run()
 
 

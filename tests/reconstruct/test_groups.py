@@ -49,8 +49,7 @@ def test_state_round_trips_in_place():
 def _fitter(views, splatter, ckpt=None):
     cfg = ReconstructConfig(iterations=2, fit={"checkpoint_every": 1, "init_max_points": 100})
     cloud = fused_cloud(views, max_points=100)
-    return Fitter(views, splatter, cfg, GaussianModel.from_cloud(cloud, 0.5), cloud.extent, log=lambda s: None,
-                  ckpt_path=ckpt)
+    return Fitter(views, splatter, cfg, GaussianModel.from_cloud(cloud, 0.5), cloud.extent, ckpt_path=ckpt)
 
 
 def test_the_fitter_registers_each_group_once_and_checkpoints_them(tiny_views, splatter, tmp_path):

@@ -123,7 +123,7 @@ def test_a_fit_with_the_fused_loss_follows_the_torch_fit(tiny_views, splatter):
                                                     "init_max_points": 400, "fused_cpu": fused})
         cloud = fused_cloud(tiny_views, max_points=cfg.fit.init_max_points)
         init = GaussianModel.from_cloud(cloud, cfg.fit.init_opacity, cfg.fit.sh_degree)
-        res[fused] = Fitter(tiny_views, splatter, cfg, init, cloud.extent, seed=0, log=lambda s: None).run()
+        res[fused] = Fitter(tiny_views, splatter, cfg, init, cloud.extent, seed=0).run()
     a, b = res[True].history, res[False].history
     assert [h["step"] for h in a] == [h["step"] for h in b]
     # float rounding differs, so the two drift apart a little; the losses stay within a few per cent
