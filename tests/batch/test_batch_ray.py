@@ -93,6 +93,8 @@ def test_killed_worker_is_retried_and_nothing_is_lost_or_duplicated(ray_run):
         assert set(c["evaluation"]) == {"gautoao", "langsplat"} and c["evaluation"]["gautoao"]["n"] > 0
         assert np.asarray(c["answers"][0]["T_E_O"]).shape == (4, 4)
         assert (out / c["name"] / "report.html").exists()
+        log = (out / c["name"] / "batch.log").read_text().splitlines()  # written by the worker
+        assert "[reconstruct] ..." in log and any(ln.startswith("[query] task '") for ln in log)
     md = (out / "summary.md").read_text()
     assert "| hammer | ok |" in md and "| broken | failed |" in md
 
@@ -105,10 +107,13 @@ def test_bad_capture_fails_alone_with_its_one_line_message(ray_run):
     assert not (out / "broken" / "error.txt").exists()  # bad input is not a bug: no traceback
 
 
-def test_in_process_gives_the_same_summary_as_ray(ray_run, captures, tmp_path):
+def test_in_process_gives_the_same_summary_as_ray(ray_run, captures, tmp_path, capsys):
     out, _, _ = ray_run
     args = [str(captures[o]) for o in (*OBJECTS, "broken")]
     assert main(["batch", *args, "--out", str(tmp_path / "b"), "--ray", "none", *OVERRIDES]) == 1
+    err = capsys.readouterr().err.splitlines()  # the batch's own lines; each task's go to its batch.log
+    assert any(ln.startswith(f"[batch] {OBJECTS[0]}: ok (") for ln in err) and "[reconstruct] ..." not in err
+    assert "[reconstruct] ..." in (tmp_path / "b" / OBJECTS[0] / "batch.log").read_text().splitlines()
     a, b = _summary(out), _summary(tmp_path / "b")
     assert b["backend"] == "in-process" and a["counts"] == b["counts"]
     for x, y in zip(a["captures"], b["captures"], strict=True):
