@@ -6,7 +6,9 @@ Each sub-command lives in ``gautoao_core/commands/<name>.py`` and exposes
 ``gautoao_commands`` (:mod:`gautoao_core.contributions`); the registry is loaded only for a
 command the core lacks (a plugin's) or a group that lists plugins' (``bench``, ``export-onnx``),
 so ``gautoao --help`` and the core commands start without it. A :class:`GautoaoError` becomes a
-one-line message and exit code 2 (``--debug`` shows the traceback).
+one-line message and exit code 2 (``--debug`` shows the traceback). Progress and diagnostics are ``gautoao``
+log lines on stderr (:mod:`gautoao_core.logs`; ``-v`` adds debug lines, ``-q`` keeps warnings and errors only,
+and hides the progress bars); what a command exists to print goes to stdout.
 """
 
 from __future__ import annotations
@@ -16,10 +18,11 @@ import importlib
 import sys
 import traceback
 from collections.abc import Sequence
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from .commands._common import DeferredParser, add_plugin_commands
 from .errors import GautoaoError
+from .logs import cli_logging
 
 #: Sub-command modules, in ``--help`` order.
 COMMAND_MODULES = (
@@ -48,6 +51,22 @@ class _Parser(DeferredParser):
         self.exit(2, f"gautoao: error: {message}\n")
 
 
+def _add_verbosity(parser: argparse.ArgumentParser, default: object) -> None:
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("-v", "--verbose", dest="verbosity", action="store_const", const=1, default=default,
+                       help="also show debug lines")
+    group.add_argument("-q", "--quiet", dest="verbosity", action="store_const", const=-1, default=default,
+                       help="show only warnings and errors (no progress lines or bars)")
+
+
+class _SubParser(_Parser):
+    """A sub-command's parser: takes ``-v`` / ``-q`` after the command too (``gautoao run CONFIG -q``)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        _add_verbosity(self, argparse.SUPPRESS)  # SUPPRESS: absent here, the top-level value stands
+
+
 class _TopParser(_Parser):
     """Adds the plugins' top-level commands when the command named is not the core's."""
 
@@ -65,8 +84,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _TopParser(prog="gautoao", description="GauTOAO: task-oriented understanding of an in-hand object.",
                         epilog="Plugins may add commands: `gautoao plugins` lists them (kind command).")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    _add_verbosity(parser, 0)
     parser.add_argument("--version", action="version", version=f"gautoao {_version()}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_SubParser)
     for name in COMMAND_MODULES:
         importlib.import_module(f"gautoao_core.commands.{name}").register(sub)
     parser.commands = sub
@@ -86,7 +106,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(args.func(args) or 0)
+        with cli_logging(args.verbosity):
+            return int(args.func(args) or 0)
     except GautoaoError as exc:
         if args.debug:
             traceback.print_exc()

@@ -93,6 +93,8 @@ def test_killed_worker_is_retried_and_nothing_is_lost_or_duplicated(ray_run):
         assert set(c["evaluation"]) == {"gautoao", "langsplat"} and c["evaluation"]["gautoao"]["n"] > 0
         assert np.asarray(c["answers"][0]["T_E_O"]).shape == (4, 4)
         assert (out / c["name"] / "report.html").exists()
+        log = (out / c["name"] / "batch.log").read_text().splitlines()  # written by the worker
+        assert "[reconstruct] ..." in log and any(ln.startswith("[query] task '") for ln in log)
     md = (out / "summary.md").read_text()
     assert "| hammer | ok |" in md and "| broken | failed |" in md
 
@@ -105,10 +107,13 @@ def test_bad_capture_fails_alone_with_its_one_line_message(ray_run):
     assert not (out / "broken" / "error.txt").exists()  # bad input is not a bug: no traceback
 
 
-def test_in_process_gives_the_same_summary_as_ray(ray_run, captures, tmp_path):
+def test_in_process_gives_the_same_summary_as_ray(ray_run, captures, tmp_path, capsys):
     out, _, _ = ray_run
     args = [str(captures[o]) for o in (*OBJECTS, "broken")]
     assert main(["batch", *args, "--out", str(tmp_path / "b"), "--ray", "none", *OVERRIDES]) == 1
+    err = capsys.readouterr().err.splitlines()  # the batch's own lines; each task's go to its batch.log
+    assert any(ln.startswith(f"[batch] {OBJECTS[0]}: ok (") for ln in err) and "[reconstruct] ..." not in err
+    assert "[reconstruct] ..." in (tmp_path / "b" / OBJECTS[0] / "batch.log").read_text().splitlines()
     a, b = _summary(out), _summary(tmp_path / "b")
     assert b["backend"] == "in-process" and a["counts"] == b["counts"]
     for x, y in zip(a["captures"], b["captures"], strict=True):
@@ -140,7 +145,7 @@ def test_resume_after_the_driver_is_killed_finishes_the_rest(cluster, captures, 
     assert done and len(done) < 3, f"the driver was to be killed mid-batch: {done}"
     stamps = {n: (out / n / "batch.json").stat().st_mtime_ns for n in done}
     assert main(["batch", *args, "--out", str(out), "--resume", "--ray", cluster, *OVERRIDES]) == 0
-    assert f"resume: {len(done)} of 3 captures are complete" in capsys.readouterr().out
+    assert f"[batch] resume: {len(done)} of 3 captures are complete" in capsys.readouterr().err
     s = _summary(out)
     assert [c["name"] for c in s["captures"]] == list(OBJECTS) and s["counts"] == {"ok": 3, "failed": 0, "pending": 0}
     assert {n: (out / n / "batch.json").stat().st_mtime_ns for n in done} == stamps  # not run again
