@@ -225,6 +225,7 @@ def test_malformed_capture_exits_2_naming_the_problem(tmp_path, capsys, case):
     spoil(root)
     cfg = tmp_path / "run.yaml"
     cfg.write_text(f"name: t\nstages: [capture]\ncapture: {{input: {root}}}\n")
-    assert main(["run", str(cfg), "--out", str(tmp_path / "run")]) == 2
+    # -q: the stage lines stay out, so stderr holds the error alone
+    assert main(["-q", "run", str(cfg), "--out", str(tmp_path / "run")]) == 2
     err = capsys.readouterr().err
     assert words in err and len(err.strip().splitlines()) == 1, err
