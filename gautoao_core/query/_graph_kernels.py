@@ -1,4 +1,4 @@
-"""Numba kernels behind the query's graph searches (imported lazily by :mod:`.engine`).
+"""Numba kernels behind the query's graph searches (imported lazily by :mod:`.graph`).
 
 They walk a symmetric CSR adjacency (``indptr`` (N+1,), ``indices`` (nnz,)) and skip the nodes
 outside a boolean mask on the fly, so no restricted copy of the graph is built per query (with

@@ -21,10 +21,11 @@ from ..capture import atomic_write_bytes, encode_png
 from ..geometry import raster_K
 from .confidence import confidence_features, score
 from .config import QueryConfig
-from .engine import QueryResult, QueryScene, query_gautoao, query_langsplat, render_channels, text_embeddings
+from .engine import QueryResult, QueryScene, query_gautoao, query_langsplat, text_embeddings
 from .gripper import ToolModel
 from .relevancy import CANONICAL_NEGATIVES
 from .result import RESULT_FILE, AnswerSource, ResultRecord
+from .virtual_view import render_channels
 
 #: part.ply's colours: the part's Gaussians, the rest of the object's, the others' (``gautoao export --part`` reads them).
 PART_RGB, OBJECT_RGB, OTHER_RGB = (230, 40, 30), (110, 150, 220), (150, 150, 150)

@@ -58,9 +58,11 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from ..errors import GautoaoError, ShapeError
 from ..types import LEVELS, check_shape
+from .graph import components, flood_fill, knn_graph, largest_component
 from .gripper import ToolModel
-from .outputs import DinoForeground, QueryResult
-from .relevancy import relevancy
+from .outputs import QueryResult
+from .relevancy import l2_normalise, relevancy
+from .virtual_view import dino_foreground, row_norms
 
 
 class TwoStageOptions(BaseModel):
@@ -176,186 +178,16 @@ class QueryScene:
         return self.cache[key]
 
 
-def _unit(x: np.ndarray) -> np.ndarray:
-    return x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-12)
-
-
-def knn_graph(points: np.ndarray, k: int, radius: float) -> Any:
-    """Symmetric sparse adjacency (scipy CSR, N x N): each point's k nearest neighbours within ``radius``."""
-    from scipy.sparse import csr_matrix
-    from scipy.spatial import cKDTree
-
-    n = len(points)
-    k = min(k + 1, n)
-    _, idx = cKDTree(points).query(points, k=k, distance_upper_bound=radius, workers=-1)
-    idx = idx.reshape(n, -1)
-    rows = np.repeat(np.arange(n), idx.shape[1])
-    cols = idx.ravel()
-    ok = (cols < n) & (cols != rows)
-    a = csr_matrix((np.ones(int(ok.sum()), np.int8), (rows[ok], cols[ok])), shape=(n, n))
-    return ((a + a.T) > 0).astype(np.int8).tocsr()
-
-
-def flood_fill(seed: int, graph: Any, dino: np.ndarray, similarity: float,
-               allowed: np.ndarray | None = None, reference: np.ndarray | None = None) -> np.ndarray:
-    """Breadth-first region growing from ``seed`` over ``graph``, accepting Gaussians whose DINO
-    feature has cosine similarity >= ``similarity`` with the seed's (LERF-TOGO's criterion).
-
-    reference: the seed's DINO value; default the seed Gaussian's own feature. The two-stage query
-    passes the DINO feature *rendered* at the seed pixel, which averages the Gaussians there and is
-    far less noisy than any single lifted Gaussian (edge Gaussians carry mixed features).
-    """
-    from ._graph_kernels import masked_bfs
-
-    if similarity == -np.inf:  # membership alone decides: no similarity pass over every Gaussian
-        ok = np.ones(len(dino), bool)
-    else:
-        d = _unit(dino)
-        ref = d[seed] if reference is None else _unit(np.asarray(reference, np.float64))
-        ok = (d @ ref) >= similarity
-    if allowed is not None:
-        ok &= allowed
-    ok[seed] = True
-    return np.flatnonzero(masked_bfs(graph.indptr, graph.indices, ok, int(seed)))
-
-
-def components(graph: Any, nodes_mask: np.ndarray | None = None) -> np.ndarray:
-    """Connected-component label of every node of the graph restricted to ``nodes_mask`` (-1 outside it)."""
-    from ._graph_kernels import masked_labels
-
-    mask = np.ones(graph.shape[0], bool) if nodes_mask is None else np.asarray(nodes_mask, bool)
-    return masked_labels(graph.indptr, graph.indices, mask)
-
-
-def largest_component(nodes: np.ndarray, graph: Any, min_fraction: float = 1.0) -> np.ndarray:
-    """The connected pieces of ``nodes`` in ``graph`` holding at least ``min_fraction`` of the
-    largest piece's nodes (1.0: the largest piece only). Sorted indices."""
-    if len(nodes) == 0:
-        return nodes
-    mask = np.zeros(graph.shape[0], bool)
-    mask[nodes] = True
-    lab = components(graph, mask)
-    counts = np.bincount(lab[nodes])
-    big = np.flatnonzero(counts >= min_fraction * counts.max())
-    return np.sort(nodes[np.isin(lab[nodes], big)])
-
-
-def _row_norms(x: np.ndarray) -> np.ndarray:
-    """(M,) L2 norms of the rows of (M, 3) points; np.linalg.norm(axis=1) reduces along the short axis, 7x slower."""
-    return np.sqrt(np.einsum("ij,ij->i", x, x))
-
-
 def _normalise(x: np.ndarray) -> np.ndarray:
     lo, hi = float(x.min()), float(x.max())
     return (x - lo) / (hi - lo) if hi > lo else np.zeros_like(x)
-
-
-def virtual_view(means: np.ndarray, size: int, fov_margin: float = 1.15) -> tuple[np.ndarray, np.ndarray]:
-    """A pinhole view looking at the centroid along the axis of least extent.
-
-    Returns (viewmat world-to-camera 4x4, K 3x3). The axis sign is fixed (towards +z, +y, +x of E
-    first) so the view is deterministic.
-    """
-    c = means.mean(0)
-    evals, evecs = np.linalg.eigh(np.cov((means - c).T) + 1e-12 * np.eye(3))
-    fwd = evecs[:, 0]
-    for ref in (np.array([0, 0, 1.0]), np.array([0, 1.0, 0]), np.array([1.0, 0, 0])):
-        if abs(fwd @ ref) > 1e-3:
-            fwd = fwd * np.sign(fwd @ ref)
-            break
-    up = evecs[:, 2] - (evecs[:, 2] @ fwd) * fwd
-    right = np.cross(fwd, _unit(up))
-    R_wc = np.stack([right, np.cross(fwd, right), fwd], axis=1)  # columns: camera x, y (down), z in E
-    radius = float(np.percentile(_row_norms(means - c), 99)) * fov_margin + 1e-3
-    f = size * 0.5 / np.tan(np.radians(25))
-    dist = radius / np.tan(np.radians(25)) + radius
-    eye = c - fwd * dist
-    T_E_C = np.eye(4)
-    T_E_C[:3, :3] = R_wc
-    T_E_C[:3, 3] = eye
-    view = np.linalg.inv(T_E_C)
-    K = np.array([[f, 0, size / 2], [0, f, size / 2], [0, 0, 1.0]])
-    return view, K
-
-
-def render_channels(splatter: Any, scene: QueryScene, channels: np.ndarray, viewmat: np.ndarray, K: np.ndarray,
-                    width: int, height: int, keep: np.ndarray | None = None, chunk: int = 64,
-                    scale_factor: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Render (N, D) per-Gaussian channels; returns (image (H, W, D), depth (H, W), alpha (H, W)).
-
-    keep: indices of the Gaussians to render (default all); ``channels`` is (N, D) for all of
-    them, or (len(keep), D) already restricted. scale_factor multiplies every radius."""
-    import torch
-
-    sel = np.arange(len(scene)) if keep is None else keep
-    if channels.shape[0] != len(sel):
-        channels = channels[sel]
-    t = {k: torch.as_tensor(np.ascontiguousarray(v[sel]), dtype=torch.float32)
-         for k, v in (("m", scene.means), ("q", scene.quats), ("s", scene.scales), ("o", scene.opacities))}
-    if scale_factor != 1.0:
-        t["s"] = t["s"] * float(scale_factor)
-    vm = torch.as_tensor(viewmat, dtype=torch.float32)[None]
-    Ks = torch.as_tensor(K, dtype=torch.float32)[None]
-    parts, depth, alpha = [], None, None
-    with torch.no_grad():
-        for s in range(0, channels.shape[1], chunk):
-            col = torch.as_tensor(np.ascontiguousarray(channels[:, s:s + chunk]), dtype=torch.float32)
-            out = splatter.rasterize(t["m"], t["q"], t["s"], t["o"], col, vm, Ks, width, height)
-            parts.append(out.colors[0].numpy())
-            if depth is None:
-                depth, alpha = out.depths[0, ..., 0].numpy(), out.alphas[0, ..., 0].numpy()
-    if depth is None or alpha is None:
-        raise GautoaoError("render_channels: no channels to render (channels has 0 columns)")
-    return np.concatenate(parts, axis=2), depth, alpha
-
-
-def view_subset(scene: QueryScene, keep: np.ndarray, max_gaussians: int) -> tuple[np.ndarray, float]:
-    """The Gaussians of ``keep`` the virtual view renders and their radius factor (see
-    ``TwoStageOptions.view_max_gaussians``); a fixed random subset, drawn once per scene."""
-    if max_gaussians <= 0 or len(keep) <= max_gaussians:
-        return keep, 1.0
-    key = ("view_subset", len(keep), int(keep[0]), int(keep[-1]), int(max_gaussians))
-    if key not in scene.cache:
-        pick = np.sort(np.random.default_rng(0).choice(len(keep), max_gaussians, replace=False))
-        scene.cache[key] = keep[pick]
-    return scene.cache[key], float(np.sqrt(len(keep) / max_gaussians))
-
-
-def dino_foreground(splatter: Any, scene: QueryScene, obj_rel: np.ndarray, keep: np.ndarray, size: int,
-                    frame_on: np.ndarray | None = None, max_gaussians: int = 0) -> DinoForeground:
-    """Render DINO + object relevancy of ``keep`` (at most ``max_gaussians`` of them, 0 = all, see
-    :func:`view_subset`) from the virtual view framed on ``frame_on``; PCA-1 mask with an automatic sign."""
-    view, K = virtual_view(scene.means[keep if frame_on is None else frame_on], size)
-    sub, grow = view_subset(scene, keep, max_gaussians)
-    chans = np.concatenate([scene.dino[sub], obj_rel[sub, None]], axis=1).astype(np.float32)
-    img, depth, alpha = render_channels(splatter, scene, chans, view, K, size, size, keep=sub, chunk=chans.shape[1],
-                                        scale_factor=grow)
-    covered = alpha > 0.5
-    if covered.sum() < 4:
-        raise GautoaoError("query: the virtual view sees nothing of the scene (empty or degenerate model)")
-    feats = img[..., :-1][covered] / alpha[covered][:, None]
-    rel = img[..., -1] / np.maximum(alpha, 1e-6)
-    mu = feats.mean(0)
-    x = (feats - mu).astype(np.float64)
-    _, evecs = np.linalg.eigh(x.T @ x)  # (D, D): far cheaper than an SVD of the (pixels, D) matrix
-    proj = np.zeros(alpha.shape, np.float32)
-    proj[covered] = x @ evecs[:, -1]
-    pos = covered & (proj > 0)
-    neg = covered & (proj <= 0)
-    mean_rel = lambda m: float(rel[m].mean()) if m.any() else -1.0  # noqa: E731
-    sign = 1 if mean_rel(pos) >= mean_rel(neg) else -1
-    mask = pos if sign > 0 else neg
-    dino_img = np.zeros(alpha.shape + (scene.dino.shape[1],), np.float32)
-    dino_img[covered] = feats
-    return DinoForeground(view=view, K=K, mask=mask, relevancy=rel, depth=depth, dino=dino_img, alpha=alpha,
-                          sign=sign, coverage=float(mask.sum() / covered.sum()))
 
 
 def _mean_direction(x: np.ndarray, norms: np.ndarray, idx: np.ndarray) -> np.ndarray:
     """Unit mean of the unit rows ``x[idx] / norms[idx]``, as one matrix-vector product (no (len(idx), D) copy)."""
     w = np.zeros(len(x), np.float32)
     w[idx] = 1.0 / norms[idx]
-    return _unit((w @ x).astype(np.float64))
+    return l2_normalise((w @ x).astype(np.float64))
 
 
 def contrast_members(features: np.ndarray, obj_rel: np.ndarray, solid: np.ndarray, opts: TwoStageOptions,
@@ -474,7 +306,7 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
     p_cam = np.array([(u + 0.5 - K[0, 2]) / K[0, 0] * z, (v + 0.5 - K[1, 2]) / K[1, 1] * z, z])
     T_E_V = np.linalg.inv(fg.view)
     p_E = T_E_V[:3, :3] @ p_cam + T_E_V[:3, 3]
-    d = _row_norms(scene.means[solid] - p_E)
+    d = row_norms(scene.means[solid] - p_E)
     near = solid[d <= max(opts.fill_radius_m, float(d.min()) + 1e-6)]
     seed = int(near[np.argmax(obj_rel[near])])
     gripper: dict[str, Any] = {"used": False}

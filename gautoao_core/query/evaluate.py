@@ -43,10 +43,10 @@ from ..geometry import raster_K
 from ..truth import part_names
 from .answer import SceneContext, run_query
 from .config import QueryConfig
-from .engine import render_channels
 from .pose import PoseError, part_pose
 from .pose_error import pose_error
 from .relevancy import CANONICAL_NEGATIVES, evaluate_view, relevancy, scaled_kernel, scaled_majority_radius, summarise
+from .virtual_view import render_channels
 
 #: Corruption strengths of the simulated models: name -> multiplier.
 STRENGTHS = {"ideal": 0.0, "default": 1.0, "doubled": 2.0}

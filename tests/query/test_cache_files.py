@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gautoao_core.query.engine import QueryScene, knn_graph
+from gautoao_core.query.engine import QueryScene
+from gautoao_core.query.graph import knn_graph
 from gautoao_core.query.stage import GRAPH_FILE, cached_graph
 
 

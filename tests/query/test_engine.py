@@ -13,15 +13,13 @@ from gautoao_core.errors import GautoaoError
 from gautoao_core.query.engine import (
     QueryScene,
     TwoStageOptions,
-    flood_fill,
-    knn_graph,
-    largest_component,
     part_negatives,
     query_gautoao,
     query_langsplat,
     snap_seed,
-    virtual_view,
 )
+from gautoao_core.query.graph import flood_fill, knn_graph, largest_component
+from gautoao_core.query.virtual_view import virtual_view
 from gautoao_core.registry import load_registry
 
 D = 16

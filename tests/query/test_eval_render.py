@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from gautoao_core.query.answer import SceneContext
-from gautoao_core.query.engine import QueryScene, render_channels
+from gautoao_core.query.engine import QueryScene
 from gautoao_core.query.evaluate import footprint_box, render_in_box
+from gautoao_core.query.virtual_view import render_channels
 from gautoao_core.registry import load_registry
 
 W, H = 160, 120

@@ -39,7 +39,7 @@ def test_masked_bfs_reaches_the_seeds_piece_of_the_masked_graph():
     from scipy.sparse.csgraph import connected_components
 
     from gautoao_core.query._graph_kernels import masked_bfs
-    from gautoao_core.query.engine import knn_graph
+    from gautoao_core.query.graph import knn_graph
 
     rng = np.random.default_rng(5)
     pts = rng.uniform(0, 1, (3000, 3))
@@ -59,7 +59,7 @@ def test_masked_labels_number_the_pieces_of_the_masked_graph_in_order():
     from scipy.sparse.csgraph import connected_components
 
     from gautoao_core.query._graph_kernels import masked_labels
-    from gautoao_core.query.engine import knn_graph
+    from gautoao_core.query.graph import knn_graph
 
     rng = np.random.default_rng(6)
     graph = knn_graph(rng.uniform(0, 1, (3000, 3)), 6, 0.08)
