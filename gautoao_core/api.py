@@ -31,6 +31,7 @@ from .query.engine import QueryResult, QueryScene
 from .query.next_views import low_confidence_views
 from .query.pose import PartPose, part_pose
 from .query.result import ResultRecord
+from .query.threads import query_threads
 from .types import check_shape
 
 #: The stages :meth:`Scene.load` resolves the config for (capture needs no devices to answer).
@@ -218,6 +219,11 @@ class Scene:
 
     def _answer(self, object: str | None, task: str, *, T_W_E: Any, part: str | None,
                 log_path: Path | None) -> Answer:
+        with query_threads(self.config.query.threads):  # query/threads.py: one thread is faster here
+            return self._answer_now(object, task, T_W_E=T_W_E, part=part, log_path=log_path)
+
+    def _answer_now(self, object: str | None, task: str, *, T_W_E: Any, part: str | None,
+                    log_path: Path | None) -> Answer:
         from .selection import select_part
 
         phrase = object or self.description

@@ -11,9 +11,8 @@ dimensions, as lifted features do. The scene is wrapped in :class:`gautoao_core.
 Timed: :meth:`Scene.answer` for 20 (object, task) pairs that the scene has not answered before
 (10 phrasings of the object, 20 tasks; the ``expert`` selector picks the part), after one warm-up
 pair that loads the numba kernels. Reported: median and p90 wall seconds per mode, the median CPU
-seconds of the process, the one-off per-scene preparation, and the load average. On a machine
-shared by many processes, set ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 NUMBA_NUM_THREADS=1``:
-threads that spin-wait for a busy core cost more than they gain there.
+seconds of the process, the one-off per-scene preparation, and the load average. Each answer
+runs on ``query.threads`` threads (default 1, :mod:`gautoao_core.query.threads`).
 """
 
 from __future__ import annotations
