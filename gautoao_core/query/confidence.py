@@ -176,8 +176,16 @@ def fit_view_poses(sc: Any) -> np.ndarray:
 def part_coverage(sc: Any, part_set: np.ndarray, T_E_C: np.ndarray | None = None) -> Coverage:
     """:func:`view_coverage` of the part's Gaussians from ``T_E_C`` (default: the fitted views)."""
     s = sc.scene
-    return view_coverage(s.means[part_set].astype(np.float64), gaussian_normals(s.quats[part_set], s.scales[part_set]),
-                         fit_view_poses(sc) if T_E_C is None else T_E_C, sc.K, sc.width, sc.height)
+    T = np.asarray(fit_view_poses(sc) if T_E_C is None else T_E_C, np.float64).reshape(-1, 4, 4)
+    if len(T) == 0:  # no view to weigh: the normals are not needed
+        normals = np.zeros((len(part_set), 3))
+    elif getattr(s, "cache", None) is None:  # a bare stand-in scene: the part's own normals
+        normals = gaussian_normals(s.quats[part_set], s.scales[part_set])
+    else:  # per Gaussian, so computed once per scene (row by row: the same values as on the part alone)
+        if "normals" not in s.cache:
+            s.cache["normals"] = gaussian_normals(s.quats, s.scales)
+        normals = s.cache["normals"][part_set]
+    return view_coverage(s.means[part_set].astype(np.float64), normals, T, sc.K, sc.width, sc.height)
 
 
 def _mean_rel(feats: np.ndarray, q: np.ndarray, neg: np.ndarray) -> float:
@@ -199,9 +207,14 @@ def relevancy_features(sc: Any, res: Any, object_phrase: str, part: str) -> dict
     part_set, obj_set = res.part_set, res.object_set
     feats = scene.clip[res.level]
     on_part = feats[part_set]
-    r_part = _mean_rel(on_part, q_part, neg)
-    r_rival = max((_mean_rel(on_part, q, neg) for q in q_rivals), default=0.5)
-    rest = np.setdiff1d(obj_set, part_set, assume_unique=False)
+    # the part and its rivals in one pass over the part's features (each column as its own call gives it)
+    r_on = relevancy(on_part, np.concatenate([q_part[None], q_rivals]), neg) if len(on_part) else None
+    r_col = [0.5 if r_on is None else float(np.ascontiguousarray(r_on[:, j]).mean()) for j in range(1 + len(q_rivals))]
+    r_part, r_rival = r_col[0], max(r_col[1:], default=0.5)
+    in_rest = np.zeros(len(scene), bool)  # np.setdiff1d's result (sorted, unique) without its hash sort
+    in_rest[obj_set] = True
+    in_rest[part_set] = False
+    rest = np.flatnonzero(in_rest)
     r_rest = _mean_rel(feats[rest], q_part, neg) if len(rest) else r_part
     obj_level = "whole" if "whole" in scene.clip else res.level
     # the object the part belongs to: GauTOAO's object set; LangSplat has none, so the part's own Gaussians

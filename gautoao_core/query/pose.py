@@ -147,7 +147,7 @@ def part_pose(
     T_E_O[:3, :3] = R
     T_E_O[:3, 3] = c
     coords = d @ R
-    bounds = np.stack([np.percentile(coords, lo_p, axis=0), np.percentile(coords, hi_p, axis=0)], axis=1)
+    bounds = np.percentile(coords, [lo_p, hi_p], axis=0).T.copy()  # (3, 2); one partition for both
     T_W_O = None
     if T_W_E is not None:
         T = np.asarray(T_W_E, dtype=np.float64)
@@ -160,15 +160,28 @@ def part_pose(
                     variances=variances, n_points=int(len(pts)), total_weight=total, degenerate=degenerate)
 
 
+#: More tied x values than this and the full lexsort is quicker than ordering each run.
+_MAX_TIES = 256
+
+
 def _canonical_order(pts: np.ndarray, w: np.ndarray) -> np.ndarray:
     """The lexicographic order of the rows (x, y, z, weight), as ``np.lexsort`` gives it.
 
-    A stable sort on x alone gives the same permutation when no two x are equal (Gaussian centres
-    almost never share one), at a quarter of the cost; ties fall back to the full lexsort."""
+    A stable sort on x alone gives that permutation except inside runs of equal x (float32 centres
+    share an x a few times in 30k); each run is then ordered by (y, z, weight) on its own. That is
+    a quarter of the cost of the full lexsort; many runs fall back to it."""
     order = np.argsort(pts[:, 0], kind="stable")
     x = pts[order, 0]
-    if len(x) > 1 and not (x[1:] > x[:-1]).all():
-        order = np.lexsort((w, pts[:, 2], pts[:, 1], pts[:, 0]))
+    tied = np.flatnonzero(x[1:] == x[:-1])  # x[i] == x[i + 1]
+    if len(tied) > _MAX_TIES:
+        return np.lexsort((w, pts[:, 2], pts[:, 1], pts[:, 0]))
+    starts = tied[np.r_[True, tied[1:] != tied[:-1] + 1]] if len(tied) else tied
+    for a in starts:
+        b = a + 1
+        while b < len(x) and x[b] == x[a]:
+            b += 1
+        run = order[a:b]  # in input order (stable sort), as lexsort leaves full ties
+        order[a:b] = run[np.lexsort((w[run], pts[run, 2], pts[run, 1]))]
     return order
 
 

@@ -97,7 +97,13 @@ def dino_foreground(splatter: Any, scene: QueryScene, obj_rel: np.ndarray, keep:
     :func:`view_subset`) from the virtual view framed on ``frame_on``; PCA-1 mask with an automatic sign."""
     view, K = virtual_view(scene.means[keep if frame_on is None else frame_on], size)
     sub, grow = view_subset(scene, keep, max_gaussians)
-    chans = np.concatenate([scene.dino[sub], obj_rel[sub, None]], axis=1).astype(np.float32)
+    key = ("view_dino", len(sub), int(sub[0]), int(sub[-1]))
+    if key not in scene.cache:  # the subset is fixed per scene, so are its DINO rows
+        scene.cache[key] = np.ascontiguousarray(scene.dino[sub], np.float32)
+    dino = scene.cache[key]
+    chans = np.empty((len(sub), dino.shape[1] + 1), np.float32)
+    chans[:, :-1] = dino
+    chans[:, -1] = obj_rel[sub]
     img, depth, alpha = render_channels(splatter, scene, chans, view, K, size, size, keep=sub, chunk=chans.shape[1],
                                         scale_factor=grow)
     covered = alpha > 0.5

@@ -8,15 +8,88 @@ import pytest
 from gautoao_core.query.pose import _canonical_order
 
 
-@pytest.mark.parametrize("ties", [False, True])
+@pytest.mark.parametrize("ties", ["none", "few", "many"])
 def test_canonical_order_is_the_lexicographic_order(ties):
     rng = np.random.default_rng(3)
     pts = rng.normal(size=(2000, 3))
     w = rng.random(2000)
-    if ties:  # repeated x (and y) values: the fast path must hand over to the full sort
+    if ties == "few":  # a few runs of equal x, ordered run by run: equal y too, and whole rows repeated
+        pts[[7, 900, 1500], 0] = pts[3, 0]
+        pts[[900, 1500], 1] = pts[3, 1]
+        pts[1999] = pts[5]
+        w[1999] = w[5]
+        pts[[11, 12], 0] = pts[1998, 0]
+    if ties == "many":  # repeated x (and y) values: past _MAX_TIES the full sort takes over
         pts[::5, 0] = pts[0, 0]
         pts[::10, 1] = pts[0, 1]
     assert np.array_equal(_canonical_order(pts, w), np.lexsort((w, pts[:, 2], pts[:, 1], pts[:, 0])))
+
+
+def test_pose_extents_are_the_two_percentiles():
+    from gautoao_core.query.pose import part_pose
+
+    rng = np.random.default_rng(4)
+    pts = rng.normal(size=(501, 3)) * [0.05, 0.01, 0.002]
+    pose = part_pose(pts, rng.random(501))
+    coords = (pts - pose.T_E_O[:3, 3]) @ pose.T_E_O[:3, :3]
+    want = np.stack([np.percentile(coords, 2.5, axis=0), np.percentile(coords, 97.5, axis=0)], axis=1)
+    np.testing.assert_allclose(pose.bounds, want, rtol=0, atol=1e-12)
+    assert pose.bounds.flags.c_contiguous and pose.bounds.shape == (3, 2)
+
+
+@pytest.fixture(scope="module")
+def small_bench_scene():
+    from gautoao_core.benchmarks.query import synthetic_api_scene
+
+    return synthetic_api_scene(4000)[0]
+
+
+def test_confidence_relevancy_features_match_one_query_per_phrase(small_bench_scene):
+    """The part and its rivals in one relevancy pass, and the rest of the object by a mask, give
+    exactly the per-phrase queries and np.setdiff1d."""
+    from gautoao_core.query.confidence import relevancy_features
+    from gautoao_core.query.relevancy import CANONICAL_NEGATIVES, relevancy
+
+    scene = small_bench_scene
+    sc = scene.context
+    for obj, task in [("a knife", "cut bread"), ("a knife", "hand it over")]:
+        ans = scene.answer(obj, task)
+        res = ans.query
+        got = relevancy_features(sc, res, obj, ans.part)
+        rivals = [r for r in sc.vocabulary if r != ans.part]
+        emb = sc.scene.text(np.asarray(sc.clip.embed_text([obj, ans.part, *rivals, *CANONICAL_NEGATIVES]), np.float32))
+        neg = emb[2 + len(rivals):]
+        feats = sc.scene.clip[res.level]
+
+        def mean_rel(rows, q, feats=feats, neg=neg):
+            return float(relevancy(feats[rows], q, neg).mean())
+
+        r_part = mean_rel(res.part_set, emb[1])
+        r_rival = max(mean_rel(res.part_set, q) for q in emb[2:2 + len(rivals)])
+        rest = np.setdiff1d(res.object_set, res.part_set)
+        r_obj = float(relevancy(sc.scene.clip["whole"][res.object_set], emb[0], neg).mean())
+        assert len(rest) > 0 and rivals
+        assert got == {"margin": r_part - r_rival, "contrast": r_part - mean_rel(rest, emb[1]), "object": r_obj - 0.5}
+
+
+def test_dino_view_is_the_render_of_dino_and_relevancy(small_bench_scene):
+    """dino_foreground's per-scene DINO rows give the render of the concatenated channels."""
+    from gautoao_core.query.virtual_view import dino_foreground, render_channels, view_subset, virtual_view
+
+    sc = small_bench_scene.context
+    q = sc.scene
+    rng = np.random.default_rng(0)
+    keep = np.flatnonzero(q.opacities > 0)
+    for _ in range(2):  # the second call reads the cached rows
+        obj_rel = rng.random(len(q)).astype(np.float32)
+        fg = dino_foreground(sc.splatter, q, obj_rel, keep, 32, max_gaussians=1000)
+        sub, grow = view_subset(q, keep, 1000)
+        view, K = virtual_view(q.means[keep], 32)
+        chans = np.concatenate([q.dino[sub], obj_rel[sub, None]], axis=1)
+        img, depth, alpha = render_channels(sc.splatter, q, chans, view, K, 32, 32, keep=sub, chunk=chans.shape[1],
+                                            scale_factor=grow)
+        assert np.array_equal(fg.alpha, alpha) and np.array_equal(fg.depth, depth)
+        assert np.array_equal(fg.relevancy, img[..., -1] / np.maximum(alpha, 1e-6))
 
 
 def test_the_small_virtual_view_gives_the_same_object_and_part():
@@ -72,3 +145,24 @@ def test_masked_labels_number_the_pieces_of_the_masked_graph_in_order():
     assert len(set(zip(got.tolist(), ref.tolist(), strict=True))) == got.max() + 1 == ref.max() + 1 > 5
     first = [int(np.flatnonzero(got == k)[0]) for k in range(got.max() + 1)]
     assert first == sorted(first)
+
+
+def test_part_coverage_with_the_scenes_normals_is_the_parts_own(small_bench_scene):
+    """part_coverage reads the normals of every Gaussian, computed once: the same as on the part alone."""
+    from gautoao_core.query.confidence import gaussian_normals, part_coverage, view_coverage
+
+    sc = small_bench_scene.context
+    q = sc.scene
+    rng = np.random.default_rng(2)
+    part = np.sort(rng.choice(len(q), 300, replace=False))
+    quats = rng.normal(size=(len(q), 4)).astype(np.float32)
+    scales = rng.uniform(0.001, 0.01, (len(q), 3)).astype(np.float32)
+    assert np.array_equal(gaussian_normals(quats, scales)[part], gaussian_normals(quats[part], scales[part]))
+    T_E_C = np.tile(np.eye(4), (3, 1, 1))  # the bench's Gaussians face x: one camera looks along +x at the knife
+    T_E_C[0, :3, :3] = [[0, 0, 1], [1, 0, 0], [0, 1, 0]]
+    T_E_C[:, :3, 3] = [[-0.5, 0, 0.14], [0.5, 0, 0], [0, 0.4, -0.3]]
+    want = view_coverage(q.means[part].astype(np.float64), gaussian_normals(q.quats[part], q.scales[part]), T_E_C,
+                         sc.K, sc.width, sc.height)
+    got = part_coverage(sc, part, T_E_C)
+    assert np.array_equal(got.weights, want.weights) and np.array_equal(got.directions, want.directions)
+    assert got.weights.max() > 0
