@@ -3,7 +3,7 @@
 A query is a string of small steps (matrix products over 100k x ~30 features, a 64 px render,
 graph walks): too small for a second thread to pay for its wake-up, and on a shared machine the
 threads of OpenBLAS, torch and numba spin-wait for a busy core. One thread was both faster and
-cheaper on 2 cores (docs/results.md, Query latency), so that is the default of ``query.threads``.
+cheaper on 2 cores (docs/results.md, Queries), so that is the default of ``query.threads``.
 """
 
 from __future__ import annotations
