@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from log_capture import log_lines
 
-from gautoao_core.query.engine import QueryScene, knn_graph
+from gautoao_core.query.engine import QueryScene
+from gautoao_core.query.graph import knn_graph
 from gautoao_core.query.stage import GRAPH_FILE, cached_graph
 
 
