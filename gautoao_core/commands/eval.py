@@ -3,7 +3,9 @@
 * ``gautoao eval [--json]``: part queries on the simulated library (every object, its labels.json
   tasks, three corruption strengths of the simulated models), both query modes: mIoU, localisation
   accuracy and 3D IoU (protocol: docs/evaluation.md). ``gautoao eval CAPTURE...`` evaluates capture
-  folders that carry ground-truth labels, on their own tasks.
+  folders that carry ground-truth labels, on their own tasks. ``--rescore --out DIR`` scores the fits
+  an earlier evaluation left in DIR again with the current query options (``-o query....``), without
+  preprocessing or fitting.
 * ``gautoao eval recon [CAPTURE] [--json] [--every K]``: reconstruction PSNR (masked) and depth
   error on held-out frames (logic in :mod:`gautoao_core.reconstruct.eval_recon`); without CAPTURE
   the demo default is captured first.
@@ -37,6 +39,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--strengths", nargs="+", choices=["ideal", "default", "doubled"],
                    help="(queries) corruption strengths of the simulated models (default: all three)")
     p.add_argument("--quick", action="store_true", help="(queries) a smaller capture and fit, for a first look")
+    p.add_argument("--rescore", action="store_true", help="(queries) score the fits of an earlier evaluation in --out "
+                   "again with the current query options (no preprocessing or fitting; refused when the fit options differ)")
     p.add_argument("--ray", metavar="ADDRESS", help="(queries) run the objects and strengths as Ray tasks: 'local' "
                    "starts a local cluster, else the cluster at ADDRESS (default: in this process; docs/batch.md)")
     add_overrides(p)
@@ -61,10 +65,15 @@ def _parts(args: argparse.Namespace, every: int) -> int:
 
     overrides = (QUICK if args.quick else []) + list(args.override)
     base = apply_overrides(base_data(args.config), overrides)
+    if args.rescore and args.out is None:
+        from gautoao_core.errors import GautoaoError
+
+        raise GautoaoError("eval --rescore: give --out, the folder of the evaluation whose fits to score again")
     out = (args.out or default_run_dir("eval")).resolve()
     log = (lambda m: None) if args.json else (lambda m: print(m, flush=True))
     res = evaluate_parts(base, out, captures=[Path(p) for p in args.targets], world=args.world, objects=args.objects,
-                         strengths=args.strengths, every=every, ray=args.ray, overrides=overrides, log=log)
+                         strengths=args.strengths, every=every, ray=args.ray, overrides=overrides,
+                         rescore=args.rescore, log=log)
     if args.json:
         print(json.dumps(res.json_summary(), indent=2))
     else:

@@ -4,6 +4,8 @@ strengths of a simulated world's models, the table and ``eval.json`` / ``eval.md
 Without capture folders the objects of an evaluation world (a plugin's ``gautoao_worlds`` hook,
 :class:`~gautoao_core.contributions.WorldSpec`) are captured first, then evaluated at each strength
 of its corruption knob; capture folders with labels are evaluated as they are configured.
+``rescore``: the fits an earlier evaluation left in the output folder are scored again with the
+current query options (:func:`rescore_fitted`), with no preprocessing or fitting.
 """
 
 from __future__ import annotations
@@ -58,6 +60,7 @@ class _Job:
     data: dict[str, Any]
     run_dir: str
     every: int = 0
+    rescore: bool = False
 
 
 def _capture(job: _Job) -> None:
@@ -71,7 +74,47 @@ def _capture(job: _Job) -> None:
 def _evaluate(job: _Job) -> dict[str, list[TaskEval]]:
     from ..registry import load_registry
 
+    if job.rescore:
+        return rescore_fitted(job.data, load_registry(), Path(job.run_dir), holdout_every=job.every)
     return build_and_evaluate(job.data, load_registry(), Path(job.run_dir), holdout_every=job.every, log=lambda m: None)
+
+
+#: The parts of a run's config that decide its fit: a rescore needs them unchanged.
+FIT_KEYS = ("seed", "preprocess", "reconstruct")
+
+
+def rescore_fitted(cfg_data: dict[str, Any], registry: Any, run_dir: Path, *, holdout_every: int
+                   ) -> dict[str, list[TaskEval]]:
+    """Evaluate the fit already in ``run_dir`` (an earlier evaluation's) with the query options of
+    ``cfg_data``. Refused when the run has no fit, when its fit was made with other capture,
+    preprocess or reconstruct options, or with other held-out frames: the figures would not be
+    those of this config."""
+    import yaml
+
+    from ..capture import read_capture
+    from ..config import load_config, resolve, to_dict
+    from ..preprocess.records import FramesIndex
+    from .evaluate import evaluate_run, held_out
+
+    again = "run the evaluation without --rescore to fit it anew"
+    if not (run_dir / "scene" / "meta.json").exists() or not (run_dir / "config.yaml").exists():
+        raise GautoaoError(f"eval --rescore: {run_dir} holds no fit (scene/meta.json, config.yaml); {again}")
+    cfg = load_config(data={**cfg_data, "stages": ["reconstruct"]})
+    resolve(cfg, registry)  # as the reconstruct run resolved the config it wrote
+    now, then = to_dict(cfg), yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8")) or {}
+    for key in FIT_KEYS:
+        if now.get(key) != then.get(key):
+            raise GautoaoError(f"eval --rescore: the fit in {run_dir} was made with other '{key}' options; {again}")
+    if str(now["capture"]["input"]) != str((then.get("capture") or {}).get("input")):
+        raise GautoaoError(f"eval --rescore: the fit in {run_dir} is of another capture; {again}")
+    views = held_out(len(read_capture(Path(str(cfg.capture.input)), verify="none")), holdout_every)
+    index = FramesIndex.read(run_dir / "preprocess" / FramesIndex.FILE)
+    fitted_out = sorted(f.index for f in index.frames if f.reason == "held out for evaluation")
+    if fitted_out != views:
+        raise GautoaoError(f"eval --rescore: the fit in {run_dir} held out other frames than --every {holdout_every}; "
+                           "give the --every it was fitted with, or " + again)
+    resolve(cfg, registry, stages=["preprocess", "reconstruct", "query"])
+    return evaluate_run(run_dir, cfg, registry, views)
 
 
 def _run_all(backend: Any, fn: Any, jobs: dict[str, _Job], say: Any) -> dict[str, Any]:
@@ -91,11 +134,12 @@ def _run_all(backend: Any, fn: Any, jobs: dict[str, _Job], say: Any) -> dict[str
 
 def evaluate_parts(base: dict[str, Any], out: Path, *, captures: Sequence[Path] = (), world: str | None = None,
                    objects: Sequence[str] | None = None, strengths: Sequence[str] | None = None, every: int = 6,
-                   ray: str | None = None, overrides: Sequence[str] = (),
+                   ray: str | None = None, overrides: Sequence[str] = (), rescore: bool = False,
                    log: Callable[[str], None] = lambda m: None) -> EvalOutcome:
     """Evaluate ``captures`` (folders with labels) or, without them, the objects of ``world`` (default:
     the only installed one) at ``strengths`` (names of :data:`STRENGTHS`); write eval.json and eval.md
-    into ``out``. ``base``: the config data every job starts from."""
+    into ``out``. ``base``: the config data every job starts from. ``rescore``: score the fits of an
+    earlier evaluation into ``out`` again (:func:`rescore_fitted`) instead of building them."""
     from ..batch import BatchConfig, make_backend
     from ..registry import load_registry
 
@@ -120,6 +164,9 @@ def evaluate_parts(base: dict[str, Any], out: Path, *, captures: Sequence[Path] 
             todo = [(obj, out / obj / "capture", levels) for obj in chosen]
             shots = {obj: _Job(apply_overrides(copy.deepcopy(base), [*spec.capture_overrides(obj), "stages=[capture]"]),
                                str(out / obj)) for obj, cap, _ in todo if not (cap / "transforms.json").exists()}
+            if shots and rescore:
+                raise GautoaoError(f"eval --rescore: {out} has no capture of {', '.join(shots)}; run the evaluation "
+                                   "without --rescore first")
             if shots:
                 log(f"[eval] capturing {', '.join(shots)} ({backend.name}) ...")
                 _run_all(backend, _capture, shots, log)
@@ -128,7 +175,7 @@ def evaluate_parts(base: dict[str, Any], out: Path, *, captures: Sequence[Path] 
             for sname, value in each.items():
                 data = copy.deepcopy(base) if value is None or spec is None else spec.with_strength(base, value)
                 data.setdefault("capture", {})["input"] = str(cap_dir)
-                jobs[f"{name} / {sname}"] = _Job(data, str(out / name / sname), every)
+                jobs[f"{name} / {sname}"] = _Job(data, str(out / name / sname), every, rescore)
         results = _run_all(backend, _evaluate, jobs, log)
     finally:
         backend.close()
@@ -140,7 +187,8 @@ def evaluate_parts(base: dict[str, Any], out: Path, *, captures: Sequence[Path] 
     summary = summarise_modes(per)
     table = table_markdown(summary)
     atomic_write_json(out / "eval.json", {"summary": summary, "detail": detail, "seconds": time.perf_counter() - t0,
-                                          "overrides": list(overrides), "holdout_every": every})
+                                          "overrides": list(overrides), "holdout_every": every,
+                                          "rescored": rescore})
     atomic_write_bytes(out / "eval.md", ("# GauTOAO evaluation\n\nmIoU / localisation accuracy / 3D IoU in percent "
                                          "(protocol: docs/evaluation.md).\n\n" + table).encode())
     return EvalOutcome(summary, table, [out / "eval.json", out / "eval.md"])
