@@ -37,11 +37,13 @@ GauTOAO mode, for an object phrase and a part phrase:
    min-max normalised inside the object and thresholded at ``part_threshold``, restricted to the
    pieces of the graph that hold at least ``part_min_piece`` of the largest one, gives the part.
    Inside the object every Gaussian also looks like the object, so the canonical negatives alone
-   say nothing about which part it is; by default the object phrase is the extra negative
-   (``object_as_negative``: the part must beat the object as a whole), which suppresses a part
-   that is most of the object; with ``other_parts_as_negatives`` the part phrase is compared with
-   the object's *other known parts* instead (the part must beat its neighbours, however much of the
-   object it is), and the object phrase only where no other part is known.
+   say nothing about which part it is: the part must also beat its context in the object. The
+   object phrase (``object_as_negative``) suppresses a part that is most of the object (a held
+   padlock's body looks like the padlock); the object's *other known parts*
+   (``other_parts_as_negatives``) suppress where a part blends into a sibling of the same material
+   (a screwdriver's tip into its shaft). With both, a Gaussian needs to beat only one of the two
+   contexts (:func:`part_negatives`, ``relevancy(..., alternatives=)``); without other parts the
+   object phrase is the context.
 
 LangSplat mode: one relevancy query with the part phrase at each level; the level with the highest
 peak relevancy wins; the part is the set of Gaussians above the threshold of its normalised
@@ -105,12 +107,14 @@ class TwoStageOptions(BaseModel):
     fill_similarity: float = Field(0.0, ge=-1, le=1, description=(
         "seed fill: cosine similarity to the seed's DINO feature a Gaussian needs to join the object (0: not "
         "pointing away from it)."))
-    other_parts_as_negatives: bool = Field(False, description=(
-        "Stage 2 uses the object's other known parts (the part vocabulary less the asked part) as negatives of the "
-        "part query instead of the object phrase (docs/results.md, Hard parts); without other parts, object_as_negative."))
+    other_parts_as_negatives: bool = Field(True, description=(
+        "Stage 2 takes the object's other known parts (the part vocabulary less the asked part) as a context the part "
+        "query must beat: alone, instead of the object phrase; with object_as_negative, a Gaussian must beat the object "
+        "phrase or every other part (either context). Without other parts, the object phrase alone."))
     object_as_negative: bool = Field(True, description=(
-        "Stage 2 counts the object phrase as one more negative of the part query (when other_parts_as_negatives does "
-        "not apply), so the part must beat the whole object; false = the canonical negatives only, as LangSplat."))
+        "Stage 2 takes the object phrase as a context the part query must beat (see other_parts_as_negatives), so the "
+        "part must beat the whole object; false with other_parts_as_negatives false = the canonical negatives only, "
+        "as LangSplat."))
     part_threshold: float = Field(0.5, ge=0, le=1, description=(
         "Part = object Gaussians whose min-max normalised part relevancy (within the object) exceeds this."))
     part_min_piece: float = Field(0.2, gt=0, le=1, description=(
@@ -439,16 +443,21 @@ def _solid(scene: QueryScene, graph: Any, opts: TwoStageOptions) -> tuple[np.nda
 
 
 def part_negatives(negatives: np.ndarray, q_object: np.ndarray, q_others: np.ndarray | None,
-                   opts: TwoStageOptions) -> np.ndarray:
-    """(K', D) the negatives of the stage-2 part query: the canonical ones, plus the other parts' phrases
-    (q_others (P, D), ``other_parts_as_negatives``) or, when there are none, the object phrase
-    (``object_as_negative``)."""
+                   opts: TwoStageOptions) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The negatives of the stage-2 part query, as :func:`.relevancy.relevancy` takes them:
+    ``(negatives (K', D), alternatives)``. The part must beat the canonical negatives and its context
+    in the object: the object phrase (``object_as_negative``), the other parts' phrases (q_others
+    (P, D), ``other_parts_as_negatives``), or, with both, *either* of them (two alternative sets);
+    a single context joins the negatives, and without other parts the object phrase is the context."""
     neg = np.asarray(negatives, np.float32)
-    if opts.other_parts_as_negatives and q_others is not None and len(q_others):
-        return np.concatenate([neg, np.asarray(q_others, np.float32).reshape(-1, neg.shape[1])])
+    context = []
     if opts.object_as_negative:
-        return np.concatenate([neg, np.asarray(q_object, np.float32)[None]])
-    return neg
+        context.append(np.asarray(q_object, np.float32).reshape(1, neg.shape[1]))
+    if opts.other_parts_as_negatives and q_others is not None and len(q_others):
+        context.append(np.asarray(q_others, np.float32).reshape(-1, neg.shape[1]))
+    if len(context) == 1:
+        return np.concatenate([neg, context[0]]), []
+    return neg, context
 
 
 def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part: np.ndarray, negatives: np.ndarray,
@@ -495,16 +504,16 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
     else:
         contrast = {"used": False}
         obj = flood_fill(seed, graph, scene.dino, opts.fill_similarity, allowed, reference=fg.dino[v, u])
-    part_neg = part_negatives(negatives, q_object, q_others, opts)
-    part_rel = relevancy(scene.clip[opts.part_level], q_part, part_neg, norms=scene.norms(opts.part_level)
-                         ).astype(np.float32)
+    part_neg, part_alt = part_negatives(negatives, q_object, q_others, opts)
+    part_rel = relevancy(scene.clip[opts.part_level], q_part, part_neg, norms=scene.norms(opts.part_level),
+                         alternatives=part_alt).astype(np.float32)
     norm = _normalise(part_rel[obj])
     cand = obj[norm > opts.part_threshold]
     part = largest_component(cand, graph, opts.part_min_piece) if len(cand) else cand
     info = {"seed_E": scene.means[seed].tolist(), "dino_mask_coverage": fg.coverage, "dino_sign": fg.sign,
             "n_candidates": int(len(cand)), "n_solid": int(len(solid)), "fill": opts.fill_reference, "contrast": contrast,
             "gripper": gripper}
-    return QueryResult("gautoao", obj, part, part_rel, obj_rel, opts.part_level, seed, info, part_neg)
+    return QueryResult("gautoao", obj, part, part_rel, obj_rel, opts.part_level, seed, info, part_neg, part_alt)
 
 
 def query_langsplat(scene: QueryScene, q_part: np.ndarray, negatives: np.ndarray, opts: TwoStageOptions) -> QueryResult:

@@ -196,8 +196,9 @@ def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phras
     ids = part_ids(info, part)
     res = run_query(sc, object_phrase, part, cfg, mode=mode)
     (q,), neg = sc.clip.embed_text([part]), sc.clip.embed_text(list(CANONICAL_NEGATIVES))
-    if res.part_negatives is not None:  # the negatives the query itself used (GauTOAO: + the other parts or the object phrase)
+    if res.part_negatives is not None:  # the negatives the query itself used (GauTOAO: + the object's context)
         neg = res.part_negatives
+    alt = res.part_alternatives
     kernel = scaled_kernel(sc.width)
     radius = scaled_majority_radius(sc.width)
     out = TaskEval(task, part, mode, confidence=dict(res.info.get("confidence") or {}))
@@ -220,7 +221,7 @@ def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phras
                 f[res.object_set] = feats[res.object_set]
                 img, _ = render_in_box(sc, np.concatenate([f, ind], 1), view, Kr, keep=res.object_set)
                 # coverage by the object set: outside it, and over the empty background, relevancy is 0
-                maps.append(normalise_inside(relevancy(img[..., :-1], q, neg), np.clip(img[..., -1], 0, 1)))
+                maps.append(normalise_inside(relevancy(img[..., :-1], q, neg, alternatives=alt), np.clip(img[..., -1], 0, 1)))
             else:
                 img, alpha = render_in_box(sc, feats, view, Kr)
                 # composited over the empty background (relevancy 0): a faint Gaussian fringe carries

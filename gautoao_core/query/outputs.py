@@ -25,6 +25,9 @@ class QueryResult:
     #: (K, D) the negatives ``part_relevancy`` was computed against (the canonical ones, plus in GauTOAO
     #: mode the other parts' phrases or the object phrase, ``engine.part_negatives``); renders of the part map use them too
     part_negatives: np.ndarray | None = None
+    #: alternative negative sets of the part query (``relevancy(..., alternatives=)``; GauTOAO mode with both the
+    #: object phrase and the other parts as context); empty: ``part_negatives`` alone
+    part_alternatives: list[np.ndarray] = field(default_factory=list)
 
     @property
     def confidence(self) -> float:

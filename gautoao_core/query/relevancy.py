@@ -9,6 +9,10 @@ negatives is the pair with the *largest* negative similarity:
 ``r = sigmoid(tau * (phi.q - max_k phi.n_k))``. :func:`relevancy` computes that form (one matrix
 product per side, no (N, K, 2) tensor); the literal softmax form is the oracle in the tests.
 
+With ``alternatives`` (sets of negatives A_1..A_J) a feature must also beat every member of at least one
+set: the hardest negative is ``max(max_k phi.n_k, min_j max_{a in A_j} phi.a)``. The two-stage query
+uses it to ask that a part beat the object phrase *or* the object's other parts.
+
 Features and text embeddings are L2-normalised first. A feature of zero norm (an empty pixel of a
 render, a Gaussian no view saw) has no direction; its relevancy is defined as 0 so it never wins
 an argmax.
@@ -75,6 +79,7 @@ def relevancy(
     temperature: float = TEMPERATURE,
     chunk: int = 1 << 16,
     norms: Any = None,
+    alternatives: Sequence[Any] = (),
 ) -> Any:
     """Relevancy of every feature for every positive query against the negatives.
 
@@ -84,6 +89,8 @@ def relevancy(
     chunk: rows processed at a time, which bounds the temporary memory (two (chunk, D) copies).
     norms: the L2 norms of the feature rows (shape ``features.shape[:-1]``) when the caller has them
     (a loaded scene caches them); None computes them.
+    alternatives: sets (K_j, D), K_j >= 1, of which the feature must beat at least one entirely
+    (module docstring); empty: the negatives alone.
 
     Returns float32 relevancy in (0, 1) of the same library as ``features`` (0 for zero-norm rows).
     """
@@ -108,7 +115,16 @@ def relevancy(
         raise ShapeError(f"relevancy: positives must be (D,) or (P, D) with D={d}, got {tuple(q.shape)}")
     if n.ndim != 2 or n.shape[0] < 1 or n.shape[1] != d:
         raise ShapeError(f"relevancy: negatives must be (K, D) with K >= 1 and D={d}, got {tuple(n.shape)}")
+    alts = [to(a) for a in alternatives]
+    for a in alts:
+        if a.ndim != 2 or a.shape[0] < 1 or a.shape[1] != d:
+            raise ShapeError(f"relevancy: every alternative negative set must be (K, D) with K >= 1 and D={d}, "
+                             f"got {tuple(a.shape)}")
     q, n = l2_normalise(q), l2_normalise(n)
+    # one text matrix: positives, negatives, then the alternative sets, each a column range
+    bounds = np.cumsum([q.shape[0] + n.shape[0]] + [a.shape[0] for a in alts]).tolist()
+    if alts:
+        n = torch.cat([n, *map(l2_normalise, alts)]) if torch_mode else np.concatenate([n, *map(l2_normalise, alts)])
     lead = tuple(features.shape[:-1])
     flat = features.reshape(-1, d)
     rows = flat.shape[0]
@@ -126,13 +142,26 @@ def relevancy(
         sims = (f @ texts) / (norm.clamp_min(1e-12) if torch_mode else np.maximum(norm, 1e-12))[:, None]
         # hardest negative decides the min; in numpy a running maximum over the K columns, as a
         # reduction along the short last axis is ten times slower
-        s_neg = sims[:, p:].amax(-1) if torch_mode else np.maximum.reduce([sims[:, p + j] for j in range(n.shape[0])])
+        s_neg = _column_max(sims, p, bounds[0], torch_mode)
+        if alts:
+            s_alt = _column_max(sims, bounds[0], bounds[1], torch_mode)
+            for lo, hi in zip(bounds[1:-1], bounds[2:], strict=True):
+                s_j = _column_max(sims, lo, hi, torch_mode)
+                s_alt = torch.minimum(s_alt, s_j) if torch_mode else np.minimum(s_alt, s_j)
+            s_neg = torch.maximum(s_neg, s_alt) if torch_mode else np.maximum(s_neg, s_alt)
         z = temperature * (sims[:, :p] - s_neg[:, None])
         r = torch.sigmoid(z) if torch_mode else _sigmoid(z)
         r[norm <= 0] = 0.0
         out[start:start + chunk] = r
     out = out.reshape(*lead, q.shape[0])
     return out[..., 0] if single else out
+
+
+def _column_max(sims: Any, lo: int, hi: int, torch_mode: bool) -> Any:
+    """Row-wise maximum of columns lo..hi-1 of the similarities."""
+    if torch_mode:
+        return sims[:, lo:hi].amax(-1)
+    return np.maximum.reduce([sims[:, j] for j in range(lo, hi)])
 
 
 def _sigmoid(z: np.ndarray) -> np.ndarray:

@@ -239,26 +239,53 @@ def test_the_object_phrase_as_a_negative_separates_the_part_from_the_rest_of_the
 def test_the_other_parts_as_negatives_keep_a_part_that_is_most_of_the_object(splatter):
     """A part that is most of the object (a held padlock's body) mostly looks like the object itself: its
     crops cover most of the object. Against the object phrase it loses everywhere and the part found is
-    noise; against the object's other part it wins, and the other part's Gaussians lose."""
+    noise; against the object's other part it wins, and the other part's Gaussians lose; against either
+    context (both options on) it wins too."""
     scene, is_rod, is_tip, c, neg = _finest_level_scene(7, lambda c: c["tip"] + 0.3 * c["rod"],
                                                         lambda c: c["rod"] + 0.6 * c["shaft"])
     shaft = is_rod & ~is_tip
-    as_object = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions())
-    on = TwoStageOptions(other_parts_as_negatives=True)
-    res = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, on, q_others=c["tip"][None])
+    object_only = TwoStageOptions(other_parts_as_negatives=False)
+    as_object = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, object_only)
+    alone = TwoStageOptions(other_parts_as_negatives=True, object_as_negative=False)
+    res = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, alone, q_others=c["tip"][None])
+    either = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions(other_parts_as_negatives=True),
+                           q_others=c["tip"][None])
     assert _iou(res.object_set, is_rod) > 0.95 and _iou(as_object.object_set, is_rod) > 0.95  # stage 1 is the same
     assert _iou(as_object.part_set, shaft) < 0.6
-    assert _iou(res.part_set, shaft) > 0.85
+    assert _iou(res.part_set, shaft) > 0.85 and _iou(either.part_set, shaft) > 0.85
     assert len(res.part_negatives) == len(neg) + 1 and np.allclose(res.part_negatives[-1], c["tip"])
-    off = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, TwoStageOptions(), q_others=c["tip"][None])
-    assert np.allclose(off.part_negatives[-1], c["rod"])  # off (the default): the object phrase, as without other parts
+    assert len(either.part_negatives) == len(neg) and len(either.part_alternatives) == 2
+    off = query_gautoao(scene, splatter, c["rod"], c["shaft"], neg, object_only, q_others=c["tip"][None])
+    assert np.allclose(off.part_negatives[-1], c["rod"])  # off: the object phrase, as without other parts
+    assert off.part_alternatives == []
+
+
+def test_either_context_keeps_a_part_that_looks_like_its_sibling(splatter):
+    """A small part of the same material as its sibling (a screwdriver's tip beside its steel shaft) looks
+    more like the sibling than like itself, so against the other parts it loses; against the object phrase
+    it wins. The shaft loses to both contexts, so with either context the tip is found and nothing more."""
+    scene, is_rod, is_tip, c, neg = _finest_level_scene(11, lambda c: 0.8 * c["tip"] + c["shaft"] + 0.5 * c["rod"],
+                                                        lambda c: c["rod"] + c["shaft"] + 0.3 * c["tip"])
+    others = c["shaft"][None]
+    alone = query_gautoao(scene, splatter, c["rod"], c["tip"], neg,
+                          TwoStageOptions(other_parts_as_negatives=True, object_as_negative=False), q_others=others)
+    either = query_gautoao(scene, splatter, c["rod"], c["tip"], neg, TwoStageOptions(other_parts_as_negatives=True),
+                           q_others=others)
+    assert _iou(alone.part_set, is_tip) < 0.6
+    assert _iou(either.part_set, is_tip) > 0.85
 
 
 def test_part_negatives_fall_back_to_the_object_phrase():
     neg, obj, others = np.eye(4)[:2], np.eye(4)[2], np.eye(4)[3:]
-    opts = TwoStageOptions(other_parts_as_negatives=True)
-    assert np.allclose(part_negatives(neg, obj, others, opts), np.eye(4)[[0, 1, 3]])
-    assert np.allclose(part_negatives(neg, obj, others, TwoStageOptions()), np.eye(4)[:3])
-    assert np.allclose(part_negatives(neg, obj, None, opts), np.eye(4)[:3])
-    assert np.allclose(part_negatives(neg, obj, np.zeros((0, 4)), opts), np.eye(4)[:3])
-    assert np.allclose(part_negatives(neg, obj, None, TwoStageOptions(object_as_negative=False)), neg)
+    alone = TwoStageOptions(other_parts_as_negatives=True, object_as_negative=False)
+    both = TwoStageOptions(other_parts_as_negatives=True)
+    n, alt = part_negatives(neg, obj, others, both)  # either context: two alternative sets
+    assert np.allclose(n, neg) and len(alt) == 2 and np.allclose(alt[0], obj[None]) and np.allclose(alt[1], others)
+    for opts, want in ((alone, [0, 1, 3]), (TwoStageOptions(other_parts_as_negatives=False), [0, 1, 2])):  # one context joins the negatives
+        n, alt = part_negatives(neg, obj, others, opts)
+        assert np.allclose(n, np.eye(4)[want]) and alt == []
+    for missing in (None, np.zeros((0, 4))):  # no other parts known: the object phrase
+        n, alt = part_negatives(neg, obj, missing, both)
+        assert np.allclose(n, np.eye(4)[:3]) and alt == []
+    n, alt = part_negatives(neg, obj, None, TwoStageOptions(object_as_negative=False))
+    assert np.allclose(n, neg) and alt == []

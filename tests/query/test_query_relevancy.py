@@ -75,6 +75,25 @@ def test_several_positives_and_torch_agree_with_numpy():
     np.testing.assert_allclose(t.numpy(), got, atol=1e-6)
 
 
+def test_alternatives_take_the_best_of_the_negative_sets():
+    """With alternative sets a feature must beat the negatives and one whole set: the relevancy is the
+    best over the sets of the literal formula against the negatives plus that set (numpy and torch)."""
+    rng = np.random.default_rng(3)
+    f, q, n = rng.normal(size=(7, 9, 16)), rng.normal(size=16), rng.normal(size=(4, 16))
+    sets = [rng.normal(size=(1, 16)), rng.normal(size=(3, 16))]
+    got = rel.relevancy(f, q, n, alternatives=sets, chunk=11)
+    want = np.maximum(*(reference_relevancy(f, q, np.concatenate([n, a])) for a in sets))
+    np.testing.assert_allclose(got, want, atol=1e-5)
+    assert (got > rel.relevancy(f, q, np.concatenate([n, *sets])) + 1e-3).any()  # not all negatives at once
+    t = rel.relevancy(torch.tensor(f), torch.tensor(q), torch.tensor(n), alternatives=[torch.tensor(a) for a in sets])
+    np.testing.assert_allclose(t.numpy(), got, atol=1e-6)
+    np.testing.assert_allclose(rel.relevancy(f, q, n, alternatives=sets[:1]),
+                               reference_relevancy(f, q, np.concatenate([n, sets[0]])), atol=1e-5)  # one set: a negative
+    for bad in (np.zeros((0, 16)), np.zeros((2, 15)), np.zeros(16)):
+        with pytest.raises(ShapeError, match="alternative negative set"):
+            rel.relevancy(f, q, n, alternatives=[bad])
+
+
 def test_zero_features_get_zero_relevancy():
     f = np.zeros((2, 4))
     f[1] = [1, 0, 0, 0]
