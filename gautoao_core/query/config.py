@@ -30,7 +30,7 @@ class QueryConfig(BaseModel):
         "langsplat: one query at the level with the highest relevancy (the baseline)."))
     two_stage: TwoStageOptions = Field(default_factory=TwoStageOptions, description="Thresholds of the two-stage query.")
     threads: int = Field(1, ge=0, description=(
-        "Threads an answer runs on (torch, numba, BLAS), restored after; 0 = the process's settings. One thread was "
-        "faster than two on 2 cores: a query's steps are too small to share (docs/results.md)."))
+        "Threads an answer runs on (torch, numba, BLAS), restored afterwards; 0 = the process's own settings. "
+        "A query's steps are too small to share across threads."))
     heatmap_views: int = Field(3, ge=0, description="Capture views rendered as relevancy heat maps per task.")
     heatmap_width: int = Field(320, ge=16, description="Width (px) of the heat-map renders (height follows the camera).")

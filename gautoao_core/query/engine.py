@@ -74,32 +74,23 @@ class TwoStageOptions(BaseModel):
 
     object_level: str = Field("whole", description="CLIP level of the object query (coarse).")
     part_level: str = Field("subpart", description="CLIP level of the part query (finest).")
-    view_size: int = Field(64, ge=16, description=(
-        "Width and height (px) of the virtual view for the DINO mask. The view only picks the seed pixel, and the "
-        "fill then takes the seed's whole connected piece: 64 px gave the same object and part sets as 128 px on "
-        "every task of the simulated evaluation scenes, at a third less render time (docs/results.md)."))
+    view_size: int = Field(64, ge=16, description=("Width and height (px) of the virtual view the DINO mask is rendered in; it only picks the seed pixel, "
+        "the flood fill then takes the seed's connected piece."))
     knn: int = Field(32, ge=2, description=(
         "Neighbours per Gaussian in the flood-fill graph (densification leaves clumps of near-identical clones: "
         "with too few neighbours the graph falls apart into islands)."))
     fill_radius_m: float = Field(0.015, gt=0, description="Longest graph edge (m) the flood fill may cross.")
-    fill_reference: Literal["contrast", "seed"] = Field("contrast", description=(
-        "What a Gaussian's DINO feature is compared with to join the object in the flood fill. 'contrast': the "
-        "object prototype against the prototype of the clearly-not-object Gaussians (see object_relevancy_min, "
-        "other_relevancy_max, fill_margin); 'seed': the seed's feature, with fill_similarity (LERF-TOGO). On the "
-        "simulated library 'seed' either kept the gripper or cut parts whose DINO differs from the seed's "
-        "(docs/results.md)."))
+    fill_reference: Literal["contrast", "seed"] = Field("contrast", description=("What a Gaussian's DINO feature is compared with to join the object: 'contrast', the object prototype "
+        "against the not-object one (see fill_margin); 'seed', the seed's feature (fill_similarity)."))
     object_relevancy_min: float = Field(0.9, ge=0, le=1, description=(
         "contrast fill: Gaussians whose object relevancy, min-max normalised over the solid model, is at least "
         "this make the object prototype."))
     other_relevancy_max: float = Field(0.5, ge=0, le=1, description=(
         "contrast fill: Gaussians at or below this normalised object relevancy make the not-object prototype."))
-    fill_margin: float = Field(0.0, ge=-1, le=1, description=(
-        "contrast fill: a Gaussian may join when (cos to the object prototype - cos to the other prototype) / "
-        "(1 - cos between the prototypes) is at least this: 1 at the object prototype, -1 at the other one, 0 "
-        "equidistant."))
-    contrast_features: list[Literal["dino", "subpart", "part", "whole"]] = Field(["dino", "subpart"], min_length=1, description=(
-        "contrast fill: the per-Gaussian features ('dino' or a CLIP level) the prototypes are built from; a Gaussian "
-        "joins when it is nearer the object prototype in any of them (the fine CLIP level keeps what touches the gripper)."))
+    fill_margin: float = Field(0.0, ge=-1, le=1, description=("contrast fill: join when (cos to object prototype - cos to other) / (1 - cos between them) is at least this "
+        "(1 at the object prototype, -1 at the other, 0 equidistant)."))
+    contrast_features: list[Literal["dino", "subpart", "part", "whole"]] = Field(["dino", "subpart"], min_length=1, description=("contrast fill: the per-Gaussian features ('dino' or a CLIP level) the prototypes are built from; a Gaussian "
+        "joins when it is nearer the object prototype in any of them."))
     contrast_min_gaussians: int = Field(20, ge=1, description=(
         "contrast fill: with fewer clearly-not-object Gaussians than this there is nothing to contrast against and "
         "every Gaussian connected to the seed joins."))
@@ -109,32 +100,22 @@ class TwoStageOptions(BaseModel):
     fill_similarity: float = Field(0.0, ge=-1, le=1, description=(
         "seed fill: cosine similarity to the seed's DINO feature a Gaussian needs to join the object (0: not "
         "pointing away from it)."))
-    other_parts_as_negatives: bool = Field(True, description=(
-        "Stage 2 takes the object's other known parts (the part vocabulary less the asked part) as a context the part "
-        "query must beat: alone, instead of the object phrase; with object_as_negative, a Gaussian must beat the object "
-        "phrase or every other part (either context). Without other parts, the object phrase alone."))
-    object_as_negative: bool = Field(True, description=(
-        "Stage 2 takes the object phrase as a context the part query must beat (see other_parts_as_negatives), so the "
-        "part must beat the whole object; false with other_parts_as_negatives false = the canonical negatives only, "
-        "as LangSplat."))
+    other_parts_as_negatives: bool = Field(True, description=("Stage 2: the part must also beat the object's other known parts; with object_as_negative, beating the "
+        "object phrase or every other part suffices. Without other parts: the object phrase alone."))
+    object_as_negative: bool = Field(True, description=("Stage 2: the part must also beat the object phrase (see other_parts_as_negatives); both false = the "
+        "canonical negatives only, as LangSplat."))
     part_threshold: float = Field(0.5, ge=0, le=1, description=(
         "Part = object Gaussians whose min-max normalised part relevancy (within the object) exceeds this."))
     part_min_piece: float = Field(0.2, gt=0, le=1, description=(
         "The part keeps the connected pieces of its candidates holding at least this fraction of the largest piece "
         "(a bouquet has several blossoms; specks of stray relevancy are dropped)."))
     min_opacity: float = Field(0.05, ge=0, le=1, description="Gaussians below this opacity are ignored by queries.")
-    view_max_gaussians: int = Field(20_000, ge=0, description=(
-        "The virtual view for the DINO mask renders at most this many Gaussians (a fixed random subset of the "
-        "scene's, their radii grown by sqrt(count / this) so they cover the same area); 0 = all. The view only "
-        "picks the seed pixel, and past this size its render dominated a query's time (about 0.5 s of it at "
-        "100k Gaussians on 2 cores)."))
-    gripper_model: bool = Field(False, description=(
-        "Tell gripper from object by the gripper's known geometry in E (the capture's tool model, from the arm "
-        "plugin) instead of fill_reference; captures without a tool model use fill_reference. Off: no gain measured."))
-    gripper_margin_m: float = Field(0.003, ge=0, description=(
-        "A Gaussian inside the tool model grown by this (m) is gripper: the model is in the true E, the "
-        "reconstruction in the reported one, so the margin covers the arm's calibration error (hand-eye and "
-        "kinematics, about 2 mm) and the depth noise at the gripper (about 1 mm)."))
+    view_max_gaussians: int = Field(20_000, ge=0, description=("The virtual view renders at most this many Gaussians (a fixed random subset, radii grown by "
+        "sqrt(count / this) to cover the same area); 0 = all."))
+    gripper_model: bool = Field(False, description=("Tell gripper from object by the gripper's geometry in E (the arm plugin's tool model) instead of "
+        "fill_reference; captures without a tool model use fill_reference."))
+    gripper_margin_m: float = Field(0.003, ge=0, description=("A Gaussian inside the tool model grown by this (m) is gripper; covers the arm's calibration error "
+        "(hand-eye and kinematics) and the depth noise at the gripper."))
 
 
 @dataclass

@@ -12,8 +12,6 @@ from gautoao_core.registry import load_registry
 MAX_CHARS = 200
 #: Words of a measurement report, not of an option's meaning.
 HISTORY = re.compile(r"\bgave\b|\bmeasured\b|\bdB\b|mIoU|no gain|docs/results\.md,|\bon \d+ cores\b")
-#: query.two_stage's options (gautoao_core/query/engine.py) are rewritten with that module's split.
-PENDING = {"query.two_stage"}
 
 
 def _descriptions() -> list[tuple[str, str, str]]:
@@ -28,7 +26,7 @@ def _descriptions() -> list[tuple[str, str, str]]:
 
 
 def test_descriptions_are_short_and_say_what_the_option_does():
-    rows = [r for r in _descriptions() if r[0] not in PENDING]
+    rows = _descriptions()
     assert len(rows) > 200  # the run sections and every built-in plugin
     too_long = [f"{s} {o} ({len(d)} chars)" for s, o, d in rows if len(d) > MAX_CHARS]
     histories = [f"{s} {o}: {d}" for s, o, d in rows if HISTORY.search(d)]
