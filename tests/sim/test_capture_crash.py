@@ -138,11 +138,14 @@ def test_full_disk_stops_with_exit_2_and_the_frames_on_disk_resume(tmp_path, mon
     out = tmp_path / "cap"
     monkeypatch.setattr(capture_mod, "atomic_write_bytes", filling)
     reset_worlds()
-    assert main(["capture", str(cfg), "--out", str(out)]) == 2
+    capsys.readouterr()  # drop the reference capture's lines; -q keeps the stage lines out, so stderr holds the error alone
+    assert main(["-q", "capture", str(cfg), "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "No space left on device: the disk is full" in err
     assert f"The {N_FRAMES - 1} frames already in {out} are complete and valid" in err and "--resume" in err
-    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    *before, last = err.strip().splitlines()
+    assert "Traceback" not in err and last.startswith("gautoao: error:")
+    assert all("warning:" in line for line in before), before  # e.g. the summary the full disk kept out
     monkeypatch.setattr(capture_mod, "atomic_write_bytes", real)
     assert len(read_capture(out)) == N_FRAMES - 1
     assert main(["capture", str(cfg), "--out", str(out), "--resume"]) == 0
