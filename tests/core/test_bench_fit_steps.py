@@ -9,19 +9,18 @@ from gautoao_core.cli import main
 from gautoao_core.errors import ConfigError
 
 
-def _row(obj: str, steps: int, psnr: float, miou: float, depth: float | None) -> dict:
+def _row(obj: str, steps: int, psnr: float, miou: float) -> dict:
     return {"object": obj, "steps": steps, "psnr": psnr, "miou": miou, "accuracy": 100.0, "iou3d": miou - 5,
-            "depth_mm": depth, "cpu_s": 10.0}
+            "cpu_s": 10.0}
 
 
 def test_mean_rows_average_each_step_count_over_its_objects():
-    rows = [_row("mug", 400, 27.0, 80.0, 3.0), _row("hammer", 400, 29.0, 90.0, None),
-            _row("mug", 800, 28.0, 84.0, 2.0), _row("hammer", 800, 30.0, 86.0, 4.0)]
+    rows = [_row("mug", 400, 27.0, 80.0), _row("hammer", 400, 29.0, 90.0),
+            _row("mug", 800, 28.0, 84.0), _row("hammer", 800, 30.0, 86.0)]
     means = mean_rows(rows)
     assert [m["steps"] for m in means] == [400, 800]
     assert means[0]["psnr"] == pytest.approx(28.0) and means[0]["miou"] == pytest.approx(85.0)
-    assert means[0]["depth_mm"] == pytest.approx(3.0)  # the object without a depth error is left out
-    assert means[1]["iou3d"] == pytest.approx(80.0) and means[1]["depth_mm"] == pytest.approx(3.0)
+    assert means[1]["iou3d"] == pytest.approx(80.0) and means[1]["psnr"] == pytest.approx(29.0)
     assert means[1]["objects"] == ["mug", "hammer"] and means[1]["cpu_s"] == pytest.approx(20.0)
 
 
