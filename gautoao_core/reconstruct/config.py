@@ -140,6 +140,15 @@ class FitDensifyConfig(DensifyOptions):
         return DensifyOptions(**self.model_dump(exclude=own), refine_stop_iter=self.stop_step(iterations))
 
 
+class FitPlateauConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    window: int = Field(0, ge=0, description=(
+        "Stop the fit early once densification is over and the mean loss of the last window steps is less than "
+        "min_gain below that of the window before (cover every view at least once); 0 = run every iteration."))
+    min_gain: float = Field(0.002, ge=0, lt=1, description="Relative fall of the windowed loss below which the fit stops.")
+
+
 class FitConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
@@ -167,6 +176,7 @@ class FitConfig(BaseModel):
     background: FitBackgroundConfig = Field(default_factory=FitBackgroundConfig, description=(
         "What the renders are composited over in the loss."))
     densify: FitDensifyConfig = Field(default_factory=FitDensifyConfig, description="Densification and pruning.")
+    plateau: FitPlateauConfig = Field(default_factory=FitPlateauConfig, description="Stopping early on a flat loss.")
 
     @model_validator(mode="before")
     @classmethod

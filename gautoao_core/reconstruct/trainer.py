@@ -31,6 +31,7 @@ from .data import Views
 from .gaussians import PARAM_NAMES, STRATEGY_NAMES, GaussianModel
 from .groups import ParamGroup
 from .losses import LossWeights, image_loss, ssim_target_stats
+from .plateau import PlateauStop
 from .poses import world_to_camera
 from .views import camera_tensors, crop_view, dilate_masks, view_boxes
 
@@ -96,6 +97,7 @@ class Fitter:
         self.rng = np.random.default_rng(seed)
         torch.manual_seed(seed)  # the strategy samples split positions with torch's global generator
         self.step = 0
+        self.stopped = False  # stopped on a plateau of the loss (reconstruct.fit.plateau) before iterations
         self.order: list[int] = []
         self.history: list[dict] = []
         self.densify_log: list[dict] = []
@@ -308,7 +310,7 @@ class Fitter:
                  "opts": {k: o.state_dict() for k, o in self.opts.items()}, "strategy": self.sstate,
                  "groups": {name: g.state_dict() for name, g in self.groups.items()},
                  "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "order": list(self.order),
-                 "history": self.history, "densify_log": self.densify_log}
+                 "history": self.history, "densify_log": self.densify_log, "stopped": self.stopped}
         self.ckpt_path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.ckpt_path.with_name(self.ckpt_path.name + ".tmp")
         torch.save(state, tmp)
@@ -342,6 +344,7 @@ class Fitter:
             if name in state["groups"]:
                 g.load_state_dict(state["groups"][name])
         self.step = int(state["step"])
+        self.stopped = bool(state.get("stopped", False))
         self.sstate = state["strategy"]
         self.rng.bit_generator.state = state["rng"]
         torch.set_rng_state(state["torch_rng"])
@@ -363,7 +366,12 @@ class Fitter:
         if resume:
             self.load_checkpoint()
         end = min(self.iterations, stop_at) if stop_at is not None else self.iterations
+        if self.stopped:  # the checkpoint is of a fit that stopped on a plateau: it is finished
+            end = self.step
         first = self.step
+        pc = self.fc.plateau
+        # fed only once densification is over: until then new Gaussians make the loss jump
+        plateau = PlateauStop(pc.window, pc.min_gain) if pc.window > 0 else None
         bar = progress(range(self.step, end), desc="fit", unit="step", total=end - self.step)
         loss_f = psnr = float("nan")
         for _ in bar:
@@ -402,6 +410,10 @@ class Fitter:
             for group in self.groups.values():
                 group.step()
             self.step += 1
+            flat = plateau is not None and self.step > self.densify_until and plateau.update(loss_f)
+            if flat and logged:  # on a logged step, so that the history ends with its PSNR
+                self.stopped = self.step < end
+                end = self.step
             if self.step % 10 == 0 or self.step == end:
                 n = int(self.params["means"].shape[0])
                 self.history.append({"step": self.step, "loss": round(loss_f, 5), "psnr": round(psnr, 3), "n": n})
@@ -409,11 +421,16 @@ class Fitter:
                     bar.set_postfix(loss=f"{loss_f:.4f}", psnr=f"{psnr:.2f}", n=n)
             if self.step % self.fc.checkpoint_every == 0 or self.step == end:
                 self.save_checkpoint()
+            if self.stopped:
+                break
         seconds = time.perf_counter() - t0
         if self.step == first:  # no step ran: the checkpoint already held the finished fit
             self.log(f"[reconstruct] fit: the checkpoint is at step {self.step} of {self.iterations}, nothing left "
                      f"to fit; {self.params['means'].shape[0]} Gaussians")
         else:
+            if self.stopped:
+                self.log(f"[reconstruct] fit: the loss went flat (reconstruct.fit.plateau): stopped at step {self.step} "
+                         f"of {self.iterations}")
             self.log(f"[reconstruct] fit: {self.step} steps, {self.params['means'].shape[0]} Gaussians, "
                      f"last loss {loss_f:.4f}, batch PSNR {psnr:.2f} dB, {seconds:.1f} s")
         return FitResult(GaussianModel.from_torch(self.model_params()), self.extent, self.step, seconds,
