@@ -28,6 +28,8 @@ def commands() -> list[CommandSpec]:
                            "Ray's per-task overhead", f"{_HERE}.batch:run"),
         benchmark("dedup", "mask de-duplication: vectorised against the per-pair loop on 200 synthetic masks "
                            "(time, speed-up, same kept masks)", f"{_HERE}.dedup:run"),
+        benchmark("fit_steps", "fit steps against held-out PSNR and part-query mIoU per object (one fit per point; "
+                               "the steps curve)", f"{_HERE}.fit_steps:run", add_arguments=f"{_HERE}.fit_steps:add_arguments"),
         benchmark("next_views", "part mIoU and confidence after K suggested, random or evenly spaced extra views "
                                 "(sim objects, refitted)", f"{_HERE}.next_views:run"),
         benchmark("query", "Scene.answer latency (median, p90, CPU) on a synthetic 100k-Gaussian scene",
