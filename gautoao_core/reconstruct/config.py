@@ -167,8 +167,8 @@ class FitPlateauConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     window: int = Field(0, ge=0, description=(
-        "Stop the fit early once densification is over and the mean loss of the last window steps is less than "
-        "min_gain below that of the window before (cover every view at least once); 0 = run every iteration."))
+        "Stop the fit once densification is over and the mean loss of the last window steps is less than min_gain "
+        "below the window before's (a window covers every view); 0 = run every step."))
     min_gain: float = Field(0.002, ge=0, lt=1, description="Relative fall of the windowed loss below which the fit stops.")
 
 

@@ -45,7 +45,7 @@ def _fitter(views, splatter, tmp_path, window):
                                                  "plateau": {"window": window, "min_gain": 0.9}, "checkpoint_every": 50})
     cloud = fused_cloud(views, max_points=300)
     return Fitter(views, splatter, cfg, GaussianModel.from_cloud(cloud, 0.5), cloud.extent, seed=0,
-                  log=lambda s: None, ckpt_path=tmp_path / "ckpt.pt")
+                  ckpt_path=tmp_path / "ckpt.pt")
 
 
 @pytest.mark.slow
