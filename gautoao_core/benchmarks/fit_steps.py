@@ -107,10 +107,10 @@ def heldout_psnr(run_dir: Path, capture_dir: Path, rc: Any, registry: Any, every
     from gautoao_core.logs import detail
     from gautoao_core.query.evaluate import held_out
     from gautoao_core.reconstruct.background import StaticBackground
+    from gautoao_core.reconstruct.eval_recon import render_views
     from gautoao_core.reconstruct.losses import masked_psnr
     from gautoao_core.reconstruct.scene import load_scene, splatter_for_scene
     from gautoao_core.reconstruct.stage import prepare_views
-    from gautoao_core.reconstruct.views import render
 
     cap = read_capture(capture_dir, verify="none")
     scene = load_scene(run_dir / "scene")
@@ -129,12 +129,8 @@ def heldout_psnr(run_dir: Path, capture_dir: Path, rc: Any, registry: Any, every
                                    min_agreement=bc.min_agreement) if bc.mode == "static" else None
     splatter = splatter_for_scene(rc.splatter, registry, meta)
     R_W_C = None if cap.T_W_C is None else cap.T_W_C[:3, :3]
-    preds = []
-    for k in range(len(test)):
-        out = render(splatter, scene.model, test.T_E_C[k:k + 1], test.intrinsics.K, test.width, test.height,
-                     shading=meta.shading, R_W_C=R_W_C)
-        black = out.colors.numpy()[0]
-        preds.append(black if bg is None or not bg.static else bg.composite(black, out.alphas.numpy()[0]))
+    over = bg if bg is not None and bg.static else None
+    preds = [pred for pred, _, _ in render_views(splatter, scene.model, test, meta.shading, R_W_C, over)]
     return float(masked_psnr(np.stack(preds), test.rgb, test.mask)), len(scene.model)
 
 

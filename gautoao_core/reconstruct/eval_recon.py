@@ -25,6 +25,7 @@ first through the pipeline.
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -84,6 +85,19 @@ def outside_rim(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray,
     return {"pixels": n, "psnr": round(masked_psnr(pred, gt, ring), 3)}
 
 
+def render_views(splatter: Any, model: Any, views: Any, shading: Any, R_W_C: np.ndarray | None,
+                 background: Any) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per view of ``views``: (render over ``background``, render over black, depth), numpy, at the views'
+    resolution. The background estimated from the training frames (static camera) completes the edge
+    pixels; ``None``: over black."""
+    for k in range(len(views)):
+        out = render(splatter, model, views.T_E_C[k:k + 1], views.intrinsics.K, views.width, views.height,
+                     shading=shading, R_W_C=R_W_C)
+        black = out.colors.numpy()[0]
+        pred = black if background is None else background.composite(black, out.alphas.numpy()[0])
+        yield pred, black, out.depths.numpy()[0, ..., 0]
+
+
 def evaluate_capture(capture_dir: Path, rc: ReconstructConfig, registry: Any, *, every: int = 8,
                      preprocess_dir: Path | None = None, seed: int = 0, work_dir: Path | None = None) -> dict[str, Any]:
     """Fit on all but every ``every``-th frame, score the held-out ones (module docstring)."""
@@ -107,13 +121,8 @@ def evaluate_capture(capture_dir: Path, rc: ReconstructConfig, registry: Any, *,
         held.T_E_C = held.T_E_C @ fit.camera_correction
     per_frame = []
     preds, blacks, depth_err = [], [], []
-    for k in range(len(held)):
-        out = render(splatter, fit.model, held.T_E_C[k:k + 1], held.intrinsics.K, held.width, held.height,
-                     shading=fit.shading, R_W_C=None if cap.T_W_C is None else cap.T_W_C[:3, :3])
-        black = out.colors.numpy()[0]
-        # The background estimated from the training frames (static camera) completes the edge pixels.
-        pred = black if fit.background is None else fit.background.composite(black, out.alphas.numpy()[0])
-        d = out.depths.numpy()[0, ..., 0]
+    R_W_C = None if cap.T_W_C is None else cap.T_W_C[:3, :3]
+    for k, (pred, black, d) in enumerate(render_views(splatter, fit.model, held, fit.shading, R_W_C, fit.background)):
         m = held.mask[k]
         dv = m & (held.depth[k] > 0)
         err = np.abs(d - held.depth[k])[dv]
