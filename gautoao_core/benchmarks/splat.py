@@ -10,6 +10,10 @@ import argparse
 import json
 import sys
 
+from ..logs import get_logger
+
+log = get_logger(__name__)
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print a JSON list of rows (backend, n, width, height, "
@@ -24,9 +28,7 @@ def main(args: argparse.Namespace) -> int:
     from gautoao_core.splat.benchmark import format_table, run
 
     def progress(row: dict) -> None:
-        if not args.json:
-            print(f"  measured {row['backend']} n={row['n']} {row['width']}x{row['height']} D={row['channels']}",
-                  file=sys.stderr)
+        log.info("measured %s n=%d %dx%d D=%d", row["backend"], row["n"], row["width"], row["height"], row["channels"])
 
     rows, info = run(quick=args.quick, backends=args.backend, progress=progress)
     if args.json:

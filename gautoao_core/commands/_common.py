@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ..logs import get_logger
+
 if TYPE_CHECKING:
     from ..contributions import CommandSpec
+
+log = get_logger(__name__)
 
 
 def add_overrides(p: argparse.ArgumentParser) -> None:
@@ -73,8 +76,8 @@ def add_commands(sub: argparse._SubParsersAction, specs: Iterable[CommandSpec]) 
     with a warning naming the one skipped."""
     for c in specs:
         if c.name in sub.choices:
-            print(f"gautoao: warning: '{c.name}' from {c.distribution or 'the core'} is skipped: "
-                  "the core has a command of that name", file=sys.stderr)
+            log.warning("'%s' from %s is skipped: the core has a command of that name",
+                        c.name, c.distribution or "the core")
             continue
         p = sub.add_parser(c.name, help=c.help, description=c.description or c.help)
         configure_later(p, c.configure)

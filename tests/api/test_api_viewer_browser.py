@@ -116,11 +116,19 @@ def test_viewer_in_chromium_draws_the_object_and_a_typed_task_moves_the_highligh
         def drawn(img):
             return np.abs(img - 255).sum(-1) > 40  # viser's background is white
 
+        part1 = _footprint(_project(viewer, g.means[first.indices]), 3)
+
+        def on_part(img, own, other):
+            # red pixels, more of them on ``own``'s footprint than on ``other``'s: a screenshot taken
+            # while the page is still fading in or reconnecting has red elsewhere (the connection banner)
+            red = _red(img) & ok
+            return red.sum() > 100 and own[red].mean() > other[red].mean()
+
         browser.navigate(viewer.url)
         _wait(lambda: viewer.server.get_clients(), 180, "the page did not connect to the viewer")
         # the page fades in: wait until the object is drawn and its highlight is at full colour
         shot1 = _screenshot_until(browser, tmp_path / "first.png",
-                                  lambda im: drawn(im)[inside].mean() > 0.6 and (_red(im) & ok).sum() > 100, 180)
+                                  lambda im: drawn(im)[inside].mean() > 0.6 and on_part(im, part1, ~part1), 180)
         assert drawn(shot1)[inside].mean() > 0.6, "the splats are not where the object projects"
         assert drawn(shot1)[outside].mean() < 0.1
         red1 = _red(shot1) & ok
@@ -135,19 +143,23 @@ def test_viewer_in_chromium_draws_the_object_and_a_typed_task_moves_the_highligh
         _wait(lambda: len(viewer.answers) == 2, 180, "the click did not answer the task")
         second = viewer.current
         assert second.part == "stems" and "#2 *put it into the vase* -> **stems**" in viewer.history.content
-        shot2 = _screenshot_until(browser, tmp_path / "second.png", lambda im: _iou(_red(im) & ok, red1) < 0.5, 180)
+        part2 = _footprint(_project(viewer, g.means[second.indices]), 3)
+        shot2 = _screenshot_until(browser, tmp_path / "second.png",
+                                  lambda im: _iou(_red(im) & ok, red1) < 0.5 and on_part(im, part2, part1), 180)
+        clients = len(viewer.server.get_clients())
     finally:
         if browser is not None:
             browser.close()
         viewer.close()
 
     red2 = _red(shot2) & ok
+    assert clients == 1, f"the page lost its connection ({clients} clients); see {tmp_path / 'second.png'}"
     assert red2.sum() > 100 and _iou(red1, red2) < 0.5, "the highlight did not move"
     # each shot's red pixels lie on its own answer's part more than on the other's
-    part1 = _footprint(_project(viewer, g.means[first.indices]), 3)
-    part2 = _footprint(_project(viewer, g.means[second.indices]), 3)
-    assert part1[red1].mean() > part2[red1].mean()
-    assert part2[red2].mean() > part1[red2].mean()
+    for red, own, other, name in ((red1, part1, part2, "first"), (red2, part2, part1, "second")):
+        assert own[red].mean() > other[red].mean(), (
+            f"{name} shot: {own[red].mean():.2f} of the red pixels on its part, {other[red].mean():.2f} on the other's; "
+            f"see {tmp_path / (name + '.png')}")
 
 
 def test_toggles_change_the_colours(built_run):
