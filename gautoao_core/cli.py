@@ -42,6 +42,7 @@ COMMAND_MODULES = (
     "bench",
     "export",
     "export_onnx",
+    "kernels",
 )
 
 
