@@ -85,6 +85,7 @@ def run_query(sc: SceneContext, object_phrase: str, part: str, cfg: QueryConfig,
     else:
         res = query_langsplat(sc.scene, q_part, neg, cfg.two_stage)
     features = confidence_features(sc, res, object_phrase, part)
+    res.similarities.clear()  # a few MB per level: not kept with the answer
     res.info["confidence"] = {"p": round(score(features, res.mode), 4), "features": {k: round(v, 5) for k, v in features.items()}}
     return res
 

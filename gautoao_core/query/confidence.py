@@ -188,8 +188,16 @@ def part_coverage(sc: Any, part_set: np.ndarray, T_E_C: np.ndarray | None = None
     return view_coverage(s.means[part_set].astype(np.float64), normals, T, sc.K, sc.width, sc.height)
 
 
-def _mean_rel(feats: np.ndarray, q: np.ndarray, neg: np.ndarray) -> float:
-    return float(relevancy(feats, q, neg).mean()) if len(feats) else 0.5
+def _rows_relevancy(res: Any, scene: Any, level: str, rows: np.ndarray, q: np.ndarray, neg: np.ndarray) -> np.ndarray:
+    """Relevancy of the Gaussians ``rows`` at ``level``: from the similarities the query kept on that level
+    (``QueryResult.similarities``, query/similarities.py; equal to the product over those rows up to float32
+    rounding), else computed on their features."""
+    table = getattr(res, "similarities", {}).get(level)
+    return relevancy(scene.clip[level][rows], q, neg) if table is None else table.relevancy(q, neg, rows=rows)
+
+
+def _mean_rel(res: Any, scene: Any, level: str, rows: np.ndarray, q: np.ndarray, neg: np.ndarray) -> float:
+    return float(_rows_relevancy(res, scene, level, rows, q, neg).mean()) if len(rows) else 0.5
 
 
 def relevancy_features(sc: Any, res: Any, object_phrase: str, part: str) -> dict[str, float]:
@@ -205,21 +213,20 @@ def relevancy_features(sc: Any, res: Any, object_phrase: str, part: str) -> dict
     emb = scene.text(np.asarray(emb, np.float32))
     q_obj, q_part, q_rivals, neg = emb[0], emb[1], emb[2:2 + len(rivals)], emb[2 + len(rivals):]
     part_set, obj_set = res.part_set, res.object_set
-    feats = scene.clip[res.level]
-    on_part = feats[part_set]
     # the part and its rivals in one pass over the part's features (each column as its own call gives it)
-    r_on = relevancy(on_part, np.concatenate([q_part[None], q_rivals]), neg) if len(on_part) else None
+    r_on = (_rows_relevancy(res, scene, res.level, part_set, np.concatenate([q_part[None], q_rivals]), neg)
+            if len(part_set) else None)
     r_col = [0.5 if r_on is None else float(np.ascontiguousarray(r_on[:, j]).mean()) for j in range(1 + len(q_rivals))]
     r_part, r_rival = r_col[0], max(r_col[1:], default=0.5)
     in_rest = np.zeros(len(scene), bool)  # np.setdiff1d's result (sorted, unique) without its hash sort
     in_rest[obj_set] = True
     in_rest[part_set] = False
     rest = np.flatnonzero(in_rest)
-    r_rest = _mean_rel(feats[rest], q_part, neg) if len(rest) else r_part
+    r_rest = _mean_rel(res, scene, res.level, rest, q_part, neg) if len(rest) else r_part
     obj_level = "whole" if "whole" in scene.clip else res.level
     # the object the part belongs to: GauTOAO's object set; LangSplat has none, so the part's own Gaussians
     holder = obj_set if res.mode == "gautoao" else part_set
-    r_obj = _mean_rel(scene.clip[obj_level][holder], q_obj, neg)
+    r_obj = _mean_rel(res, scene, obj_level, holder, q_obj, neg)
     return {"margin": r_part - r_rival, "contrast": r_part - r_rest, "object": r_obj - 0.5}
 
 

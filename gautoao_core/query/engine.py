@@ -64,6 +64,7 @@ from .graph import components, flood_fill, knn_graph, largest_component
 from .gripper import ToolModel
 from .outputs import QueryResult
 from .relevancy import l2_normalise, relevancy
+from .similarities import TextSimilarities
 from .virtual_view import dino_foreground, row_norms
 
 
@@ -284,7 +285,9 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
     graph = scene.graph(opts.knn, opts.fill_radius_m)
     keep, allowed, solid = _solid(scene, graph, opts)
     lv_obj = opts.object_level
-    obj_rel = relevancy(scene.clip[lv_obj], q_object, negatives, norms=scene.norms(lv_obj)).astype(np.float32)
+    # each level's similarities once per answer: stage 2 and the confidence derive their relevancies from them
+    sims = {lv: TextSimilarities(scene.clip[lv], scene.norms(lv)) for lv in dict.fromkeys((lv_obj, opts.part_level))}
+    obj_rel = sims[lv_obj].relevancy(q_object, negatives).astype(np.float32)
     r = _normalise(obj_rel[solid])
     frame = solid[r >= 0.5] if (r >= 0.5).sum() >= 3 else solid
     fg = dino_foreground(splatter, scene, obj_rel, keep, opts.view_size, frame_on=frame,
@@ -318,15 +321,15 @@ def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part
         contrast = {"used": False}
         obj = flood_fill(seed, graph, scene.dino, opts.fill_similarity, allowed, reference=fg.dino[v, u])
     part_neg, part_alt = part_negatives(negatives, q_object, q_others, opts)
-    part_rel = relevancy(scene.clip[opts.part_level], q_part, part_neg, norms=scene.norms(opts.part_level),
-                         alternatives=part_alt).astype(np.float32)
+    part_rel = sims[opts.part_level].relevancy(q_part, part_neg, alternatives=part_alt).astype(np.float32)
     norm = _normalise(part_rel[obj])
     cand = obj[norm > opts.part_threshold]
     part = largest_component(cand, graph, opts.part_min_piece) if len(cand) else cand
     info = {"seed_E": scene.means[seed].tolist(), "dino_mask_coverage": fg.coverage, "dino_sign": fg.sign,
             "n_candidates": int(len(cand)), "n_solid": int(len(solid)), "fill": opts.fill_reference, "contrast": contrast,
             "gripper": gripper}
-    return QueryResult("gautoao", obj, part, part_rel, obj_rel, opts.part_level, seed, info, part_neg, part_alt)
+    return QueryResult("gautoao", obj, part, part_rel, obj_rel, opts.part_level, seed, info, part_neg, part_alt,
+                       similarities=sims)
 
 
 def query_langsplat(scene: QueryScene, q_part: np.ndarray, negatives: np.ndarray, opts: TwoStageOptions) -> QueryResult:

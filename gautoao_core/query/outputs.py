@@ -28,6 +28,9 @@ class QueryResult:
     #: alternative negative sets of the part query (``relevancy(..., alternatives=)``; GauTOAO mode with both the
     #: object phrase and the other parts as context); empty: ``part_negatives`` alone
     part_alternatives: list[np.ndarray] = field(default_factory=list)
+    #: CLIP level -> the answer's :class:`~.similarities.TextSimilarities` on it (GauTOAO mode), which the
+    #: confidence features read their relevancies from instead of multiplying the features again
+    similarities: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @property
     def confidence(self) -> float:

@@ -129,7 +129,8 @@ def part_pose(
             f"part_pose: the part has {int(keep.sum())} point(s) with positive weight (of {n}); at least "
             f"{MIN_POINTS} are needed for a frame. The part query selected (almost) nothing: check the "
             "part phrase, or lower the part threshold")
-    pts, w = pts[keep], w[keep]
+    if not keep.all():  # usually every weight is positive: no copy then
+        pts, w = pts[keep], w[keep]
     # Canonical order: sums become independent of the input order, to the last bit.
     order = _canonical_order(pts, w)
     pts, w = pts[order], w[order]
@@ -146,8 +147,8 @@ def part_pose(
     T_E_O = np.eye(4)
     T_E_O[:3, :3] = R
     T_E_O[:3, 3] = c
-    coords = d @ R
-    bounds = np.percentile(coords, [lo_p, hi_p], axis=0).T.copy()  # (3, 2); one partition for both
+    # (3, 2); one partition of each contiguous axis row for both percentiles (not three strided columns)
+    bounds = np.percentile(np.ascontiguousarray((d @ R).T), [lo_p, hi_p], axis=1, overwrite_input=True).T.copy()
     T_W_O = None
     if T_W_E is not None:
         T = np.asarray(T_W_E, dtype=np.float64)
@@ -167,10 +168,12 @@ _MAX_TIES = 256
 def _canonical_order(pts: np.ndarray, w: np.ndarray) -> np.ndarray:
     """The lexicographic order of the rows (x, y, z, weight), as ``np.lexsort`` gives it.
 
-    A stable sort on x alone gives that permutation except inside runs of equal x (float32 centres
-    share an x a few times in 30k); each run is then ordered by (y, z, weight) on its own. That is
-    a quarter of the cost of the full lexsort; many runs fall back to it."""
-    order = np.argsort(pts[:, 0], kind="stable")
+    A sort on x alone gives that permutation except inside runs of equal x (float32 centres share
+    an x a few times in 30k); each run is then put back in input order and ordered by (y, z,
+    weight) with a stable sort, as lexsort leaves full ties. numpy's default (vectorised, unstable)
+    sort is four times faster than its stable one here, and the whole is a seventh of the full lexsort;
+    many runs fall back to it."""
+    order = np.argsort(pts[:, 0])
     x = pts[order, 0]
     tied = np.flatnonzero(x[1:] == x[:-1])  # x[i] == x[i + 1]
     if len(tied) > _MAX_TIES:
@@ -180,7 +183,7 @@ def _canonical_order(pts: np.ndarray, w: np.ndarray) -> np.ndarray:
         b = a + 1
         while b < len(x) and x[b] == x[a]:
             b += 1
-        run = order[a:b]  # in input order (stable sort), as lexsort leaves full ties
+        run = np.sort(order[a:b])  # input order, which lexsort keeps among full ties
         order[a:b] = run[np.lexsort((w[run], pts[run, 2], pts[run, 1]))]
     return order
 

@@ -55,15 +55,30 @@ def render_channels(splatter: Any, scene: QueryScene, channels: np.ndarray, view
 
     keep: indices of the Gaussians to render (default all); ``channels`` is (N, D) for all of
     them, or (len(keep), D) already restricted. scale_factor multiplies every radius."""
-    import torch
-
     sel = np.arange(len(scene)) if keep is None else keep
     if channels.shape[0] != len(sel):
         channels = channels[sel]
+    return render_gaussians(splatter, gaussian_tensors(scene, sel, scale_factor), channels, viewmat, K, width, height,
+                            chunk)
+
+
+def gaussian_tensors(scene: QueryScene, sel: np.ndarray, scale_factor: float = 1.0) -> dict[str, Any]:
+    """The float32 torch tensors (means "m", quats "q", scales "s" times ``scale_factor``, opacities "o")
+    of the Gaussians ``sel`` (indices), as :func:`render_gaussians` takes them."""
+    import torch
+
     t = {k: torch.as_tensor(np.ascontiguousarray(v[sel]), dtype=torch.float32)
          for k, v in (("m", scene.means), ("q", scene.quats), ("s", scene.scales), ("o", scene.opacities))}
     if scale_factor != 1.0:
         t["s"] = t["s"] * float(scale_factor)
+    return t
+
+
+def render_gaussians(splatter: Any, t: dict[str, Any], channels: np.ndarray, viewmat: np.ndarray, K: np.ndarray,
+                     width: int, height: int, chunk: int = 64) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`render_channels` of the Gaussians in ``t`` (:func:`gaussian_tensors`); channels (M, D) theirs."""
+    import torch
+
     vm = torch.as_tensor(viewmat, dtype=torch.float32)[None]
     Ks = torch.as_tensor(K, dtype=torch.float32)[None]
     parts, depth, alpha = [], None, None
@@ -104,8 +119,10 @@ def dino_foreground(splatter: Any, scene: QueryScene, obj_rel: np.ndarray, keep:
     chans = np.empty((len(sub), dino.shape[1] + 1), np.float32)
     chans[:, :-1] = dino
     chans[:, -1] = obj_rel[sub]
-    img, depth, alpha = render_channels(splatter, scene, chans, view, K, size, size, keep=sub, chunk=chans.shape[1],
-                                        scale_factor=grow)
+    key = ("view_tensors", len(sub), int(sub[0]), int(sub[-1]), grow)
+    if key not in scene.cache:  # the subset's Gaussians as tensors, also fixed per scene
+        scene.cache[key] = gaussian_tensors(scene, sub, grow)
+    img, depth, alpha = render_gaussians(splatter, scene.cache[key], chans, view, K, size, size, chunk=chans.shape[1])
     covered = alpha > 0.5
     if covered.sum() < 4:
         raise GautoaoError("query: the virtual view sees nothing of the scene (empty or degenerate model)")

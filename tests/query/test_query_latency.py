@@ -166,3 +166,97 @@ def test_part_coverage_with_the_scenes_normals_is_the_parts_own(small_bench_scen
     got = part_coverage(sc, part, T_E_C)
     assert np.array_equal(got.weights, want.weights) and np.array_equal(got.directions, want.directions)
     assert got.weights.max() > 0
+
+
+def _bench_texts(sc, phrases):
+    from gautoao_core.query.relevancy import CANONICAL_NEGATIVES
+
+    emb = sc.scene.text(np.asarray(sc.clip.embed_text([*phrases, *CANONICAL_NEGATIVES]), np.float32))
+    return emb[:len(phrases)], emb[len(phrases):]
+
+
+@pytest.mark.parametrize("level", ["whole", "subpart"])
+def test_text_similarities_give_relevancy_bit_for_bit(small_bench_scene, level):
+    """A fresh table's first relevancy is relevancy()'s over all rows to the last bit; later ones reuse its
+    columns (or add the missing ones) and equal relevancy() on the rows asked for up to float32 rounding."""
+    from gautoao_core.query.relevancy import relevancy
+    from gautoao_core.query.similarities import TextSimilarities
+
+    sc = small_bench_scene.context
+    q = sc.scene
+    feats, norms = q.clip[level], q.norms(level)
+    (obj, blade, handle, spoon), neg = _bench_texts(sc, ["a knife", "blade", "handle", "spoon"])
+    alts = [obj[None], handle[None]]
+    table = TextSimilarities(feats, norms)
+    got = table.relevancy(blade, neg, alternatives=alts)
+    assert np.array_equal(got, relevancy(feats, blade, neg, norms=norms, alternatives=alts))
+    assert len(table._where) == 7 and len(table._blocks) == 1  # blade, 4 negatives, 2 alternatives
+    rows = np.sort(np.random.default_rng(1).choice(len(q), 900, replace=False))
+    pos = np.stack([blade, handle, spoon])  # spoon is new: one more column, for every row
+    sub = table.relevancy(pos, neg, rows=rows)
+    assert len(table._where) == 8 and sub.shape == (900, 3)
+    np.testing.assert_allclose(sub, relevancy(feats[rows], pos, neg), rtol=0, atol=1e-6)
+    assert np.array_equal(table.relevancy(blade, neg, alternatives=alts)[rows], got[rows])
+
+
+def test_stage_two_and_the_confidence_read_the_same_relevancies_as_computed_alone(small_bench_scene):
+    """query_gautoao's relevancies are relevancy()'s bit for bit; the confidence features from the
+    query's similarities equal those computed from the features (float32 rounding apart)."""
+    from gautoao_core.query.answer import other_parts
+    from gautoao_core.query.confidence import relevancy_features
+    from gautoao_core.query.engine import part_negatives, query_gautoao
+    from gautoao_core.query.relevancy import relevancy
+
+    scene = small_bench_scene
+    sc, opts = scene.context, scene.config.query.two_stage
+    q = sc.scene
+    for obj_phrase, part in [("a knife", "blade"), ("the kitchen knife", "handle")]:
+        others = other_parts(sc, part)
+        (q_obj, q_part, *q_others), neg = _bench_texts(sc, [obj_phrase, part, *others])
+        res = query_gautoao(q, sc.splatter, q_obj, q_part, neg, opts, q_others=np.stack(q_others))
+        assert set(res.similarities) == {"whole", "subpart"} and len(res.part_set) > 0
+        assert np.array_equal(res.object_relevancy, relevancy(q.clip["whole"], q_obj, neg, norms=q.norms("whole")))
+        p_neg, p_alt = part_negatives(neg, q_obj, np.stack(q_others), opts)
+        assert len(p_alt) == 2
+        want = relevancy(q.clip["subpart"], q_part, p_neg, norms=q.norms("subpart"), alternatives=p_alt)
+        assert np.array_equal(res.part_relevancy, want)
+        from_table = relevancy_features(sc, res, obj_phrase, part)
+        res.similarities.clear()
+        alone = relevancy_features(sc, res, obj_phrase, part)
+        assert from_table.keys() == alone.keys()
+        for k in alone:
+            assert abs(from_table[k] - alone[k]) < 1e-6, k
+
+
+def _reference_pose(pts, w):
+    """part_pose's frame and bounds by the plain computation: the full lexsort and percentiles along axis 0."""
+    from gautoao_core.query.pose import _axes
+
+    order = np.lexsort((w, pts[:, 2], pts[:, 1], pts[:, 0]))
+    pts, w = pts[order], w[order]
+    c = (w[:, None] * pts).sum(0) / float(w.sum())
+    d = pts - c
+    cov = (d * w[:, None]).T @ d / float(w.sum())
+    evals, evecs = np.linalg.eigh(0.5 * (cov + cov.T))
+    R, _ = _axes(evals[::-1].clip(min=0.0), evecs[:, ::-1], c, 0.01, 0.05)
+    return c, R, np.percentile(d @ R, [2.5, 97.5], axis=0).T
+
+
+@pytest.mark.parametrize("ties", [False, True])
+def test_part_pose_is_the_plain_computation_bit_for_bit(ties):
+    from gautoao_core.query.pose import part_pose
+
+    rng = np.random.default_rng(5)
+    pts = (rng.normal(size=(3000, 3)) * [0.05, 0.01, 0.003]).astype(np.float32).astype(np.float64)
+    w = rng.random(3000)
+    if ties:  # equal x in runs, whole rows repeated
+        pts[[10, 20, 30], 0] = pts[0, 0]
+        pts[40] = pts[50]
+        w[40] = w[50]
+    pose = part_pose(pts, w)
+    c, R, bounds = _reference_pose(pts, w)
+    assert np.array_equal(pose.T_E_O[:3, 3], c) and np.array_equal(pose.T_E_O[:3, :3], R)
+    assert np.array_equal(pose.bounds, bounds)
+    shuffled = rng.permutation(3000)
+    again = part_pose(pts[shuffled], w[shuffled])
+    assert np.array_equal(again.T_E_O, pose.T_E_O) and np.array_equal(again.bounds, pose.bounds)
