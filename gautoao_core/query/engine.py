@@ -111,7 +111,7 @@ class TwoStageOptions(BaseModel):
         "The part keeps the connected pieces of its candidates holding at least this fraction of the largest piece "
         "(a bouquet has several blossoms; specks of stray relevancy are dropped)."))
     min_opacity: float = Field(0.05, ge=0, le=1, description="Gaussians below this opacity are ignored by queries.")
-    view_max_gaussians: int = Field(20_000, ge=0, description=("The virtual view renders at most this many Gaussians (a fixed random subset, radii grown by "
+    view_max_gaussians: int = Field(10_000, ge=0, description=("The virtual view renders at most this many Gaussians (a fixed random subset, radii grown by "
         "sqrt(count / this) to cover the same area); 0 = all."))
     gripper_model: bool = Field(False, description=("Tell gripper from object by the gripper's geometry in E (the arm plugin's tool model) instead of "
         "fill_reference; captures without a tool model use fill_reference."))
