@@ -67,16 +67,15 @@ class TextSimilarities:
         texts = unit.T
         for start in range(0, len(self.features), CHUNK):
             stop = start + CHUNK
-            out[start:stop] = (self.features[start:stop] @ texts) / self._div[start:stop]
+            np.divide(self.features[start:stop] @ texts, self._div[start:stop], out=out[start:stop])
         return out
 
-    def _column(self, c: int, rows: np.ndarray | None) -> np.ndarray:
+    def _column(self, c: int, blocks: Any) -> np.ndarray:
         b, j = self._where[c]
-        col = self._blocks[b][:, j]
-        return col if rows is None else col[rows]
+        return blocks[b][:, j]
 
-    def _hardest(self, cols: list[int], rows: np.ndarray | None) -> np.ndarray:
-        return np.maximum.reduce([self._column(c, rows) for c in cols])
+    def _hardest(self, cols: list[int], blocks: Any) -> np.ndarray:
+        return np.maximum.reduce([self._column(c, blocks) for c in cols])
 
     def relevancy(self, positives: Any, negatives: Any, alternatives: Sequence[Any] = (),
                   rows: np.ndarray | None = None, temperature: float = TEMPERATURE) -> np.ndarray:
@@ -94,14 +93,16 @@ class TextSimilarities:
         cols = self._columns(np.concatenate([q, n, *alts]))
         pos, neg = cols[:len(q)], cols[len(q):len(q) + len(n)]
         bounds = np.cumsum([len(q) + len(n)] + [len(a) for a in alts]).tolist()
-        s_neg = self._hardest(neg, rows)
+        # the rows asked for, gathered once per block (not once per column)
+        blocks: Any = self._blocks if rows is None else {b: self._blocks[b][rows] for b, _ in map(self._where.__getitem__, cols)}
+        s_neg = self._hardest(neg, blocks)
         if alts:
             sets = [cols[lo:hi] for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
-            s_alt = self._hardest(sets[0], rows)
+            s_alt = self._hardest(sets[0], blocks)
             for cols in sets[1:]:
-                s_alt = np.minimum(s_alt, self._hardest(cols, rows))
+                s_alt = np.minimum(s_alt, self._hardest(cols, blocks))
             s_neg = np.maximum(s_neg, s_alt)
-        sims = np.stack([self._column(c, rows) for c in pos], axis=1)
+        sims = np.stack([self._column(c, blocks) for c in pos], axis=1)
         r = _sigmoid(temperature * (sims - s_neg[:, None]))
         r[self._zero if rows is None else self._zero[rows]] = 0.0
         return r[:, 0] if single else r
