@@ -119,10 +119,10 @@ def dino_foreground(splatter: Any, scene: QueryScene, obj_rel: np.ndarray, keep:
     chans = np.empty((len(sub), dino.shape[1] + 1), np.float32)
     chans[:, :-1] = dino
     chans[:, -1] = obj_rel[sub]
-    key = ("view_tensors", len(sub), int(sub[0]), int(sub[-1]), grow)
-    if key not in scene.cache:  # the subset's Gaussians as tensors, also fixed per scene
-        scene.cache[key] = gaussian_tensors(scene, sub, grow)
-    img, depth, alpha = render_gaussians(splatter, scene.cache[key], chans, view, K, size, size, chunk=chans.shape[1])
+    t_key = ("view_tensors", len(sub), int(sub[0]), int(sub[-1]), grow)
+    if t_key not in scene.cache:  # the subset's Gaussians as tensors, also fixed per scene
+        scene.cache[t_key] = gaussian_tensors(scene, sub, grow)
+    img, depth, alpha = render_gaussians(splatter, scene.cache[t_key], chans, view, K, size, size, chunk=chans.shape[1])
     covered = alpha > 0.5
     if covered.sum() < 4:
         raise GautoaoError("query: the virtual view sees nothing of the scene (empty or degenerate model)")
