@@ -14,8 +14,9 @@ confidence features and the localisation hit of every held-out view). Records wi
 phrase of another object of the library (with the task's own part, and with a part of that other
 object) are added with every hit false: the object named is not the one held, so no answer is right.
 
-``fit`` fits the logistic model per mode on the records of some objects and reports the reliability
-table and the expected calibration error on the records of the others.
+``fit`` fits the model per mode (query/confidence.py: the gate on every record, the part model on
+the own-object ones) and reports the expected calibration error and the reliability table on
+objects it was not fitted on: leave-one-object-out, or a given set of test objects.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ import numpy as np
 from ..capture import atomic_write_json, read_capture
 from ..errors import GautoaoError
 from ..logs import detail, get_logger
-from ..query.confidence import FEATURES, ConfidenceModel, expected_calibration_error, fit_logistic, reliability
+from ..query.confidence import ConfidenceModel, expected_calibration_error, fit_logistic_monotone, reliability
 
 log = get_logger("gautoao.confidence")
 
@@ -166,61 +167,110 @@ def load_records(paths: Sequence[Path]) -> list[dict[str, Any]]:
     return out
 
 
-def view_rows(records: Sequence[dict[str, Any]], mode: str) -> tuple[np.ndarray, np.ndarray]:
-    """(X (R, len(FEATURES)), y (R,)) with one row per held-out view of every record of ``mode``."""
-    X, y = [], []
-    for r in records:
-        if r["mode"] != mode:
-            continue
-        for h in r["hits"]:
-            X.append([float(r["features"][k]) for k in FEATURES])
-            y.append(float(h))
-    return np.asarray(X, np.float64).reshape(-1, len(FEATURES)), np.asarray(y, np.float64)
+#: The features of the gate (does the object phrase name the object held?) and of the part model
+#: (is the answer right when it does?), query/confidence.py.
+GATE_FEATURES: tuple[str, ...] = ("object", "margin")
+PART_FEATURES: tuple[str, ...] = ("margin", "contrast", "object", "views", "spread")
+#: Features whose weight is kept >= 0: more of that evidence never lowers the confidence.
+MONOTONE = frozenset({"margin", "contrast", "object", "views", "spread", "pixels"})
 
 
-def fit_model(records: Sequence[dict[str, Any]], l2: float = 1e-3, meta: dict[str, Any] | None = None) -> ConfidenceModel:
-    """The logistic model per mode fitted on ``records``."""
-    weights: dict[str, dict[str, float]] = {}
+def view_rows(records: Sequence[dict[str, Any]], features: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """(X (R, len(features)), hits (R,)) with one row per held-out view of every record."""
+    y = np.array([float(h) for r in records for h in r["hits"]], np.float64)
+    X = np.array([[float(r["features"][k]) for k in features] for r in records for _ in r["hits"]], np.float64)
+    return X.reshape(len(y), len(features)), y
+
+
+def _regression(X: np.ndarray, y: np.ndarray, features: Sequence[str], l2: float) -> dict[str, float]:
+    w = fit_logistic_monotone(X, y, np.array([k in MONOTONE for k in features]), l2)
+    return {"bias": float(w[0]), **{k: float(v) for k, v in zip(features, w[1:], strict=True)}}
+
+
+def fit_model(records: Sequence[dict[str, Any]], gate: Sequence[str] = GATE_FEATURES,
+              part: Sequence[str] = PART_FEATURES, l2: float = 1e-3, meta: dict[str, Any] | None = None) -> ConfidenceModel:
+    """Per mode, the gate fitted on every record (own object or not) and the part model on the
+    records whose object phrase names the object held (query/confidence.py)."""
+    weights: dict[str, dict[str, dict[str, float]]] = {}
     for mode in sorted({r["mode"] for r in records}):
-        X, y = view_rows(records, mode)
-        if len(y) < 2 * len(FEATURES):
-            raise GautoaoError(f"confidence fit: only {len(y)} view records for mode '{mode}'; collect more")
-        w = fit_logistic(X, y, l2)
-        weights[mode] = {"bias": float(w[0]), **{k: float(v) for k, v in zip(FEATURES, w[1:], strict=True)}}
+        recs = [r for r in records if r["mode"] == mode]
+        own = [r for r in recs if r["kind"] == "true"]
+        if len(own) == len(recs):
+            raise GautoaoError(f"confidence fit: mode '{mode}' has no record naming another object; the gate needs "
+                               "them (`gautoao confidence collect` adds them)")
+        Xg, _ = view_rows(recs, gate)
+        yg = np.array([float(r["kind"] == "true") for r in recs for _ in r["hits"]])
+        Xp, yp = view_rows(own, part)
+        if len(yp) < 4 * (len(part) + 1) or yp.min() == yp.max():
+            raise GautoaoError(f"confidence fit: {len(yp)} own-object views for mode '{mode}', "
+                               f"{int(yp.sum())} hits; collect more")
+        weights[mode] = {"gate": _regression(Xg, yg, gate, l2), "part": _regression(Xp, yp, part, l2)}
     return ConfidenceModel(weights, dict(meta or {}))
 
 
-def calibration_report(model: ConfidenceModel, records: Sequence[dict[str, Any]], bins: int = 10) -> dict[str, Any]:
-    """Per mode and over both: ECE, the reliability table, and how many views and records it covers."""
-    out: dict[str, Any] = {}
-    ps, ys = [], []
-    for mode in sorted({r["mode"] for r in records}):
-        X, y = view_rows(records, mode)
-        p = np.array([model.predict(dict(zip(FEATURES, row, strict=True)), mode) for row in X])
-        out[mode] = {"ece": expected_calibration_error(p, y, bins), "views": int(len(y)),
-                     "accuracy": float(y.mean()) if len(y) else float("nan"),
-                     "mean_confidence": float(p.mean()) if len(p) else float("nan"), "reliability": reliability(p, y, bins)}
-        ps.append(p)
-        ys.append(y)
-    p_all, y_all = np.concatenate(ps), np.concatenate(ys)
-    out["all"] = {"ece": expected_calibration_error(p_all, y_all, bins), "views": int(len(y_all)),
-                  "accuracy": float(y_all.mean()), "mean_confidence": float(p_all.mean()),
-                  "reliability": reliability(p_all, y_all, bins)}
-    true = [r for r in records if r["kind"] == "true"]
-    if true and len(true) < len(records):  # without the queries that name another object (easy zeros)
-        out["all, own object only"] = calibration_report(model, true, bins)["all"]
-    return out
+def predictions(model: ConfidenceModel, records: Sequence[dict[str, Any]]) -> np.ndarray:
+    """(R,) the model's probability for every held-out view of ``records`` (in :func:`view_rows`' order)."""
+    return np.array([model.predict(r["features"], r["mode"]) for r in records for _ in r["hits"]], np.float64)
 
 
-def report_markdown(report: dict[str, Any], fit_objects: Sequence[str], test_objects: Sequence[str]) -> str:
-    """The reliability tables and ECEs as Markdown."""
-    lines = [f"Fitted on {', '.join(fit_objects)}; evaluated on {', '.join(test_objects)} (held-out objects).", "",
-             "| mode | held-out views | accuracy | mean confidence | ECE |", "|---|---|---|---|---|"]
-    for mode, v in report.items():
-        lines.append(f"| {mode} | {v['views']} | {100 * v['accuracy']:.1f}% | {100 * v['mean_confidence']:.1f}% | "
-                     f"{v['ece']:.3f} |")
-    lines += ["", "Reliability (both modes, held-out objects):", "", "| confidence bin | views | mean confidence | accuracy |",
-              "|---|---|---|---|"]
-    for b in report["all"]["reliability"]:
-        lines.append(f"| {b['lo']:.1f}-{b['hi']:.1f} | {b['n']} | {100 * b['confidence']:.1f}% | {100 * b['accuracy']:.1f}% |")
+def cross_validated(records: Sequence[dict[str, Any]], **fit: Any) -> np.ndarray:
+    """(R,) like :func:`predictions`, each object's views scored by the model fitted on the other
+    objects' records (leave one object out)."""
+    p = np.zeros(sum(len(r["hits"]) for r in records))
+    start = np.cumsum([0] + [len(r["hits"]) for r in records])
+    for obj in sorted({r["object"] for r in records}):
+        model = fit_model([r for r in records if r["object"] != obj], **fit)
+        for k, r in enumerate(records):
+            if r["object"] == obj:
+                p[start[k]:start[k + 1]] = predictions(model, [r])
+    return p
+
+
+def ece_floor(p: np.ndarray, bins: int = 10, draws: int = 200, seed: int = 0) -> float:
+    """The ECE a perfectly calibrated model would still show on this many views: the mean ECE of
+    outcomes drawn at the probabilities ``p`` themselves (a finite sample never matches exactly)."""
+    rng = np.random.default_rng(seed)
+    return float(np.mean([expected_calibration_error(p, (rng.random(len(p)) < p).astype(np.float64), bins)
+                          for _ in range(draws)]))
+
+
+def _summary(p: np.ndarray, y: np.ndarray, bins: int) -> dict[str, Any]:
+    return {"ece": expected_calibration_error(p, y, bins), "ece_floor": ece_floor(p, bins), "views": int(len(y)),
+            "accuracy": float(y.mean()), "mean_confidence": float(p.mean()), "reliability": reliability(p, y, bins)}
+
+
+def calibration_report(records: Sequence[dict[str, Any]], p: np.ndarray, bins: int = 10) -> dict[str, Any]:
+    """ECE, accuracy, mean confidence and the reliability table of the view probabilities ``p``
+    (:func:`predictions` or :func:`cross_validated` of ``records``): per mode and over both, the
+    same on the queries whose object phrase names the object held ("own object"), and per strength."""
+    _, y = view_rows(records, ())
+    tag = {k: np.array([r.get(k) for r in records for _ in r["hits"]]) for k in ("mode", "kind", "strength")}
+    own = tag["kind"] == "true"
+    everything = np.ones(len(y), bool)
+    groups: dict[str, np.ndarray] = {}
+    for scope, base in (("", everything), ("own object: ", own)):
+        for mode in sorted(set(tag["mode"])):
+            groups[scope + mode] = base & (tag["mode"] == mode)
+        groups[scope + "all"] = base
+    for strength in sorted(set(tag["strength"]) - {None}):
+        groups[f"{strength}"] = tag["strength"] == strength
+        groups[f"own object: {strength}"] = own & (tag["strength"] == strength)
+    return {name: _summary(p[m], y[m], bins) for name, m in groups.items() if m.any()}
+
+
+def report_markdown(report: dict[str, Any], heading: str) -> str:
+    """The ECEs (with :func:`ece_floor`) and the reliability tables (both modes; all queries and own
+    object) as Markdown."""
+    lines = [heading, "", "| scope | held-out views | accuracy | mean confidence | ECE | ECE if calibrated |",
+             "|---|---|---|---|---|---|"]
+    for name, v in report.items():
+        lines.append(f"| {name} | {v['views']} | {100 * v['accuracy']:.1f}% | {100 * v['mean_confidence']:.1f}% | "
+                     f"{v['ece']:.3f} | {v['ece_floor']:.3f} |")
+    for name in ("all", "own object: all"):
+        rows = report.get(name, {}).get("reliability", [])
+        lines += ["", f"| confidence bin ({name}) | " + " | ".join(f"{b['lo']:.1f}-{b['hi']:.1f}" for b in rows) + " |",
+                  "|---|" + "---|" * len(rows),
+                  "| views | " + " | ".join(str(b["n"]) for b in rows) + " |",
+                  "| mean confidence | " + " | ".join(f"{100 * b['confidence']:.1f}%" for b in rows) + " |",
+                  "| accuracy | " + " | ".join(f"{100 * b['accuracy']:.1f}%" for b in rows) + " |"]
     return "\n".join(lines) + "\n"

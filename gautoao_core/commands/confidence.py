@@ -5,9 +5,11 @@
   under DIR and write the per-task records (features, held-out localisation hits) to
   ``DIR/confidence_records.json``. A folder written by ``gautoao eval`` is reused: its runs are the
   full variant. Logic in :mod:`gautoao_core.benchmarks.confidence`.
-* ``gautoao confidence fit DIR... --test-objects NAME... [--write]``: fit the logistic model on the
-  records of the other objects, print the expected calibration error and the reliability table on
-  the test objects; ``--write`` stores the coefficients in the package (query/confidence_model.json).
+* ``gautoao confidence fit DIR... [--test-objects NAME...] [--write]``: print the expected
+  calibration error and the reliability tables on objects the model was not fitted on: each object
+  scored by the model fitted on the others (leave one object out), or, with ``--test-objects``, those
+  objects by the model fitted on the rest. ``--write`` stores the model in the package
+  (query/confidence_model.json): fitted on every object, or on the rest with ``--test-objects``.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import argparse
 import copy
 import json
 from pathlib import Path
+from typing import Any
 
 from ._common import add_overrides, registry
 
@@ -35,7 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="(collect) capture variants (default: all three)")
     p.add_argument("--every", type=int, default=6, help="(collect) hold out every k-th frame (default 6, as eval)")
     p.add_argument("--quick", action="store_true", help="(collect) eval's --quick capture and fit")
-    p.add_argument("--test-objects", nargs="+", metavar="NAME", help="(fit) objects kept out of the fit and scored")
+    p.add_argument("--test-objects", nargs="+", metavar="NAME", help="(fit) objects kept out of the fit and scored (default: leave each object out in turn)")
     p.add_argument("--write", action="store_true", help="(fit) store the fitted coefficients in the package")
     p.add_argument("--markdown", type=Path, help="(fit) also write the report as Markdown to this file")
     p.add_argument("--json", action="store_true", help="(fit) print the report as JSON")
@@ -94,23 +97,38 @@ def _collect(args: argparse.Namespace) -> int:
 
 
 def _fit(args: argparse.Namespace) -> int:
-    from gautoao_core.benchmarks.confidence import calibration_report, fit_model, load_records, report_markdown
+    from gautoao_core.benchmarks import confidence as bc
     from gautoao_core.errors import GautoaoError
     from gautoao_core.query.confidence import MODEL_FILE
 
-    records = load_records(args.folders)
+    records = bc.load_records(args.folders)
     objects = sorted({r["object"] for r in records})
     test = sorted(set(args.test_objects or []))
-    if not test or not set(test) < set(objects):
-        raise GautoaoError(f"confidence fit: --test-objects must name some, not all, of the recorded objects {objects}")
-    fit_on = [o for o in objects if o not in test]
-    model = fit_model([r for r in records if r["object"] in fit_on],
-                      meta={"fit_objects": fit_on, "test_objects": test, "records": len(records),
-                            "command": "gautoao confidence fit " + " ".join(str(f) for f in args.folders)
-                            + " --test-objects " + " ".join(test) + " --write"})
-    report = calibration_report(model, [r for r in records if r["object"] in test])
-    model.meta["test_ece"] = {m: round(v["ece"], 4) for m, v in report.items()}
-    text = report_markdown(report, fit_on, test)
+    validation: dict[str, Any]
+    command = "gautoao confidence fit " + " ".join(str(f) for f in args.folders)
+    if test:
+        if not set(test) < set(objects):
+            raise GautoaoError(f"confidence fit: --test-objects must name some, not all, of the recorded objects {objects}")
+        fit_on = [o for o in objects if o not in test]
+        scored = [r for r in records if r["object"] in test]
+        model = bc.fit_model([r for r in records if r["object"] in fit_on])
+        p = bc.predictions(model, scored)
+        heading = f"Fitted on {', '.join(fit_on)}; scored on {', '.join(test)} (objects not fitted)."
+        command += " --test-objects " + " ".join(test)
+        validation = {"test_objects": test}
+    else:
+        if len(objects) < 2:
+            raise GautoaoError(f"confidence fit: leave-one-object-out needs records of two objects or more, not {objects}")
+        fit_on, scored = objects, records
+        p = bc.cross_validated(records)  # each object scored by the model fitted on the others
+        model = bc.fit_model(records)
+        heading = f"Leave one object out over {', '.join(objects)}: each object scored by the model fitted on the others."
+        validation = {"validation": "leave one object out"}
+    report = bc.calibration_report(scored, p)
+    strengths = sorted({str(r.get("strength")) for r in records})
+    model.meta.update({"fit_objects": fit_on, "strengths": strengths, "records": len(records), **validation,
+                       "command": command + " --write", "ece": {k: round(v["ece"], 4) for k, v in report.items()}})
+    text = bc.report_markdown(report, heading)
     if args.json:
         print(json.dumps({"weights": model.weights, "report": report}, indent=2))
     else:

@@ -14,13 +14,20 @@ Evidence, computed from what the scene knows (:func:`confidence_features`):
   capture views the reconstruction was fitted on: how many views saw the part (each weighted by
   the share of the part's Gaussians in its frame, their incidence and the pixels the part covers),
   as ``log(1 + n)``, and from how many sides (1 - the length of the weighted mean of the unit view
-  directions: 0 when every view looked from one side).
+  directions: 0 when every view looked from one side);
+* ``pixels``: the part's footprint in the fitted views, ``log(1 + area)`` in pixels of the ellipse
+  spanned by its two widest principal extents (+-2 standard deviations of its Gaussians' centres)
+  at the views' mean distance: a thin or small part gives few pixels to hit;
+* ``share``: ``log`` of the part's share of the object set's Gaussians.
 
-A logistic model per query mode (:class:`ConfidenceModel`, coefficients in
-``confidence_model.json`` beside this module) maps the features to a probability that a view's
-localisation hits (the criterion of docs/evaluation.md). ``gautoao confidence collect`` gathers the
-records on the simulated benchmark and ``gautoao confidence fit`` refits the coefficients
-(docs/evaluation.md, "Confidence"). Agreement of the part selectors is not observable there (the
+The model (:class:`ConfidenceModel`, coefficients in ``confidence_model.json`` beside this module)
+maps the features to the probability that a view's localisation hits (the criterion of
+docs/evaluation.md), per query mode, as the product of two small logistic regressions: the
+``gate``, the probability that the object phrase names the object held (a phrase naming another
+object has no right answer), times the ``part`` model, the probability of a hit when it does. Each
+uses the features its file lists. ``gautoao confidence collect`` gathers the records on the
+simulated benchmark and ``gautoao confidence fit`` refits the coefficients (docs/evaluation.md,
+"Confidence"). Agreement of the part selectors is not observable there (the
 evaluation gives the labelled part), so it multiplies the calibrated probability: the share of the
 configured selectors that name the chosen part (:func:`selector_agreement`; 1 with one selector).
 """
@@ -37,8 +44,10 @@ import numpy as np
 from ..errors import GautoaoError
 from .relevancy import CANONICAL_NEGATIVES, relevancy
 
-#: The features of the model, in the order of its weights.
-FEATURES: tuple[str, ...] = ("margin", "contrast", "object", "views", "spread")
+#: Every feature an answer records; a model's regressions each use some of them.
+FEATURES: tuple[str, ...] = ("margin", "contrast", "object", "views", "spread", "pixels", "share")
+#: The model's two regressions per mode, multiplied (see the module docstring).
+PARTS: tuple[str, ...] = ("gate", "part")
 #: The fitted coefficients shipped with the package (``gautoao confidence fit`` rewrites it).
 MODEL_FILE = Path(__file__).with_name("confidence_model.json")
 #: Incidence (cosine between a Gaussian's normal and the view ray) below which a view does not see it.
@@ -51,36 +60,55 @@ def _sigmoid(z: np.ndarray | float) -> np.ndarray:
     return 1.0 / (1.0 + np.exp(-np.clip(z, -40, 40)))
 
 
+def logistic(w: dict[str, float], features: dict[str, float]) -> float:
+    """sigmoid(bias + sum_k w_k * feature_k) over the features ``w`` names."""
+    return float(_sigmoid(w["bias"] + sum(v * float(features[k]) for k, v in w.items() if k != "bias")))
+
+
 @dataclass(frozen=True)
 class ConfidenceModel:
-    """Logistic regression per mode: p = sigmoid(bias + sum_k weight_k * feature_k)."""
+    """Per mode, p = gate(features) * part(features), each a logistic regression (:func:`logistic`)."""
 
-    weights: dict[str, dict[str, float]]   # mode -> feature -> weight, plus "bias"
+    weights: dict[str, dict[str, dict[str, float]]]   # mode -> "gate" | "part" -> feature -> weight, plus "bias"
     meta: dict[str, Any]
 
     @classmethod
     def load(cls, path: Path = MODEL_FILE) -> ConfidenceModel:
+        refit = "refit it with `gautoao confidence fit`"
         try:
             data = json.loads(Path(path).read_text())
-            weights = {str(m): {str(k): float(v) for k, v in w.items()} for m, w in data["weights"].items()}
+            weights = {str(m): {str(g): {str(k): float(v) for k, v in w.items()} for g, w in parts.items()}
+                       for m, parts in data["weights"].items()}
         except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
-            raise GautoaoError(f"{path}: not a confidence model ({exc}); refit it with `gautoao confidence fit`") from None
-        for mode, w in weights.items():
-            missing = [k for k in (*FEATURES, "bias") if k not in w]
-            if missing:
-                raise GautoaoError(f"{path}: mode '{mode}' lacks {missing}; refit it with `gautoao confidence fit`")
+            raise GautoaoError(f"{path}: not a confidence model ({exc}); {refit}") from None
+        for mode, parts in weights.items():
+            missing = [g for g in PARTS if "bias" not in parts.get(g, {})]
+            unknown = sorted({k for w in parts.values() for k in w} - {*FEATURES, "bias"})
+            if missing or unknown:
+                what = f"lacks the regression(s) {missing}" if missing else f"uses unknown features {unknown}"
+                raise GautoaoError(f"{path}: mode '{mode}' {what} (features: {list(FEATURES)}); {refit}")
         return cls(weights, dict(data.get("meta") or {}))
 
     def predict(self, features: dict[str, float], mode: str) -> float:
         if mode not in self.weights:
             raise GautoaoError(f"confidence: no coefficients for mode '{mode}' (has {sorted(self.weights)})")
         w = self.weights[mode]
-        return float(_sigmoid(w["bias"] + sum(w[k] * float(features[k]) for k in FEATURES)))
+        return logistic(w["gate"], features) * logistic(w["part"], features)
+
+    def logit(self, features: dict[str, float], mode: str) -> float:
+        """log(p / (1 - p)) of :meth:`predict`, from the regressions' log-probabilities: it ranks
+        answers where p itself rounds to 1."""
+        self.predict(features, mode)  # the mode check
+        w = self.weights[mode]
+        z = [w[g]["bias"] + sum(v * float(features[k]) for k, v in w[g].items() if k != "bias") for g in PARTS]
+        log_p = float(-np.logaddexp(0.0, -z[0]) - np.logaddexp(0.0, -z[1]))
+        return log_p - float(np.log(-np.expm1(min(log_p, -1e-300))))
 
     def save(self, path: Path) -> None:
         from ..capture import atomic_write_json
 
-        atomic_write_json(path, {"features": list(FEATURES), "weights": self.weights, "meta": self.meta})
+        atomic_write_json(path, {"form": "p = gate * part, each sigmoid(bias + sum_k w_k * feature_k)",
+                                 "weights": self.weights, "meta": self.meta})
 
 
 _MODEL: dict[Path, ConfidenceModel] = {}
@@ -223,11 +251,28 @@ def relevancy_features(sc: Any, res: Any, object_phrase: str, part: str) -> dict
     return {"margin": r_part - r_rival, "contrast": r_part - r_rest, "object": r_obj - 0.5}
 
 
+def size_features(sc: Any, res: Any) -> dict[str, float]:
+    """``pixels`` and ``share`` (see the module docstring) of a query result."""
+    part = sc.scene.means[res.part_set].astype(np.float64)
+    T = fit_view_poses(sc)
+    share = float(np.log(len(res.part_set) / max(len(res.object_set), len(res.part_set), 1)))
+    if len(part) < 3 or len(T) == 0:
+        return {"pixels": 0.0, "share": share}
+    centre = part.mean(0)
+    ev = np.clip(np.linalg.eigvalsh(np.cov((part - centre).T)), 0.0, None)  # ascending
+    extent = 4.0 * np.sqrt(ev[1:])                                     # +-2 std along the two widest axes
+    dist = float(np.linalg.norm(np.asarray(T)[:, :3, 3] - centre, axis=1).mean())
+    area = (float(sc.K[0][0]) / max(dist, 1e-6)) ** 2 * float(extent[0] * extent[1]) * np.pi / 4
+    return {"pixels": float(np.log1p(area)), "share": share}
+
+
 def confidence_features(sc: Any, res: Any, object_phrase: str, part: str) -> dict[str, float]:
     """Every feature of :data:`FEATURES` for one query result on the scene context ``sc``."""
     if len(res.part_set) == 0:
-        return {"margin": -0.5, "contrast": -0.5, "object": -0.5, "views": 0.0, "spread": 0.0}
-    return {**relevancy_features(sc, res, object_phrase, part), **part_coverage(sc, res.part_set).features()}
+        return {"margin": -0.5, "contrast": -0.5, "object": -0.5, "views": 0.0, "spread": 0.0, "pixels": 0.0,
+                "share": float(np.log(1.0 / max(len(res.object_set), 1)))}
+    return {**relevancy_features(sc, res, object_phrase, part), **part_coverage(sc, res.part_set).features(),
+            **size_features(sc, res)}
 
 
 def score(features: dict[str, float], mode: str, model: ConfidenceModel | None = None) -> float:
@@ -271,6 +316,21 @@ def fit_logistic(X: np.ndarray, y: np.ndarray, l2: float = 1e-2, iterations: int
         if np.abs(step).max() < 1e-8:
             break
     return w
+
+
+def fit_logistic_monotone(X: np.ndarray, y: np.ndarray, nonneg: np.ndarray, l2: float = 1e-2) -> np.ndarray:
+    """:func:`fit_logistic` with the weights of the columns flagged in ``nonneg`` (D,) kept >= 0:
+    while one comes out negative, the most negative such column is left out (weight 0) and the
+    rest refitted, so more of that evidence never lowers the probability."""
+    nonneg = np.asarray(nonneg, bool)
+    free = np.ones(X.shape[1], bool)
+    while True:
+        w = np.zeros(X.shape[1] + 1)
+        w[np.concatenate([[True], free])] = fit_logistic(X[:, free], y, l2)
+        bad = np.flatnonzero(nonneg & free & (w[1:] < 0))
+        if not len(bad):
+            return w
+        free[bad[np.argmin(w[1:][bad])]] = False
 
 
 def reliability(p: np.ndarray, y: np.ndarray, bins: int = 10) -> list[dict[str, float]]:

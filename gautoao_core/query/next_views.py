@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import GautoaoError
-from .confidence import FEATURES, ConfidenceModel, Coverage, part_coverage, shipped_model
+from .confidence import ConfidenceModel, Coverage, part_coverage, shipped_model
 
 VIEWS_FORMAT = "gautoao-views"
 #: Below this confidence the query stage adds suggested views to the result (result.json, views.json, report).
@@ -95,11 +95,6 @@ def candidates(T_W_E: np.ndarray, joints: np.ndarray, T_W_C: np.ndarray, limits:
     return out
 
 
-def _logit(model: ConfidenceModel, features: dict[str, float], mode: str) -> float:
-    w = model.weights[mode]
-    return w["bias"] + sum(w[k] * float(features[k]) for k in FEATURES)
-
-
 def suggest(sc: Any, res: Any, features: dict[str, float], cands: list[Candidate], count: int,
             model: ConfidenceModel | None = None) -> tuple[list[dict[str, Any]], float]:
     """Greedy choice of ``count`` candidates for the answer ``res`` (a QueryResult on context ``sc``)
@@ -115,7 +110,7 @@ def suggest(sc: Any, res: Any, features: dict[str, float], cands: list[Candidate
         best, best_logit, best_cov = -1, -np.inf, cov
         for k in left:
             trial = cov.add(Coverage(each.weights[k:k + 1], each.directions[k:k + 1]))
-            lg = _logit(model, {**feats, **trial.features()}, mode)
+            lg = model.logit({**feats, **trial.features()}, mode)
             if lg > best_logit + 1e-12:
                 best, best_logit, best_cov = k, lg, trial
         if best < 0 or each.weights[best] <= 0:

@@ -41,6 +41,26 @@ def test_view_coverage_counts_views_and_sides():
     assert C.view_coverage(means, normals, far, K, 96, 72).n_views < 0.1 * C.view_coverage(means, normals, ring(4), K, 96, 72).n_views
 
 
+def test_a_thin_or_small_part_has_fewer_pixels_and_a_smaller_share():
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(0)
+    wide = rng.normal(size=(300, 3)) * [0.03, 0.02, 0.002]
+    thin = rng.normal(size=(300, 3)) * [0.03, 0.002, 0.002]
+    T = ring(6)
+    for name, pts in (("wide", wide), ("thin", thin)):
+        sc = SimpleNamespace(scene=SimpleNamespace(means=pts), T_E_C=T, fit_views=None, K=K)
+        half = C.size_features(sc, SimpleNamespace(part_set=np.arange(150), object_set=np.arange(300)))
+        whole = C.size_features(sc, SimpleNamespace(part_set=np.arange(300), object_set=np.arange(300)))
+        assert half["share"] == pytest.approx(np.log(0.5)) and whole["share"] == 0.0
+        if name == "wide":
+            wide_px = whole["pixels"]
+    assert whole["pixels"] < wide_px - 1.5             # a tenth of the width: e^-2.3 of the area
+    d = np.linalg.norm(T[:, :3, 3], axis=1).mean()
+    area = (K[0, 0] / d) ** 2 * (4 * 0.03) * (4 * 0.02) * np.pi / 4
+    assert np.exp(wide_px) - 1 == pytest.approx(area, rel=0.15)
+
+
 def test_normals_are_the_axis_of_least_extent():
     quats = np.array([[1.0, 0, 0, 0], [np.cos(np.pi / 4), np.sin(np.pi / 4), 0, 0]])  # identity; 90 deg about x
     scales = np.array([[1.0, 1.0, 0.1], [1.0, 1.0, 0.1]])
@@ -64,10 +84,30 @@ def test_ece_and_logistic_fit_on_known_data():
 def test_the_shipped_model_loads_and_a_bad_one_is_refused(tmp_path):
     m = C.shipped_model()
     assert set(m.weights) == {"gautoao", "langsplat"} and m.meta.get("fit_objects")
+    assert all(set(m.weights[mode]) == set(C.PARTS) for mode in m.weights)
     bad = tmp_path / "m.json"
-    bad.write_text(json.dumps({"weights": {"gautoao": {"bias": 0}}}))
-    with pytest.raises(GautoaoError, match="lacks"):
+    bad.write_text(json.dumps({"weights": {"gautoao": {"gate": {"bias": 0}}}}))
+    with pytest.raises(GautoaoError, match="lacks the regression"):
         C.ConfidenceModel.load(bad)
+    bad.write_text(json.dumps({"weights": {"gautoao": {"gate": {"bias": 0}, "part": {"bias": 0, "colour": 1}}}}))
+    with pytest.raises(GautoaoError, match="unknown features"):
+        C.ConfidenceModel.load(bad)
+    bad.write_text(json.dumps({"weights": {"gautoao": {"bias": 0, "margin": 1}}}))  # one regression, not two
+    with pytest.raises(GautoaoError, match="not a confidence model"):
+        C.ConfidenceModel.load(bad)
+
+
+def test_the_model_is_the_gate_times_the_part_and_its_logit_ranks_sure_answers():
+    m = C.ConfidenceModel({"gautoao": {"gate": {"bias": -1.0, "object": 10.0}, "part": {"bias": 0.0, "margin": 4.0}}}, {})
+    f = {"object": 0.3, "margin": 0.25}
+    assert m.predict(f, "gautoao") == pytest.approx(1 / (1 + np.exp(-2.0)) * 1 / (1 + np.exp(-1.0)))
+    p = m.predict(f, "gautoao")
+    assert m.logit(f, "gautoao") == pytest.approx(np.log(p / (1 - p)))
+    sure, surer = {"object": 5.0, "margin": 10.0}, {"object": 5.0, "margin": 11.0}
+    assert m.predict(sure, "gautoao") == m.predict(surer, "gautoao") == 1.0   # p rounds to 1 ...
+    assert np.isfinite(m.logit(sure, "gautoao")) and m.logit(surer, "gautoao") > m.logit(sure, "gautoao")  # ... the logit still ranks
+    with pytest.raises(GautoaoError, match="no coefficients for mode 'langsplat'"):
+        m.logit(f, "langsplat")
 
 
 def test_selector_agreement_is_the_share_naming_the_part():
@@ -234,25 +274,85 @@ def test_a_low_confidence_result_gets_suggested_views_in_result_json_and_the_rep
     assert "data-level='low'" in page and table.count("<tr><td>") == 6
 
 
+def _synthetic_records(seed=1, objects=("a", "b", "c", "d", "e"), per_object=160):
+    """Records drawn from a known model: the hit rate follows margin and views on the held object;
+    a phrase naming another object (object feature below zero) never hits."""
+    rng = np.random.default_rng(seed)
+    recs = []
+    for obj in objects:
+        for k in range(per_object):
+            own = k % 3 != 0
+            f = {"margin": rng.normal(0, 0.3), "contrast": rng.normal(0.2, 0.05),
+                 "object": rng.normal(0.3, 0.05) if own else rng.normal(-0.15, 0.05), "views": rng.uniform(0.5, 2),
+                 "spread": rng.uniform(0, 1), "pixels": rng.uniform(2, 6), "share": rng.uniform(-3, 0)}
+            p = 1 / (1 + np.exp(-(-2 + 6 * f["margin"] + 1.0 * f["views"]))) if own else 0.0
+            recs.append({"object": obj, "strength": ["default", "doubled"][k % 5 == 0], "mode": ["gautoao", "langsplat"][k % 2],
+                         "kind": "true" if own else "wrong-object", "features": f,
+                         "hits": [bool(h) for h in rng.random(3) < p]})
+    return recs
+
+
+def test_monotone_fit_keeps_flagged_weights_non_negative():
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=(3000, 2))
+    y = rng.random(3000) < 1 / (1 + np.exp(-(1.5 * x[:, 0] - 1.0 * x[:, 1])))
+    free = C.fit_logistic_monotone(x, y, np.array([True, False]))
+    assert free[1] > 1 and free[2] < -0.5                   # the unflagged column keeps its negative weight
+    held = C.fit_logistic_monotone(x, y, np.array([True, True]))
+    assert held[1] > 1 and held[2] == 0.0                   # the flagged one is left out, not turned negative
+
+
+def test_the_gate_and_part_model_are_calibrated_on_objects_not_fitted():
+    from gautoao_core.benchmarks import confidence as B
+
+    recs = _synthetic_records()
+    model = B.fit_model(recs)
+    for mode in ("gautoao", "langsplat"):
+        w = model.weights[mode]
+        assert w["gate"]["object"] > 5 and w["part"]["margin"] > 3 and w["part"]["views"] > 0.4
+        assert all(v >= 0 for k, v in w["part"].items() if k in B.MONOTONE)
+    wrong = {**recs[0]["features"], "object": -0.2}
+    assert model.predict(wrong, "gautoao") < 0.05 < model.predict({**wrong, "object": 0.3}, "gautoao")
+    p = B.cross_validated(recs)
+    assert len(p) == sum(len(r["hits"]) for r in recs)
+    report = B.calibration_report(recs, p)
+    assert {"gautoao", "langsplat", "all", "own object: gautoao", "own object: all", "doubled",
+            "own object: doubled"} <= set(report)
+    own = [r for r in recs if r["kind"] == "true"]
+    assert report["own object: all"]["views"] == 3 * len(own)
+    assert report["own object: all"]["ece"] < 0.06 and report["all"]["ece"] < 0.05
+    few = report["own object: doubled"]                    # a fifth of the records: a larger floor, by sampling alone
+    assert 0 < report["all"]["ece_floor"] < few["ece_floor"] and few["ece"] < few["ece_floor"] + 0.05
+    # a part model blind to margin and views is calibrated on average only: on the sure answers it is off
+    blind = B.cross_validated(recs, part=("object",))
+    _, y = B.view_rows(recs, ())
+    sure = np.array([r["kind"] == "true" and r["features"]["margin"] > 0.3 for r in recs for _ in r["hits"]])
+    assert abs(blind[sure].mean() - y[sure].mean()) > 0.2 > abs(p[sure].mean() - y[sure].mean()) + 0.1
+
+
+def test_fit_needs_queries_naming_another_object():
+    from gautoao_core.benchmarks import confidence as B
+
+    with pytest.raises(GautoaoError, match="another object"):
+        B.fit_model([r for r in _synthetic_records() if r["kind"] == "true"])
+
+
 def test_fit_command_scores_held_out_objects(tmp_path, capsys):
     from gautoao_core.benchmarks.confidence import RECORDS
     from gautoao_core.cli import main
 
-    rng = np.random.default_rng(1)
-    recs = []
-    for obj in ("a", "b", "c", "d"):
-        for k in range(150):
-            f = {"margin": rng.normal(0, 0.3), "contrast": 0.2, "object": rng.choice([0.4, -0.2]),
-                 "views": rng.uniform(0.5, 2), "spread": rng.uniform(0, 1)}
-            p = 1 / (1 + np.exp(-(-2 + 6 * f["margin"] + 5 * f["object"] + 1.0 * f["views"])))
-            recs.append({"object": obj, "mode": ["gautoao", "langsplat"][k % 2], "kind": "true" if f["object"] > 0 else
-                         "wrong-object", "features": f, "hits": [bool(h) for h in rng.random(3) < p]})
+    recs = _synthetic_records(objects=("a", "b", "c", "d"))
     (tmp_path / RECORDS).write_text(json.dumps({"records": recs}))
+    own_views = {m: 3 * sum(r["kind"] == "true" and r["mode"] == m for r in recs) for m in ("gautoao", "langsplat")}
     before = C.MODEL_FILE.read_bytes()
     assert main(["confidence", "fit", str(tmp_path), "--test-objects", "d", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["weights"]["gautoao"]["margin"] > 3 and out["weights"]["gautoao"]["object"] > 2
-    assert out["report"]["all"]["views"] == 450 and out["report"]["all"]["ece"] < 0.08
-    assert out["report"]["all, own object only"]["views"] < 450
+    assert out["weights"]["gautoao"]["part"]["margin"] > 3 and out["weights"]["gautoao"]["gate"]["object"] > 2
+    assert out["report"]["all"]["views"] == 480 and out["report"]["all"]["ece"] < 0.08
+    assert out["report"]["own object: all"]["views"] == sum(own_views.values()) // 4
+    assert main(["confidence", "fit", str(tmp_path), "--markdown", str(tmp_path / "cv.md")]) == 0  # leave one out
+    text = capsys.readouterr().out
+    assert "Leave one object out over a, b, c, d" in text and f"| own object: gautoao | {own_views['gautoao']} |" in text
+    assert (tmp_path / "cv.md").read_text() in text
     assert C.MODEL_FILE.read_bytes() == before  # nothing written without --write
     assert main(["confidence", "fit", str(tmp_path), "--test-objects", "a", "b", "c", "d"]) == 2  # nothing left to fit on

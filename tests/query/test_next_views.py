@@ -9,6 +9,7 @@ from camera_rings import ring_pose
 
 from gautoao_core.errors import GautoaoError
 from gautoao_core.query import next_views as NV
+from gautoao_core.query.confidence import ConfidenceModel
 
 
 def test_candidates_turn_the_wrist_as_the_arm_kinematics_do():
@@ -63,7 +64,10 @@ def test_greedy_choice_looks_at_the_unseen_side():
     feats = {"margin": 0.3, "contrast": 0.3, "object": 0.4, "views": 0.0, "spread": 0.0}
     angles = np.arange(0.0, 360.0, 30.0)
     cands = [NV.Candidate(np.array([0, 0, 0, 0, 0, np.radians(a)]), np.eye(4), ring_pose(a), 0, float(a)) for a in angles]
-    views, after = NV.suggest(sc, res, feats, cands, 2)
+    # a model that values views from more sides (the shipped fit may weigh the number of views alone)
+    model = ConfidenceModel({"gautoao": {"gate": {"bias": 8.0, "object": 2.0},
+                                         "part": {"bias": -1.0, "margin": 2.0, "views": 0.5, "spread": 2.0}}}, {})
+    views, after = NV.suggest(sc, res, feats, cands, 2, model=model)
     first = views[0]["wrist_change_deg"]
     assert 150 <= first <= 210  # opposite the seen arc
     assert views[1]["confidence_after"] >= views[0]["confidence_after"] and after == pytest.approx(views[1]["confidence_after"], abs=1e-4)
