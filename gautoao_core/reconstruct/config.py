@@ -172,6 +172,19 @@ class FitPlateauConfig(BaseModel):
     min_gain: float = Field(0.002, ge=0, lt=1, description="Relative fall of the windowed loss below which the fit stops.")
 
 
+class FitCoarseConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    factor: int = Field(1, ge=1, le=8, description=(
+        "Coarse-to-fine: the first frac of the steps fit the views at 1/factor of their size (block-averaged "
+        "targets, scaled intrinsics); 1 = every step at full size."))
+    frac: float = Field(0.5, ge=0, le=1, description="Share of the fit's steps, from the first, at the coarse size.")
+
+    def coarse_until(self, iterations: int) -> int:
+        """The first step at full size in a fit of ``iterations`` steps."""
+        return int(self.frac * iterations) if self.factor > 1 else 0
+
+
 class FitConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
@@ -200,6 +213,7 @@ class FitConfig(BaseModel):
         "What the renders are composited over in the loss."))
     densify: FitDensifyConfig = Field(default_factory=FitDensifyConfig, description="Densification and pruning.")
     plateau: FitPlateauConfig = Field(default_factory=FitPlateauConfig, description="Stopping early on a flat loss.")
+    coarse: FitCoarseConfig = Field(default_factory=FitCoarseConfig, description="Coarse-to-fine resolution over the steps.")
 
     @model_validator(mode="before")
     @classmethod

@@ -31,6 +31,7 @@ from .config import ReconstructConfig
 from .data import Views
 from .gaussians import PARAM_NAMES, STRATEGY_NAMES, GaussianModel
 from .groups import ParamGroup
+from .levels import Level
 from .losses import LossWeights, image_loss, ssim_target_stats
 from .plateau import PlateauStop
 from .poses import world_to_camera
@@ -107,7 +108,7 @@ class Fitter:
         self._set_params({STRATEGY_NAMES[k]: v for k, v in init.validate().torch_params().items()})
         self.strategy = DensifyStrategy(self.fc.densify.strategy_options(self.iterations), scene_scale=self.extent)
         self.sstate = self.strategy.initialize_state()
-        self._ssim_targets: dict[int, tuple[Any, Any]] = {}  # view -> ssim_target_stats of its loss target
+        self._ssim_targets: dict[tuple[int, int], tuple[Any, Any]] = {}  # (level factor, view) -> ssim_target_stats
         self._ssim_bytes = 0
         # the specular prior's (N, k) nearest Gaussians and graph Laplacian, kept while N holds
         self._neighbours: np.ndarray | None = None
@@ -153,6 +154,10 @@ class Fitter:
                             f"the pixels clear of the object look the same across frames (reconstruct.fit.background."
                             f"min_agreement {bc.min_agreement}); fitting over black as with reconstruct.fit.background.mode: "
                             "black")
+        # The targets at full size and, for coarse-to-fine (reconstruct.fit.coarse), block-averaged.
+        full = Level(self.rgb, self.depth, self.mask, self.Ks, self.boxes, self.band, self.bg, self.bg_seen)
+        self.levels = [full] if self.fc.coarse.factor == 1 else [full, full.coarse(self.fc.coarse.factor)]
+        self.coarse_until = self.fc.coarse.coarse_until(self.iterations)
         self.centres = torch.from_numpy(views.T_E_C[:, :3, 3].astype(np.float32))
         # Shading with a light fixed in W needs the camera's rotation in W (static camera captures).
         self.R_E_W = None
@@ -220,8 +225,9 @@ class Fitter:
         import torch
 
         mp = self.model_params()
-        x0, y0, x1, y1 = (int(v) for v in self.boxes[k])
-        vm, Ks, w, h = crop_view(self.vm, self.Ks, k, self.boxes[k])
+        lv = self.level
+        x0, y0, x1, y1 = (int(v) for v in lv.boxes[k])
+        vm, Ks, w, h = crop_view(self.vm, lv.Ks, k, lv.boxes[k])
         shading = None if self.shading is None else {**self.shading, "model": self.fc.shading.model}
         R_E_W = None if self.R_E_W is None else self.R_E_W[k]
         M = None
@@ -232,24 +238,37 @@ class Fitter:
         means, quats, colors = moved_colours(mp, self.centres[k], shading, R_E_W, M, fused=self.fc.fused_cpu)
         scales, opac = torch.exp(mp["log_scales"]), torch.sigmoid(mp["logit_opacities"])
         out = self.splatter.rasterize(means, quats, scales, opac, colors, vm, Ks, w, h)
-        gt, m, dgt = (t[k:k + 1, y0:y1, x0:x1] for t in (self.rgb, self.mask, self.depth))
+        gt, m, dgt = (t[k:k + 1, y0:y1, x0:x1] for t in (lv.rgb, lv.mask, lv.depth))
         band = bg = None
-        if self.bg is not None and self.band is not None:  # set together
-            band = self.band[k:k + 1, y0:y1, x0:x1]
-            bg = self.bg[:, y0:y1, x0:x1]
-            if self.bg_unseen is not None and self.bg_seen is not None:
-                bg = torch.where(self.bg_seen[:, y0:y1, x0:x1], bg, self.bg_unseen[:, y0:y1, x0:x1])
+        if lv.bg is not None and lv.band is not None:  # set together
+            band = lv.band[k:k + 1, y0:y1, x0:x1]
+            bg = lv.bg[:, y0:y1, x0:x1]
+            if self.bg_unseen is not None and lv.bg_seen is not None:
+                bg = torch.where(lv.bg_seen[:, y0:y1, x0:x1], bg, self._unseen_at(lv)[:, y0:y1, x0:x1])
         lc = self.fc.loss
         weights = LossWeights(lc.ssim_weight, lc.depth_weight, lc.alpha_weight, self.extent)
         loss, mse = image_loss(out.colors, out.alphas, out.depths, gt, m, band, bg, dgt, weights,
-                               fused=self.fc.fused_cpu, ssim_stats=lambda: self._ssim_stats(k, gt, m, band))
+                               fused=self.fc.fused_cpu, ssim_stats=lambda: self._ssim_stats((lv.factor, k), gt, m, band))
         psnr = 10 * math.log10(1.0 / max(float(mse), 1e-12)) if with_psnr else float("nan")
         msum = float(m.sum())
         return loss, psnr, out.meta, max(msum, 1.0) / float(m[..., 0].numel())
 
-    def _ssim_stats(self, k: int, gt: Any, m: Any, band: Any) -> tuple[Any, Any]:
-        """SSIM statistics of view k's loss target (torch loss only): the same crop of the same view
-        every time it comes up, so they are kept while they fit in SSIM_CACHE_BYTES."""
+    @property
+    def level(self) -> Level:
+        """The targets this step fits: the coarse level until ``coarse_until``, then full size."""
+        return self.levels[-1] if self.step < self.coarse_until else self.levels[0]
+
+    def _unseen_at(self, lv: Level) -> Any:
+        """The learned unseen-background colours (1, H, W, 3) at ``lv``'s size (block means, differentiable)."""
+        import torch.nn.functional as F
+
+        if self.bg_unseen is None or lv.factor == 1:
+            return self.bg_unseen
+        return F.avg_pool2d(self.bg_unseen.permute(0, 3, 1, 2), lv.factor).permute(0, 2, 3, 1)
+
+    def _ssim_stats(self, k: tuple[int, int], gt: Any, m: Any, band: Any) -> tuple[Any, Any]:
+        """SSIM statistics of the loss target of view k[1] at level factor k[0] (torch loss only): the
+        same crop of the same view every time it comes up, so they are kept while they fit in SSIM_CACHE_BYTES."""
         import torch
 
         stats = self._ssim_targets.get(k)
