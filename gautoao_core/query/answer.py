@@ -25,6 +25,7 @@ from .engine import QueryResult, QueryScene, query_gautoao, query_langsplat, tex
 from .gripper import ToolModel
 from .relevancy import CANONICAL_NEGATIVES
 from .result import RESULT_FILE, AnswerSource, ResultRecord
+from .support import SupportViews
 from .virtual_view import render_channels
 
 #: part.ply's colours: the part's Gaussians, the rest of the object's, the others' (``gautoao export --part`` reads them).
@@ -59,6 +60,8 @@ class SceneContext:
     tool: ToolModel | None = None
     #: indices into ``T_E_C`` of the views the scene was fitted on (None: all of them); the confidence's view coverage
     fit_views: list[int] | None = None
+    #: the fitted views at the capture's resolution, where a part's pieces are judged (query/support.py), or None
+    support: SupportViews | None = None
 
 
 def other_parts(sc: SceneContext, part: str) -> list[str]:
@@ -81,7 +84,7 @@ def run_query(sc: SceneContext, object_phrase: str, part: str, cfg: QueryConfig,
     q_obj, q_part = emb[0], emb[1]
     if mode == "gautoao":
         res = query_gautoao(sc.scene, sc.splatter, q_obj, q_part, neg, cfg.two_stage, tool=sc.tool,
-                            q_others=emb[2:])
+                            q_others=emb[2:], support=sc.support)
     else:
         res = query_langsplat(sc.scene, q_part, neg, cfg.two_stage)
     features = confidence_features(sc, res, object_phrase, part)

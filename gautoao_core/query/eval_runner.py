@@ -26,6 +26,7 @@ from .evaluate import (
     TaskEval,
     build_and_evaluate,
     json_summary,
+    missing_parts,
     summarise_modes,
     summarise_tasks,
     table_markdown,
@@ -52,7 +53,7 @@ class EvalOutcome:
 def _rows(evals: list[TaskEval], obj: str, strength: str) -> list[dict[str, Any]]:
     return [{"object": obj, "strength": strength, "mode": e.mode, "task": e.task, "part": e.part,
              "iou3d": e.iou3d, "class": e.part_class, "pose_mm": e.pose_mm, "pose_deg": e.pose_deg,
-             "confidence": e.confidence, "views": e.views} for e in evals]
+             "confidence": e.confidence, "truth_gaussians": e.truth_gaussians, "views": e.views} for e in evals]
 
 
 @dataclass(frozen=True)
@@ -188,10 +189,14 @@ def evaluate_parts(base: dict[str, Any], out: Path, *, captures: Sequence[Path] 
                 per[mode].setdefault(sname, []).extend(lst)
                 detail.extend(_rows(lst, name, sname))
     summary = summarise_modes(per)
+    missing = missing_parts(detail)
     table = table_markdown(summary)
+    if missing:
+        log.warning("not in the reconstruction (seen in the views, no Gaussian carries them): " + "; ".join(missing))
+        table += "\nNot in the reconstruction (the views show them, no Gaussian carries them): " + "; ".join(missing) + ".\n"
     atomic_write_json(out / "eval.json", {"summary": summary, "detail": detail, "seconds": time.perf_counter() - t0,
                                           "overrides": list(overrides), "holdout_every": every,
-                                          "rescored": rescore})
+                                          "rescored": rescore, "missing": missing})
     atomic_write_bytes(out / "eval.md", ("# GauTOAO evaluation\n\nmIoU / localisation accuracy / 3D IoU in percent "
                                          "(protocol: docs/evaluation.md).\n\n" + table).encode())
     return EvalOutcome(summary, table, [out / "eval.json", out / "eval.md"])

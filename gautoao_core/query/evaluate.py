@@ -186,6 +186,8 @@ class TaskEval:
     part_class: str = UNCLASSED
     #: the answer's calibrated confidence: ``p`` and its ``features`` (query/confidence.py)
     confidence: dict[str, Any] = field(default_factory=dict)
+    #: Gaussians the labels give to the part (-1: not labelled); 0 where views show it is a reconstruction failure
+    truth_gaussians: int = -1
 
 
 def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phrase: str, task: str, part: str,
@@ -237,6 +239,7 @@ def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phras
         pred &= known
         union = (pred | gt3).sum()
         out.iou3d = float((pred & gt3).sum() / union) if union else float("nan")
+        out.truth_gaussians = int(gt3.sum())
         out.pose_mm, out.pose_deg = task_pose_error(sc, res.part_set, res.part_relevancy, gt3)
     return out
 
@@ -253,6 +256,22 @@ def task_pose_error(sc: SceneContext, part_set: np.ndarray, part_relevancy: np.n
         return float("nan"), float("nan")
     err = pose_error(pose.T_E_O, sc.scene.means[truth].astype(np.float64))
     return err.centroid_mm, err.axis_deg
+
+
+#: A part shown in at least this many held-out views with no Gaussian labelled as it is missing from the fit.
+MISSING_MIN_VIEWS = 3
+
+
+def missing_parts(rows: list[dict[str, Any]]) -> list[str]:
+    """'object: part (V views)' for every part the held-out views show (in ``MISSING_MIN_VIEWS`` or more)
+    but no Gaussian carries (``truth_gaussians`` 0): the reconstruction lost it, so no query can find it.
+    rows: the evaluation's detail rows (one per object, strength, mode and task); each part once."""
+    out: list[str] = []
+    for r in rows:
+        line = f"{r['object']}: {r['part']} ({len(r['views'])} views)"
+        if r.get("truth_gaussians") == 0 and len(r["views"]) >= MISSING_MIN_VIEWS and line not in out:
+            out.append(line)
+    return out
 
 
 def summarise_tasks(evals: list[TaskEval]) -> dict[str, float]:

@@ -15,7 +15,9 @@ in metres. ``boxes`` cover the gripper (they bound cylinders and other parts too
 covers the space between the finger pads, where whatever is there is what the fingers hold. A
 Gaussian is gripper when its centre lies inside a box grown by a margin (the arm's calibration
 accuracy plus the depth noise: the reconstruction lives in the *reported* E) and not inside a grasp
-box: the margin must not eat into the held object, which fills the grasp gap up to the pads.
+box shrunk by the same margin. The pads' inner faces are as uncertain as the rest of the gripper, and
+where the pad is wider than the held object its face is seen beside it: what lies within the margin of
+a pad is gripper. The held object loses only what touches the pads, which the pads hide from the camera.
 """
 
 from __future__ import annotations
@@ -58,10 +60,12 @@ class ToolModel:
 
     def inside(self, points_E: np.ndarray, margin_m: float) -> np.ndarray:
         """(N,) bool: points (N, 3) in E inside a gripper box grown by ``margin_m`` on every side and
-        outside every grasp box."""
+        outside every grasp box shrunk by ``margin_m`` on every side."""
         pts = np.asarray(points_E, np.float64)
-        # strictly inside a grasp box: the pads' own faces bound it and stay gripper
-        return _in_any(pts, self.T_E_B, self.size, margin_m) & ~_in_any(pts, self.grasp_T_E_B, self.grasp_size, -1e-9)
+        # the pads' inner faces bound the grasp box and are as uncertain as every other gripper surface:
+        # within the margin of them is gripper (what the fingers hold touches them only where the pads hide it)
+        return (_in_any(pts, self.T_E_B, self.size, margin_m)
+                & ~_in_any(pts, self.grasp_T_E_B, self.grasp_size, -max(margin_m, 1e-9)))
 
 
 def _in_any(pts: np.ndarray, Ts: np.ndarray, sizes: np.ndarray, margin: float) -> np.ndarray:

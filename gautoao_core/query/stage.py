@@ -87,8 +87,10 @@ def load_query_scene(scene_dir: Path) -> tuple[QueryScene, SceneMeta]:
 def scene_context(scene_dir: Path, capture_dir: Path | None, registry: Any, clip_ref: Any, splatter_ref: Any,
                   cfg: QueryConfig) -> SceneContext:
     from .. import __version__
+    from ..geometry import raster_K
     from ..reconstruct.scene import splatter_for_scene
     from .gripper import tool_from_sidecar
+    from .support import support_views
 
     scene, meta = load_query_scene(scene_dir)
     cached_graph(scene, scene_dir, cfg.two_stage.knn, cfg.two_stage.fill_radius_m)
@@ -121,6 +123,8 @@ def scene_context(scene_dir: Path, capture_dir: Path | None, registry: Any, clip
                         tasks=[t.model_dump() for t in info.tasks],
                         tool=tool_from_sidecar(cap.sidecar) if cap is not None else None,
                         fit_views=(meta.frame_indices or None) if cap is not None else None,
+                        support=support_views(T_E_C, meta.frame_indices or None, raster_K(intr.K), intr.width,
+                                              intr.height, cfg.two_stage.support_max_views) if cap is not None else None,
                         versions={"gautoao": __version__, "scene": meta.versions.get("gautoao", "")})
 
 

@@ -23,6 +23,7 @@ def test_eval_json_and_query_on_built_scene(tmp_path, capsys):
     saved = json.loads((out / "eval.json").read_text())
     tasks = {d["task"] for d in saved["detail"]}
     assert all("pose_mm" in d and "pose_deg" in d and d["class"] for d in saved["detail"])
+    assert all(d["truth_gaussians"] > 0 for d in saved["detail"]) and saved["missing"] == []  # every mug part fitted
     assert len(tasks) >= 2  # the mug's labelled tasks
     assert "| gautoao |" in (out / "eval.md").read_text()
     run = out / "mug" / "ideal"

@@ -26,6 +26,17 @@ def test_inside_an_oriented_box_with_a_margin():
     assert ToolModel.from_dict(tool.to_dict()).inside(pts, 0.0).tolist() == [True, False, False, True]
 
 
+def test_the_pads_inner_faces_are_gripper_within_the_margin():
+    """Two pads 10 mm apart and the grasp gap between them: the gap's middle is what the fingers hold,
+    a point on a pad's inner face (seen where the pad is wider than the held object) is gripper."""
+    pad = lambda x: {"T_E_B": [[1, 0, 0, x], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], "size": [0.005, 0.02, 0.03]}  # noqa: E731
+    tool = ToolModel.from_dict({"boxes": [pad(-0.0075), pad(0.0075)],
+                                "grasp": [{"T_E_B": np.eye(4).tolist(), "size": [0.01, 0.02, 0.03]}]})
+    pts = np.array([[0.0, 0.0, 0.0], [0.0045, 0.008, 0.0], [-0.0049, 0.0, 0.01], [0.0015, 0.0, 0.0], [0.009, 0.0, 0.0]])
+    assert tool.inside(pts, 0.003).tolist() == [False, True, True, False, True]
+    assert tool.inside(pts, 0.0).tolist() == [False, False, False, False, True]
+
+
 def test_malformed_tool_models_are_refused():
     with pytest.raises(ToolModelError, match="T_E_B"):
         ToolModel.from_dict({"boxes": [{"size": [1, 1, 1]}]})
