@@ -35,9 +35,9 @@ GauTOAO mode, for an object phrase and a part phrase:
    CLIP features blur into the gripper's where they touch; ``fill_reference`` is then not used;
 5. part relevancy at the finest level (``part_level``, default ``subpart``) with the part phrase,
    min-max normalised inside the object and thresholded at ``part_threshold``, restricted to the
-   pieces of the graph that the capture views support (each owns at least ``part_support_px``
-   pixels in ``part_support_views`` fitted views, :mod:`.support`; without the views, the pieces
-   holding at least ``part_min_piece`` of the largest one), gives the part.
+   pieces of the graph that hold at least ``part_min_piece`` of the largest one and that the capture
+   views support (each owns at least ``part_support_px`` pixels in ``part_support_views`` fitted
+   views, :mod:`.support`; without the views, the fraction alone), gives the part.
    Inside the object every Gaussian also looks like the object, so the canonical negatives alone
    say nothing about which part it is: the part must also beat its context in the object. The
    object phrase (``object_as_negative``) suppresses a part that is most of the object (a held
@@ -119,9 +119,9 @@ class TwoStageOptions(BaseModel):
         "fill_reference; captures without a tool model use fill_reference."))
     gripper_margin_m: float = Field(0.003, ge=0, description=("A Gaussian inside the tool model grown by this (m) is gripper; covers the arm's calibration error "
         "(hand-eye and kinematics) and the depth noise at the gripper."))
-    part_support_px: int = Field(4, ge=0, description=("The part keeps the pieces of its candidates that own at least this many pixels (2x2: an area, not "
-        "an edge) in part_support_views of the fitted views, at the capture's resolution (query/support.py); 0 or a "
-        "scene without its capture views: part_min_piece decides."))
+    part_support_px: int = Field(4, ge=0, description=("Of the pieces part_min_piece keeps, the part keeps those that own at least this many pixels (2x2: "
+        "an area, not an edge) in part_support_views of the fitted views, at the capture's resolution "
+        "(query/support.py); 0 or a scene without its capture views: part_min_piece alone."))
     part_support_views: int = Field(3, ge=1, description=(
         "part_support_px: in at least this many views (seen from more than one or two sides, not one view's artefact)."))
     support_max_views: int = Field(12, ge=1, description=(
@@ -285,16 +285,17 @@ def part_negatives(negatives: np.ndarray, q_object: np.ndarray, q_others: np.nda
 
 def part_pieces(cand: np.ndarray, graph: Any, splatter: Any, scene: QueryScene, keep: np.ndarray, opts: TwoStageOptions,
                 support: SupportViews | None) -> tuple[np.ndarray, dict[str, Any]]:
-    """(part, info): the pieces of the candidates (indices) the part keeps: those the capture views
-    support in pixels (:mod:`.support`, ``part_support_px``) when the views are known, else those
-    holding ``part_min_piece`` of the largest piece."""
+    """(part, info): the pieces of the candidates (indices) the part keeps: those holding
+    ``part_min_piece`` of the largest piece and, when the capture views are known, supported by them in
+    pixels (:mod:`.support`, ``part_support_px``)."""
     if len(cand) == 0:
         return cand, {"rule": "none"}
+    big = largest_component(cand, graph, opts.part_min_piece)
     if support is not None and opts.part_support_px > 0:
-        part, info = supported_part(cand, graph, splatter, scene, keep, support, opts.part_support_px,
+        part, info = supported_part(big, graph, splatter, scene, keep, support, opts.part_support_px,
                                     opts.part_support_views)
-        return part, {"rule": "pixels", **info}
-    return largest_component(cand, graph, opts.part_min_piece), {"rule": "fraction"}
+        return part, {"rule": "fraction and pixels", **info}
+    return big, {"rule": "fraction"}
 
 
 def query_gautoao(scene: QueryScene, splatter: Any, q_object: np.ndarray, q_part: np.ndarray, negatives: np.ndarray,

@@ -5,8 +5,9 @@ evidence of the part when the capture shows it: it is what at least ``min_px`` p
 ``min_views`` of the fitted views see. A pixel belongs to a piece when the piece's rendered share of
 it exceeds one half, rendered with the whole model, so that what lies in front of the piece (the
 gripper, the object's other side) hides it. The rule is absolute, in the views' own pixels at the
-capture's resolution: a needle a pixel wide and thirty long is kept however small it is next to the
-part's largest piece, and a speck that covers a pixel or two, or is seen in one view only, is dropped.
+capture's resolution: a needle a pixel wide and thirty long passes it, a speck that covers a pixel or
+two, a clump the gripper hides, or a piece one view alone sees does not. The two-stage query applies it
+to the pieces its fraction rule keeps (:func:`.engine.part_pieces`).
 """
 
 from __future__ import annotations

@@ -58,7 +58,7 @@ def test_supported_counts_views_that_reach_the_pixels():
     assert supported(np.zeros((0, 3), int), 4, 3).tolist() == []
 
 
-def test_a_needle_is_kept_and_a_speck_dropped_where_the_fraction_rule_drops_both(splatter):
+def test_the_views_keep_a_needle_and_drop_a_speck(splatter):
     scene, piece = _scene()
     graph = knn_graph(scene.means, 8, 0.004)
     cand = np.arange(len(scene))
@@ -67,14 +67,16 @@ def test_a_needle_is_kept_and_a_speck_dropped_where_the_fraction_rule_drops_both
     kept = np.unique(piece[part]).tolist()
     assert kept == [0, 1] and info["kept"] == 2 and info["pieces"] == 3
     assert np.unique(piece[largest_component(cand, graph, 0.2)]).tolist() == [0]  # 30 < 0.2 x 300 Gaussians
-    # the engine's rule picks the pixel rule when the views are known, the fraction rule without them
-    opts = TwoStageOptions()
-    by_px, px_info = part_pieces(cand, graph, splatter, scene, cand, opts, views)
-    by_frac, frac_info = part_pieces(cand, graph, splatter, scene, cand, opts, None)
-    assert np.array_equal(by_px, part) and px_info["rule"] == "pixels"
-    assert np.unique(piece[by_frac]).tolist() == [0] and frac_info["rule"] == "fraction"
-    off, _ = part_pieces(cand, graph, splatter, scene, cand, TwoStageOptions(part_support_px=0), views)
+    # the engine's rule: the pieces the fraction rule keeps, then those the views support when they are known
+    loose = TwoStageOptions(part_min_piece=0.005)  # every piece passes the fraction (2 >= 0.005 x 300)
+    by_both, both_info = part_pieces(cand, graph, splatter, scene, cand, loose, views)
+    by_frac, frac_info = part_pieces(cand, graph, splatter, scene, cand, loose, None)
+    assert np.array_equal(by_both, part) and both_info["rule"] == "fraction and pixels"
+    assert np.unique(piece[by_frac]).tolist() == [0, 1, 2] and frac_info["rule"] == "fraction"
+    off, _ = part_pieces(cand, graph, splatter, scene, cand, loose.model_copy(update={"part_support_px": 0}), views)
     assert np.array_equal(off, by_frac)
+    strict, _ = part_pieces(cand, graph, splatter, scene, cand, TwoStageOptions(), views)  # the default 0.2
+    assert np.unique(piece[strict]).tolist() == [0]
 
 
 def test_what_lies_in_front_hides_a_piece(splatter):
