@@ -59,13 +59,23 @@ def piece_pixels(splatter: Any, scene: Any, labels: np.ndarray, n_pieces: int, k
 
     labels: (N,) piece index per Gaussian (-1 for none); keep: the Gaussians rendered (indices), the
     occluders included."""
+    from .evaluate import footprint_box  # lazily: evaluate imports the query modules
+
     onehot = np.zeros((len(keep), n_pieces), np.float32)
     lab = labels[keep]
     inside = lab >= 0
     onehot[np.flatnonzero(inside), lab[inside]] = 1.0
+    pieces = np.flatnonzero(labels >= 0)
     out = np.zeros((n_pieces, len(views.view_mats)), np.int64)
     for v, view in enumerate(views.view_mats):
-        img, _, _ = render_channels(splatter, scene, onehot, view, views.K, views.width, views.height, keep=keep)
+        # only the pixels the pieces can reach are rendered (every Gaussian still occludes there)
+        x0, y0, x1, y1 = footprint_box(scene, view, views.K, views.width, views.height, pieces)
+        if x1 <= x0 or y1 <= y0:
+            continue
+        K = views.K.copy()
+        K[0, 2] -= x0
+        K[1, 2] -= y0
+        img, _, _ = render_channels(splatter, scene, onehot, view, K, x1 - x0, y1 - y0, keep=keep)
         out[:, v] = (img > 0.5).sum(axis=(0, 1))
     return out
 
