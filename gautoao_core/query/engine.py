@@ -120,9 +120,8 @@ class TwoStageOptions(BaseModel):
         "fill_reference; captures without a tool model use fill_reference."))
     gripper_margin_m: float = Field(0.003, ge=0, description=("A Gaussian inside the tool model grown by this (m) is gripper; covers the arm's calibration error "
         "(hand-eye and kinematics) and the depth noise at the gripper."))
-    part_support_px: int = Field(4, ge=0, description=("Of the pieces part_min_piece keeps, the part keeps those that own at least this many pixels (2x2: "
-        "an area, not an edge) in part_support_views of the fitted views, at the capture's resolution "
-        "(query/support.py); 0 or a scene without its capture views: part_min_piece alone."))
+    part_support_px: int = Field(4, ge=0, description=("Of the pieces part_min_piece keeps, those owning at least this many pixels in "
+        "part_support_views fitted views (capture resolution) stay; 0, or no capture views: part_min_piece alone."))
     part_support_views: int = Field(3, ge=1, description=(
         "part_support_px: in at least this many views (seen from more than one or two sides, not one view's artefact)."))
     support_max_views: int = Field(12, ge=1, description=(
