@@ -89,8 +89,7 @@ def warm_masks() -> None:
 
 def build_group(name: str) -> dict[str, Any]:
     """Run group ``name``'s warm-up in this process; what numba compiled for it (nothing when cached)."""
-    from .benchmarks.e2e import CompileRecorder
-    from .kernel_cache import configure
+    from .kernel_cache import CompileRecorder, configure
 
     configure()
     module, _, func = GROUPS[name].partition(":")

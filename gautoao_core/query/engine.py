@@ -62,7 +62,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from ..errors import GautoaoError, ShapeError
 from ..types import LEVELS, check_shape
-from .graph import components, flood_fill, knn_graph, largest_component
+from .graph import components, flood_fill, knn_graph, largest_component, piece_labels
 from .gripper import ToolModel
 from .outputs import QueryResult
 from .relevancy import l2_normalise, relevancy
@@ -290,10 +290,11 @@ def part_pieces(cand: np.ndarray, graph: Any, splatter: Any, scene: QueryScene, 
     pixels (:mod:`.support`, ``part_support_px``)."""
     if len(cand) == 0:
         return cand, {"rule": "none"}
-    big = largest_component(cand, graph, opts.part_min_piece)
+    labels = piece_labels(cand, graph)  # one labelling for both rules
+    big = largest_component(cand, graph, opts.part_min_piece, labels=labels)
     if support is not None and opts.part_support_px > 0:
         part, info = supported_part(big, graph, splatter, scene, keep, support, opts.part_support_px,
-                                    opts.part_support_views)
+                                    opts.part_support_views, labels=labels)
         return part, {"rule": "fraction and pixels", **info}
     return big, {"rule": "fraction"}
 

@@ -57,14 +57,21 @@ def components(graph: Any, nodes_mask: np.ndarray | None = None) -> np.ndarray:
     return masked_labels(graph.indptr, graph.indices, mask)
 
 
-def largest_component(nodes: np.ndarray, graph: Any, min_fraction: float = 1.0) -> np.ndarray:
-    """The connected pieces of ``nodes`` in ``graph`` holding at least ``min_fraction`` of the
-    largest piece's nodes (1.0: the largest piece only). Sorted indices."""
-    if len(nodes) == 0:
-        return nodes
+def piece_labels(nodes: np.ndarray, graph: Any) -> np.ndarray:
+    """(N,) the connected-piece label of each of ``nodes`` (indices) in the graph restricted to them (-1 elsewhere)."""
     mask = np.zeros(graph.shape[0], bool)
     mask[nodes] = True
-    lab = components(graph, mask)
+    return components(graph, mask)
+
+
+def largest_component(nodes: np.ndarray, graph: Any, min_fraction: float = 1.0,
+                      labels: np.ndarray | None = None) -> np.ndarray:
+    """The connected pieces of ``nodes`` in ``graph`` holding at least ``min_fraction`` of the
+    largest piece's nodes (1.0: the largest piece only). Sorted indices. labels: ``piece_labels(nodes,
+    graph)`` when the caller has them."""
+    if len(nodes) == 0:
+        return nodes
+    lab = piece_labels(nodes, graph) if labels is None else labels
     counts = np.bincount(lab[nodes])
     big = np.flatnonzero(counts >= min_fraction * counts.max())
     return np.sort(nodes[np.isin(lab[nodes], big)])

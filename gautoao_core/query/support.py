@@ -86,15 +86,14 @@ def supported(pixels: np.ndarray, min_px: int, min_views: int) -> np.ndarray:
 
 
 def supported_part(cand: np.ndarray, graph: Any, splatter: Any, scene: Any, keep: np.ndarray, views: SupportViews,
-                   min_px: int, min_views: int) -> tuple[np.ndarray, dict[str, Any]]:
+                   min_px: int, min_views: int, labels: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, Any]]:
     """(part, info): the candidates (indices) in the pieces the views support (:func:`supported`);
     when none is, the piece owning the most pixels over all views (a query always returns a part).
-    One piece is kept as it is, without rendering."""
-    from .graph import components
+    One piece is kept as it is, without rendering. labels: the pieces' labels
+    (:func:`.graph.piece_labels`) of ``cand`` or of a set ``cand`` is a union of whole pieces of."""
+    from .graph import piece_labels
 
-    mask = np.zeros(graph.shape[0], bool)
-    mask[cand] = True
-    lab = components(graph, mask)
+    lab = piece_labels(cand, graph) if labels is None else labels
     sizes = np.bincount(lab[cand])
     if len(np.flatnonzero(sizes)) <= 1:
         return np.sort(cand), {"pieces": 1, "kept": 1}

@@ -17,7 +17,7 @@ from gautoao_core import kernel_cache
 _PROBE = """
 import json, numpy as np
 import gautoao_core, numba
-from gautoao_core.benchmarks.e2e import CompileRecorder
+from gautoao_core.kernel_cache import CompileRecorder
 with CompileRecorder() as rec:
     from gautoao_core.query._graph_kernels import masked_bfs
     r = masked_bfs(np.array([0, 1, 2, 3]), np.array([1, 0, 2]), np.ones(3, np.bool_), 0)
