@@ -27,9 +27,9 @@ class ParamGroup:
     def adam(cls, name: str, tensors: dict[str, Any], lr: float,
              project: Callable[[], None] | None = None) -> ParamGroup:
         """A group optimised by one Adam at step ``lr`` (the fit's optional groups all are)."""
-        import torch
+        from .adam import Adam
 
-        return cls(name, tensors, torch.optim.Adam(list(tensors.values()), lr=lr), project)
+        return cls(name, tensors, Adam(list(tensors.values()), lr=lr), project)
 
     def step(self) -> None:
         """Apply the optimiser step, then :attr:`project`, and clear the gradients."""

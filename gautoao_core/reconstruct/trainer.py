@@ -25,6 +25,7 @@ import numpy as np
 from ..errors import GautoaoError
 from ..logs import get_logger
 from ..progress import progress
+from .adam import Adam
 from .appearance import moved_colours, se3_exp
 from .background import StaticBackground
 from .config import ReconstructConfig
@@ -201,7 +202,7 @@ class Fitter:
         self.params = {k: torch.nn.Parameter(v.detach().clone()) for k, v in tensors.items()}
         lrs = self._lrs()
         # fused: one kernel per parameter instead of a dozen ops (about 1 ms a step at 18k Gaussians)
-        self.opts = {k: torch.optim.Adam([p], lr=lrs[k], eps=1e-15, fused=p.device.type in ("cpu", "cuda"))
+        self.opts = {k: Adam([p], lr=lrs[k], eps=1e-15, fused=p.device.type in ("cpu", "cuda"))
                      for k, p in self.params.items()}
 
     def model_params(self) -> dict[str, Any]:

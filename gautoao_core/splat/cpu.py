@@ -73,6 +73,21 @@ def _threads() -> int:
     return int(numba.get_num_threads())
 
 
+def depth_order(depths: torch.Tensor) -> np.ndarray:
+    """(C, N) int64: each camera's Gaussians front to back, ties by index, i.e. what a stable sort of
+    ``depths`` (C, N) gives, for any float32 values (-0.0 sorts before +0.0, the one difference).
+
+    Each depth's bits are mapped to a uint32 whose order is the float order, then joined with the
+    Gaussian's index into one uint64 key: numpy sorts 64-bit integers with its vectorised sort, about a
+    tenth of a stable float sort's time at the fit's 18k Gaussians (which ran every step)."""
+    d = np.ascontiguousarray(depths.detach().cpu().numpy(), np.float32)
+    bits = d.view(np.uint32)
+    # negative floats: flip every bit (larger magnitude sorts first); others: set the sign bit
+    ordered = np.where(bits >> 31 == 1, ~bits, bits | np.uint32(0x80000000)).astype(np.uint64)
+    keys = (ordered << np.uint64(32)) | np.arange(d.shape[1], dtype=np.uint64)
+    return (np.sort(keys, axis=1) & np.uint64(0xFFFFFFFF)).astype(np.int64)
+
+
 def _np(t: torch.Tensor, dtype=np.float32) -> np.ndarray:
     return np.ascontiguousarray(t.detach().cpu().numpy(), dtype=dtype)
 
@@ -87,7 +102,7 @@ def _make_function():
             C, N = depths.shape
             D = colors.shape[1]
             tx, ty = (width + TILE_SIZE - 1) // TILE_SIZE, (height + TILE_SIZE - 1) // TILE_SIZE
-            order = torch.sort(depths.detach(), dim=1, stable=True).indices.numpy().astype(np.int64)
+            order = depth_order(depths)
             offsets, ids = k.bin_tiles(_np(tile_rects, np.int32), order, tx, ty)
             arrs = (_np(means2d), _np(conics), _np(opac), _np(colors), _np(depths), _np(radii, np.int32))
             oc = np.zeros((C, height, width, D), np.float32)
@@ -162,7 +177,7 @@ def weighted_sums(proj: Projected, targets: torch.Tensor, width: int, height: in
     C, N = proj.depths.shape
     F = int(targets.shape[-1])
     tx, ty = (width + TILE_SIZE - 1) // TILE_SIZE, (height + TILE_SIZE - 1) // TILE_SIZE
-    order = torch.sort(proj.depths.detach(), dim=1, stable=True).indices.numpy().astype(np.int64)
+    order = depth_order(proj.depths)
     offsets, ids = k.bin_tiles(_np(proj.tile_rects, np.int32), order, tx, ty)
     m2, con, op, rad = _np(proj.means2d), _np(proj.conics), _np(proj.opacities), _np(proj.radii, np.int32)
     tgt = _np(targets)

@@ -44,3 +44,25 @@ def test_large_channel_count_colour_gradient(splatters):
     _, g_r, _ = render_and_grads(ref, sc)
     _, g_c, _ = render_and_grads(cpu, sc)
     assert rel_err(g_c["colors"], g_r["colors"]) <= 1e-4
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_depth_order_is_a_stable_sort(seed):
+    """The cpu splatter's integer-key depth order equals torch's stable sort, ties, zeros, negative
+    and infinite depths included."""
+    import numpy as np
+    import torch
+
+    from gautoao_core.splat.cpu import depth_order
+
+    rng = np.random.default_rng(seed)
+    c, n = int(rng.integers(1, 4)), int(rng.integers(20, 4000))
+    d = (rng.normal(size=(c, n)) * (1e-3, 1.0, 1e6)[seed % 3]).astype(np.float32)
+    d[:, rng.integers(0, n, size=n // 3)] = d[0, 0]  # many ties
+    d[:, ::7] = 0.0
+    d[0, 3], d[0, 4] = np.inf, -np.inf
+    t = torch.from_numpy(d)
+    expected = torch.sort(t, dim=1, stable=True).indices.numpy()
+    got = depth_order(t)
+    assert got.dtype == np.int64 and got.shape == (c, n)
+    assert (got == expected).all()
