@@ -149,6 +149,8 @@ class RunRecord(StageRecord):
     timings_s: dict[str, float] = Field(default_factory=dict, description=(
         "Every stage finished in this folder with this config -> seconds."))
     config_sha256: str | None = Field(default=None, description="config_digest() of the config the stages ran with.")
+    capture_sha256: str | None = Field(default=None, description=(
+        "capture_digest() of the capture folder the stages read (None before it has a transforms.json)."))
 
     def complete(self, stages: list[str]) -> bool:
         """Whether every one of ``stages`` has finished here."""
@@ -178,5 +180,8 @@ def _write_run_json(ctx: RunContext, order: Sequence[str]) -> None:
     except GautoaoError:
         prev = None  # a damaged record of earlier timings is replaced, not a reason to fail the run
     timings = {**(prev.timings_s if prev is not None and prev.config_sha256 == digest else {}), **ctx.timings}
-    rec = RunRecord(gautoao=__version__, stages=list(order), timings_s=timings, config_sha256=digest)
+    from .capture import capture_digest
+
+    rec = RunRecord(gautoao=__version__, stages=list(order), timings_s=timings, config_sha256=digest,
+                    capture_sha256=capture_digest(ctx.capture_dir))
     rec.write(ctx.run_dir / RunRecord.FILE)

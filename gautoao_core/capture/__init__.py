@@ -49,12 +49,12 @@ from .layout import (
     frame_name,
 )
 from .posed import require_new_output, write_posed_capture
-from .reader import inspect_capture, read_capture
+from .reader import capture_digest, inspect_capture, read_capture
 from .writer import CaptureWriter
 
 __all__ = [
     "FORMAT_VERSION", "FRAME_FOLDERS", "LABELS_INFO", "POSE_SOURCE_KEY", "SIDECAR", "TRANSFORMS", "Capture",
-    "CaptureFrame", "CaptureWriter", "atomic_write_bytes", "atomic_write_json", "atomic_write_png",
+    "CaptureFrame", "CaptureWriter", "atomic_write_bytes", "capture_digest", "atomic_write_json", "atomic_write_png",
     "committed_frames", "depth_from_png", "depth_to_png", "encode_png", "frame_name", "hidden_sibling",
     "inspect_capture", "json_or_problem", "load_json", "png_size", "read_capture", "read_png", "require_new_output",
     "write_posed_capture",

@@ -136,6 +136,22 @@ def read_capture(root: str | Path, *, verify: str = "full", require_poses: bool 
     return cap
 
 
+def capture_digest(root: str | Path) -> str | None:
+    """SHA-256 of the capture's index files (``transforms.json``, and the sidecar when there is one):
+    its frames, their files, poses and intrinsics. What says that a moved or copied capture folder
+    is still the capture a run read; None when ``root`` has no ``transforms.json``."""
+    import hashlib
+
+    root = Path(root)
+    if not (root / TRANSFORMS).is_file():
+        return None
+    h = hashlib.sha256()
+    for name in (TRANSFORMS, SIDECAR):
+        if (root / name).is_file():
+            h.update(name.encode() + b"\0" + (root / name).read_bytes())
+    return h.hexdigest()
+
+
 def inspect_capture(root: str | Path, *, verify: str = "full") -> tuple[Capture | None, list[Problem]]:
     """Every problem of a capture folder (not only the first), and the capture if its header reads."""
     found = Findings(collect=True)

@@ -88,31 +88,66 @@ def _evaluate(job: _Job) -> dict[str, list[TaskEval]]:
 FIT_KEYS = ("seed", "preprocess", "reconstruct")
 
 
+def _fit_options(data: dict[str, Any], registry: Any) -> dict[str, Any]:
+    """The :data:`FIT_KEYS` of config ``data`` as the reconstruct stage resolves them: options added
+    since a run wrote its config.yaml take their defaults, as in a config that does not name them."""
+    from ..config import load_config, resolve, to_dict
+
+    cfg = load_config(data={**data, "stages": ["reconstruct"]})
+    resolve(cfg, registry)
+    full = to_dict(cfg)
+    return {key: full.get(key) for key in FIT_KEYS}
+
+
+def _same_capture(run_dir: Path, now: str, then: str) -> bool:
+    """Whether capture folder ``now`` is the one the fit in ``run_dir`` read from ``then``: the same
+    path, or the same index files (:func:`~gautoao_core.capture.capture_digest`) as the run recorded
+    in its run.json, or, for runs that record none, as ``then`` still has (a copied evaluation)."""
+    from ..capture import capture_digest
+    from ..pipeline import read_run_record
+
+    if Path(now).resolve() == Path(then).resolve():
+        return True
+    mine = capture_digest(now)
+    rec = read_run_record(run_dir)
+    recorded = rec.capture_sha256 if rec is not None and rec.capture_sha256 else capture_digest(then)
+    return mine is not None and mine == recorded
+
+
 def rescore_fitted(cfg_data: dict[str, Any], registry: Any, run_dir: Path, *, holdout_every: int
                    ) -> dict[str, list[TaskEval]]:
     """Evaluate the fit already in ``run_dir`` (an earlier evaluation's) with the query options of
-    ``cfg_data``. Refused when the run has no fit, when its fit was made with other capture,
-    preprocess or reconstruct options, or with other held-out frames: the figures would not be
-    those of this config."""
+    ``cfg_data``. Refused when the run has no fit, when its fit was made with other preprocess or
+    reconstruct options (options added since count with their defaults), of another capture (a
+    moved or copied capture folder is the same capture when its index files are), or with other
+    held-out frames: the figures would not be those of this config."""
     import yaml
 
     from ..capture import read_capture
-    from ..config import load_config, resolve, to_dict
+    from ..config import load_config, resolve
+    from ..errors import ConfigError
     from ..preprocess.records import FramesIndex
     from .evaluate import evaluate_run, held_out
 
     again = "run the evaluation without --rescore to fit it anew"
     if not (run_dir / "scene" / "meta.json").exists() or not (run_dir / "config.yaml").exists():
         raise GautoaoError(f"eval --rescore: {run_dir} holds no fit (scene/meta.json, config.yaml); {again}")
-    cfg = load_config(data={**cfg_data, "stages": ["reconstruct"]})
-    resolve(cfg, registry)  # as the reconstruct run resolved the config it wrote
-    now, then = to_dict(cfg), yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8")) or {}
+    then = yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8")) or {}
+    now_fit = _fit_options(cfg_data, registry)
+    try:
+        then_fit = _fit_options(then, registry)
+    except ConfigError as exc:
+        raise GautoaoError(f"eval --rescore: the config.yaml of the fit in {run_dir} does not load with this "
+                           f"version ({exc}); {again}") from exc
     for key in FIT_KEYS:
-        if now.get(key) != then.get(key):
+        if now_fit[key] != then_fit[key]:
             raise GautoaoError(f"eval --rescore: the fit in {run_dir} was made with other '{key}' options; {again}")
-    if str(now["capture"]["input"]) != str((then.get("capture") or {}).get("input")):
-        raise GautoaoError(f"eval --rescore: the fit in {run_dir} is of another capture; {again}")
-    views = held_out(len(read_capture(Path(str(cfg.capture.input)), verify="none")), holdout_every)
+    cfg = load_config(data={**cfg_data, "stages": ["reconstruct"]})
+    now_input, then_input = str(cfg.capture.input), str((then.get("capture") or {}).get("input"))
+    if not _same_capture(run_dir, now_input, then_input):
+        raise GautoaoError(f"eval --rescore: the fit in {run_dir} is of another capture than {now_input} (it read "
+                           f"{then_input}); {again}")
+    views = held_out(len(read_capture(Path(now_input), verify="none")), holdout_every)
     index = FramesIndex.read(run_dir / "preprocess" / FramesIndex.FILE)
     fitted_out = sorted(f.index for f in index.frames if f.reason == "held out for evaluation")
     if fitted_out != views:
