@@ -8,7 +8,7 @@ called, and the registry's names (numpy, pydantic) and :class:`Scene`, :class:`A
 
 from typing import TYPE_CHECKING, Any
 
-from . import kernel_cache
+from . import kernel_cache, omp_wait
 from .errors import GautoaoError
 from .hookspec import hookimpl
 
@@ -23,6 +23,7 @@ __all__ = ["Answer", "ComponentSpec", "GautoaoError", "PluginOptions", "Registry
 _LAZY = {"Answer": "api", "Scene": "api", "run": "api", "ComponentSpec": "registry", "PluginOptions": "registry",
          "Registry": "registry", "load_registry": "registry"}
 
+omp_wait.configure()  # before torch or numba load an OpenMP runtime: idle workers sleep instead of spinning
 kernel_cache.configure()  # before any kernel module imports numba: the cache outside the package
 
 

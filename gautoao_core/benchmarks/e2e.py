@@ -140,7 +140,8 @@ def _threads(cfg: Any) -> dict[str, Any]:
 
     return {"cpus": os.cpu_count(), "torch": torch.get_num_threads(),
             "torch_fit_and_lift": cfg.reconstruct.fit.torch_threads or torch.get_num_threads(),
-            "numba": numba.get_num_threads(), "numba_threading_layer": _threading_layer()}
+            "numba": numba.get_num_threads(), "numba_threading_layer": _threading_layer(),
+            "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY")}
 
 
 def _threading_layer() -> str | None:
