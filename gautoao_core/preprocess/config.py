@@ -52,6 +52,9 @@ class PreprocessConfig(BaseModel):
         "frames); null = keep the model's full dimension (384 for ViT-S: ~6x the disk and lifting cost)."))
     pca_frames: int = Field(8, ge=1, description="Frames (evenly spaced) the DINO principal components are fitted on.")
     isolation: IsolationOptions = Field(default_factory=IsolationOptions, description="Object isolation.")
+    blas_threads: int = Field(1, ge=0, description=(
+        "Threads of numpy's BLAS while preprocessing (0 = one per core). Its products here are small; beside other "
+        "work a second thread's spinning cost the stage 4x (docs/results.md)."))
 
     @model_validator(mode="after")
     def _mask_stride_divides(self) -> PreprocessConfig:

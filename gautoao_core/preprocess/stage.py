@@ -23,6 +23,7 @@ from ..capture import Capture, atomic_write_bytes, atomic_write_json, atomic_wri
 from ..errors import ConfigError
 from ..logs import get_logger
 from ..progress import progress
+from ..threadpools import blas_threads
 from ..truth import GroundTruth
 from ..types import LEVELS, ImageInput
 from .config import PreprocessConfig
@@ -225,7 +226,8 @@ def run(ctx: Any) -> FramesIndex:
     cap = read_capture(ctx.capture_dir, verify="header")
     pre = Preprocessor(cfg, cfg.segmenter.create(ctx.registry), cfg.clip.create(ctx.registry),
                        cfg.dino.create(ctx.registry))
-    index = pre.run(cap, ctx.preprocess_dir)
+    with blas_threads(cfg.blas_threads):  # after the plugins load torch: its OpenMP runtime is found too
+        index = pre.run(cap, ctx.preprocess_dir)
     used = len(index.used())
     log.info(f"{used}/{len(index.frames)} frames usable ({index.reused_from_cache} from cache); "
              f"report: {ctx.preprocess_dir / 'report.md'}")

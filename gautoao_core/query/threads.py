@@ -10,20 +10,8 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Any
 
-_controller: Any = None
-
-
-def _pools() -> Any:
-    """The BLAS and OpenMP pools of the loaded libraries (threadpoolctl), found once: after torch
-    and numba are imported, so their OpenMP runtimes are among them."""
-    global _controller
-    if _controller is None:
-        from threadpoolctl import ThreadpoolController
-
-        _controller = ThreadpoolController()
-    return _controller
+from ..threadpools import pools
 
 
 @contextmanager
@@ -41,7 +29,7 @@ def query_threads(n: int) -> Iterator[None]:
     torch.set_num_threads(min(n, old_torch))
     numba.set_num_threads(min(n, old_numba))  # numba's count is per calling thread
     try:
-        with _pools().limit(limits=n):
+        with pools().limit(limits=n):
             yield
     finally:
         torch.set_num_threads(old_torch)

@@ -106,3 +106,29 @@ def test_dino_pca_projection(mock_registry, tmp_path):
     full = mock_registry.create("feature_extractor", "mock-dino").dense(ImageInput(cap.load_rgb(1)))
     expect = upsample_dense(full, (16, 12)) @ comps.T
     assert np.allclose(ff.dino, expect, atol=2e-3)
+
+
+@pytest.mark.parametrize("blas_threads", [1, 0])
+def test_numpys_blas_runs_on_blas_threads_while_preprocessing(mock_registry, tmp_path, monkeypatch, blas_threads):
+    """preprocess.blas_threads caps numpy's BLAS pool for the stage (0: the library's own count) and
+    gives the count back after it."""
+    from threadpoolctl import threadpool_info
+
+    from gautoao_core.preprocess.stage import Preprocessor
+
+    def blas() -> list[int]:
+        return [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"]
+
+    before = blas()
+    assert before, "numpy should load a BLAS library threadpoolctl can see"
+    seen: list[list[int]] = []
+    real = Preprocessor.run
+
+    def spy(self, *a, **k):
+        seen.append(blas())
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(Preprocessor, "run", spy)
+    _run(mock_registry, tmp_path / "run", blas_threads=blas_threads)
+    assert seen == [[1] * len(before) if blas_threads == 1 else before]
+    assert blas() == before
