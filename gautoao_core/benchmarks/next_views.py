@@ -13,7 +13,8 @@ through ``gautoao capture --resume --views``:
 
 Each copy is preprocessed (its sparse frames come from the copied cache) and refitted; the
 task's part mIoU (GauTOAO mode, LangSplat's 2D protocol on the test frames) and its confidence
-are reported before and after. Sizes are cut down to fit a shared 2-core machine (:data:`SMALL`).
+are reported before and after, with the part's mean labelled pixels in the test frames (below a few dozen
+its mIoU cannot tell views apart). Sizes are cut down to fit a shared 2-core machine (:data:`SMALL`).
 
 ``gautoao bench next_views`` runs the default set; ``python -m gautoao_core.benchmarks.next_views
 --objects ... --seeds ... --out DIR`` any other.
@@ -129,7 +130,21 @@ def _score(data: dict[str, Any], registry: Any, run_dir: Path, cap_dir: Path, te
     resolve(cfg, registry, stages=["preprocess", "reconstruct", "query"])
     ev = [e for e in evaluate_run(run_dir, cfg, registry, test, modes=("gautoao",))["gautoao"] if e.task == task]
     s = summarise_tasks(ev)
-    return {"miou": float(s["miou"]), "accuracy": float(s["accuracy"]), "confidence": float(ev[0].confidence["p"])}
+    return {"part": ev[0].part, "miou": float(s["miou"]), "accuracy": float(s["accuracy"]),
+            "confidence": float(ev[0].confidence["p"])}
+
+
+def part_pixels(cap_dir: Path, frames: Sequence[int], part: str) -> float:
+    """Mean count of the pixels labelled ``part`` in the capture's ``frames``: below a few dozen the
+    part mIoU of those frames cannot tell views apart (one pixel is several points of IoU)."""
+    from ..capture import read_capture
+    from ..query.evaluate import part_ids
+    from ..truth import GroundTruthInfo
+
+    cap = read_capture(cap_dir, verify="none")
+    ids = part_ids(cap.ground_truth or GroundTruthInfo(), part)
+    counts = [int(np.isin(lab, ids).sum()) for lab in (cap.load_labels(i) for i in frames) if lab is not None]
+    return float(np.mean(counts)) if counts else 0.0
 
 
 def _strategy_views(name: str, doc: dict[str, Any], cands: list[Any], rng: np.random.Generator, q0: np.ndarray,
@@ -183,6 +198,7 @@ def measure(obj: str, seed: int, out: Path, overrides: Sequence[str] = ()) -> li
     task = ans.task
     rows = [{"object": obj, "seed": seed, "strategy": "before", "frames": n_sparse, "task": task,
              **_score(data, registry, sparse_run, base_cap, test, task)}]
+    rows[0]["part_px"] = part_pixels(base_cap, test, str(rows[0]["part"]))
     log.info(f"{obj} seed {seed} before: {rows[-1]}")
     doc = suggest_for_answer(scene, ans, K)
     cap = read_capture(base_cap, verify="none")
@@ -215,9 +231,11 @@ def table(rows: list[dict[str, Any]]) -> str:
             lines.append(f"| {s} | {r[0]['frames']} | {np.mean([x['miou'] for x in r]):.1f} | "
                          f"{np.mean([x['accuracy'] for x in r]):.1f} | {np.mean([x['confidence'] for x in r]):.2f} | {len(r)} |")
     objs = list(dict.fromkeys(x["object"] for x in rows))
-    lines += ["", "| object | " + " | ".join(f"{s} mIoU / conf." for s in order) + " |", "|---|" + "---|" * len(order)]
+    lines += ["", "| object | part px | " + " | ".join(f"{s} mIoU / conf." for s in order) + " |",
+              "|---|---|" + "---|" * len(order)]
     for o in objs:
-        cells = []
+        px = [x["part_px"] for x in rows if x["object"] == o and "part_px" in x]
+        cells = [f"{np.mean(px):.0f}" if px else "-"]
         for s in order:
             r = [x for x in rows if x["object"] == o and x["strategy"] == s]
             cells.append(f"{np.mean([x['miou'] for x in r]):.1f} / {np.mean([x['confidence'] for x in r]):.2f}" if r else "-")

@@ -201,6 +201,17 @@ def fit_view_poses(sc: Any) -> np.ndarray:
     return T if idx is None else T[[i for i in idx if 0 <= i < len(T)]]
 
 
+def scene_normals(s: Any) -> np.ndarray:
+    """(N, 3) :func:`gaussian_normals` of every Gaussian of the scene ``s``, computed once per scene
+    when it has a ``cache`` (row by row: the same values as on any subset alone)."""
+    cache = getattr(s, "cache", None)
+    if cache is None:
+        return gaussian_normals(s.quats, s.scales)
+    if "normals" not in cache:
+        cache["normals"] = gaussian_normals(s.quats, s.scales)
+    return cache["normals"]
+
+
 def part_coverage(sc: Any, part_set: np.ndarray, T_E_C: np.ndarray | None = None) -> Coverage:
     """:func:`view_coverage` of the part's Gaussians from ``T_E_C`` (default: the fitted views)."""
     s = sc.scene
@@ -209,10 +220,8 @@ def part_coverage(sc: Any, part_set: np.ndarray, T_E_C: np.ndarray | None = None
         normals = np.zeros((len(part_set), 3))
     elif getattr(s, "cache", None) is None:  # a bare stand-in scene: the part's own normals
         normals = gaussian_normals(s.quats[part_set], s.scales[part_set])
-    else:  # per Gaussian, so computed once per scene (row by row: the same values as on the part alone)
-        if "normals" not in s.cache:
-            s.cache["normals"] = gaussian_normals(s.quats, s.scales)
-        normals = s.cache["normals"][part_set]
+    else:
+        normals = scene_normals(s)[part_set]
     return view_coverage(s.means[part_set].astype(np.float64), normals, T, sc.K, sc.width, sc.height)
 
 

@@ -8,9 +8,13 @@ candidate within the arm's joint limits gets the camera pose T_E_C = inv(T_W_E) 
 view coverage of the part (:func:`.confidence.view_coverage`: which of the part's Gaussians it
 frames, at what incidence, at what resolution).
 
-Views are chosen greedily: each time the candidate whose coverage, added to the views so far,
-gives the highest calibrated confidence (ranked by the model's logit, which does not saturate near
-1), with the other features of the answer kept.
+Views are chosen greedily: each time the candidate that most raises the part's known surface
+(:mod:`.views_evidence`: which of the part's Gaussians each view sees past the rest of the scene,
+at what incidence and resolution, with diminishing returns for surface seen already), ties to the
+higher calibrated confidence. The confidence itself is not the ranking: its view features count
+views (``views``) and sides (``spread``) with whatever weight the fit gave them, which may be none,
+and more views of a side seen already raise ``views`` as much as views of an unseen one. Each view
+records the confidence the model predicts with it.
 """
 
 from __future__ import annotations
@@ -22,7 +26,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import GautoaoError
-from .confidence import ConfidenceModel, Coverage, part_coverage, shipped_model
+from .confidence import ConfidenceModel, Coverage, fit_view_poses, part_coverage, scene_normals, shipped_model
+from .views_evidence import gains, known_surface, surface_evidence
 
 VIEWS_FORMAT = "gautoao-views"
 #: Below this confidence the query stage adds suggested views to the result (result.json, views.json, report).
@@ -95,32 +100,46 @@ def candidates(T_W_E: np.ndarray, joints: np.ndarray, T_W_C: np.ndarray, limits:
     return out
 
 
+def part_evidence(sc: Any, part_set: np.ndarray, T_E_C: np.ndarray | None = None) -> np.ndarray:
+    """(V, P) :func:`.views_evidence.surface_evidence` of the part's Gaussians from ``T_E_C``
+    (default: the views the scene was fitted on)."""
+    s = sc.scene
+    T = fit_view_poses(sc) if T_E_C is None else T_E_C
+    return surface_evidence(s.means, scene_normals(s), np.asarray(part_set), T, np.asarray(sc.K, np.float64),
+                            int(sc.width), int(sc.height))
+
+
 def suggest(sc: Any, res: Any, features: dict[str, float], cands: list[Candidate], count: int,
             model: ConfidenceModel | None = None) -> tuple[list[dict[str, Any]], float]:
     """Greedy choice of ``count`` candidates for the answer ``res`` (a QueryResult on context ``sc``)
-    whose confidence features are ``features``. Returns (views, predicted confidence after all)."""
+    whose confidence features are ``features``: each time the one that most raises the part's known
+    surface (:mod:`.views_evidence`) with the views so far, ties to the higher confidence.
+    Returns (views, predicted confidence after all)."""
     model = model or shipped_model()
     mode = res.mode
+    T_cands = np.stack([c.T_E_C for c in cands])
     cov = part_coverage(sc, res.part_set)
-    each = part_coverage(sc, res.part_set, np.stack([c.T_E_C for c in cands]))
+    each = part_coverage(sc, res.part_set, T_cands)
+    evidence = part_evidence(sc, res.part_set).sum(0)
+    each_ev = part_evidence(sc, res.part_set, T_cands)
     chosen: list[dict[str, Any]] = []
     left = list(range(len(cands)))
     feats = dict(features)
     for _ in range(min(count, len(cands))):
-        best, best_logit, best_cov = -1, -np.inf, cov
-        for k in left:
-            trial = cov.add(Coverage(each.weights[k:k + 1], each.directions[k:k + 1]))
-            lg = model.logit({**feats, **trial.features()}, mode)
-            if lg > best_logit + 1e-12:
-                best, best_logit, best_cov = k, lg, trial
-        if best < 0 or each.weights[best] <= 0:
-            break  # no candidate frames the part
+        gain = gains(evidence, each_ev[left])
+        if not len(gain) or gain.max() <= 0:
+            break  # no candidate sees more of the part
+        trials = [cov.add(Coverage(each.weights[k:k + 1], each.directions[k:k + 1])) for k in left]
+        logits = [model.logit({**feats, **t.features()}, mode) for t in trials]
+        j = max(range(len(left)), key=lambda i: (round(float(gain[i]), 9), logits[i]))
+        best = left[j]
         c = cands[best]
-        cov = best_cov
+        cov, evidence = trials[j], evidence + each_ev[best]
         feats.update(cov.features())
         left.remove(best)
         chosen.append({"joints": c.joints.tolist(), "T_W_E": c.T_W_E.tolist(), "from_frame": c.from_frame,
                        "wrist_change_deg": round(c.wrist_deg, 2), "coverage_weight": round(float(each.weights[best]), 4),
+                       "surface_gain": round(float(gain[j]), 4), "known_surface_after": round(known_surface(evidence), 4),
                        "confidence_after": round(model.predict(feats, mode), 4)})
     return chosen, model.predict(feats, mode)
 
@@ -190,8 +209,10 @@ def suggest_for_answer(scene: Any, ans: Any, count: int, *, step_deg: float = 10
     cands = candidates(T_W_E, joints, np.asarray(cap.T_W_C, np.float64),
                        arm_limits(scene.config, scene.registry, joints.shape[1]), step_deg)
     views, after = suggest(scene.context, ans.query, conf["features"], cands, count)
+    known = known_surface(part_evidence(scene.context, ans.query.part_set).sum(0))
     return views_document(views, run=str(scene.run_dir), object=ans.object, task=ans.task, part=ans.part, mode=ans.mode,
                           confidence=round(ans.confidence, 4), predicted_confidence=round(after, 4),
+                          known_surface=round(known, 4),
                           features=conf["features"], candidates=len(cands))
 
 
