@@ -120,7 +120,7 @@ def _build(data: dict[str, Any], registry: Any, run_dir: Path, cap_dir: Path, te
 
 
 def _score(data: dict[str, Any], registry: Any, run_dir: Path, cap_dir: Path, test: list[int], task: str
-           ) -> dict[str, float]:
+           ) -> dict[str, Any]:
     from ..config import load_config, resolve
     from ..query.evaluate import evaluate_run, summarise_tasks
 
