@@ -149,12 +149,25 @@ def load_config(path: str | Path | None = None, overrides: Sequence[str] = (), *
     if not isinstance(data, dict):
         raise ConfigError(f"{path or 'config'}: the top level must be a mapping of sections, got {type(data).__name__}")
     data = apply_overrides(data, overrides)
+    bad = _non_finite(data)
+    if bad:
+        # YAML writes them .nan / .inf; no option means them, and they would reach the numbers as NaNs
+        raise _invalid(f"invalid config {path}" if path else "invalid config",
+                       [f"{where}: {value} is not a finite number; give a finite value" for where, value in bad])
     try:
         cfg = RunConfig.model_validate(data)
     except ValidationError as exc:
         raise _invalid(f"invalid config {path}" if path else "invalid config", _format(exc)) from None
     cfg.base_dir = base
     return cfg
+
+
+def _non_finite(data: Any, path: str = "") -> list[tuple[str, float]]:
+    """(dotted path, value) of every NaN or infinite number in config data."""
+    if isinstance(data, float):
+        return [] if math.isfinite(data) else [(path or "config", data)]
+    items = data.items() if isinstance(data, dict) else enumerate(data) if isinstance(data, list) else ()
+    return [bad for k, v in items for bad in _non_finite(v, f"{path}.{k}" if path else str(k))]
 
 
 def iter_components(model: BaseModel, prefix: str = "") -> list[tuple[str, ComponentRef]]:

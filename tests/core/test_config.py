@@ -1,3 +1,4 @@
+import re
 import textwrap
 
 import pytest
@@ -134,3 +135,17 @@ def test_cli_run_writes_resolved_config(cfg_file, mock_cli, tmp_path, capsys):
     assert saved["capture"]["camera"] == {"plugin": "mock", "width": 16, "height": 12, "fail_after": None}
     assert (out / "capture" / "transforms.json").exists()
     assert textwrap.dedent("") == ""
+
+
+@pytest.mark.parametrize("text, where", [
+    ("preprocess:\n  isolation:\n    center_E: [0, .inf, 0.1]\n", "preprocess.isolation.center_E.1: inf"),
+    ("reconstruct:\n  fit:\n    optim:\n      lr_means: .nan\n", "reconstruct.fit.optim.lr_means: nan"),
+    ("capture:\n  camera:\n    plugin: sim\n    noise: -.inf\n", "capture.camera.noise: -inf"),
+])
+def test_nan_and_infinity_are_refused_with_their_path(tmp_path, text, where):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(text)
+    with pytest.raises(ConfigError, match=re.escape(where) + " is not a finite number"):
+        load_config(cfg)
+    with pytest.raises(ConfigError, match="preprocess.theta_d: nan is not a finite number"):
+        load_config(data={}, overrides=["preprocess.theta_d=.nan"])

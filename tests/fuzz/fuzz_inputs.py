@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import math
 import os
 import shutil
 from collections.abc import Iterator, Sequence
@@ -71,7 +72,8 @@ def like(value: Any) -> st.SearchStrategy[Any]:
         near = st.integers(0, max(2 * value, 4))
         edge = st.integers(-3, 40)
     elif isinstance(value, float):
-        near = st.floats(0, max(2 * abs(value), 1.0))
+        # an earlier edit may have left nan or inf here: no bound of its own then
+        near = st.floats(0, max(2 * abs(value), 1.0) if math.isfinite(value) else 1.0)
         edge = st.sampled_from([0.0, -1.0, 1e9, float("nan"), float("inf")])
     elif isinstance(value, str):
         near = st.just(value)

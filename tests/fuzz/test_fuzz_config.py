@@ -74,7 +74,11 @@ def test_a_config_that_validates_runs_to_0_or_2(base_capture, data):
     leaves = [p for p in json_paths(full) if p and p[0] in ("seed", "name", "capture", "preprocess")]
     for _ in range(data.draw(st.integers(1, 2), label="number of edits")):
         path = data.draw(st.sampled_from(leaves), label="path")
-        value = data.draw(like(_get(full, path)), label="value")
+        try:
+            current = _get(full, path)
+        except (KeyError, IndexError, TypeError):
+            continue  # an earlier edit replaced a section above this path
+        value = data.draw(like(current), label="value")
         full = apply_json_edit(full, ("replace", path, value))
     with tempfile.TemporaryDirectory(prefix="gautoao-fuzz-") as t:
         tmp = Path(t)
