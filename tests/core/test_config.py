@@ -1,4 +1,3 @@
-import re
 import textwrap
 
 import pytest
@@ -51,6 +50,10 @@ def test_valid_config_resolves_plugin_options(cfg_file, mock_registry):
     ("capture:\n  trajectory: {stepz: 3}", "capture.trajectory.stepz"),
     ("reconstruct:\n  iterations: -4", "reconstruct.iterations"),
     ("bogus_section: 1", "bogus_section"),
+    # NaN and infinities (YAML .nan / .inf), which pydantic's floats would take
+    ("preprocess:\n  isolation:\n    center_E: [0, .inf, 0.1]", "preprocess.isolation.center_E.1: inf is not a finite"),
+    ("reconstruct:\n  fit:\n    optim:\n      lr_means: .nan", "reconstruct.fit.optim.lr_means: nan is not a finite"),
+    ("capture:\n  camera:\n    plugin: sim\n    noise: -.inf", "capture.camera.noise: -inf is not a finite"),
 ])
 def test_structural_errors_name_yaml_path(tmp_path, edit, path):
     p = tmp_path / "c.yaml"
@@ -137,15 +140,7 @@ def test_cli_run_writes_resolved_config(cfg_file, mock_cli, tmp_path, capsys):
     assert textwrap.dedent("") == ""
 
 
-@pytest.mark.parametrize("text, where", [
-    ("preprocess:\n  isolation:\n    center_E: [0, .inf, 0.1]\n", "preprocess.isolation.center_E.1: inf"),
-    ("reconstruct:\n  fit:\n    optim:\n      lr_means: .nan\n", "reconstruct.fit.optim.lr_means: nan"),
-    ("capture:\n  camera:\n    plugin: sim\n    noise: -.inf\n", "capture.camera.noise: -inf"),
-])
-def test_nan_and_infinity_are_refused_with_their_path(tmp_path, text, where):
-    cfg = tmp_path / "c.yaml"
-    cfg.write_text(text)
-    with pytest.raises(ConfigError, match=re.escape(where) + " is not a finite number"):
-        load_config(cfg)
-    with pytest.raises(ConfigError, match="preprocess.theta_d: nan is not a finite number"):
+
+def test_nan_and_infinity_in_overrides_are_refused_with_their_path():
+    with pytest.raises(ConfigError, match="preprocess.theta_d: nan is not a finite number; give a finite value"):
         load_config(data={}, overrides=["preprocess.theta_d=.nan"])
