@@ -192,6 +192,9 @@ class FitConfig(BaseModel):
     init_max_points: int = Field(12000, ge=100, description=(
         "Initial Gaussians: the fused depth cloud is voxel-downsampled with the smallest voxel that keeps at "
         "most this many points."))
+    init_thin: bool = Field(False, description=(
+        "Also start Gaussians on the masks' structures under 3 px wide (a needle, an antenna), which the depth "
+        "fusion's 1 px erosion deletes; kept where the other views' masks agree."))
     init_opacity: float = Field(0.5, gt=0, lt=1, description="Initial opacity of every Gaussian.")
     sh_degree: int = Field(1, ge=0, le=2, description=(
         "Degree of the view-dependent colour (spherical harmonics; 0 = one colour per Gaussian)."))

@@ -86,7 +86,8 @@ class GaussianModel:
 
     @classmethod
     def from_cloud(cls, cloud: InitCloud, opacity: float = 0.5, sh_degree: int = 0) -> GaussianModel:
-        """Isotropic Gaussians on the fused points, scale = mean distance to the 3 nearest neighbours."""
+        """Isotropic Gaussians on the fused points, scale = mean distance to the 3 nearest neighbours
+        (at most ``cloud.max_scale`` where given)."""
         from scipy.spatial import cKDTree
 
         pts = cloud.points.astype(np.float64)
@@ -94,6 +95,8 @@ class GaussianModel:
         d, _ = cKDTree(pts).query(pts, k=k)
         dist = d[:, 1:].mean(1) if k > 1 else np.full(len(pts), cloud.voxel)
         dist = np.clip(dist, cloud.voxel * 0.1, cloud.voxel * 4)
+        if cloud.max_scale is not None:
+            dist = np.minimum(dist, cloud.max_scale)
         n = len(pts)
         quats = np.zeros((n, 4), np.float32)
         quats[:, 0] = 1

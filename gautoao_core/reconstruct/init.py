@@ -1,5 +1,6 @@
 """Initial Gaussians from depth: every frame's masked depth back-projected into E, fused,
-voxel-downsampled and coloured from the images (no random points)."""
+voxel-downsampled and coloured from the images (no random points); optionally with points on the
+masks' sub-3-pixel structures, which the fusion's erosion drops (:mod:`.thin`)."""
 
 from __future__ import annotations
 
@@ -14,13 +15,17 @@ from .data import Views
 
 @dataclass
 class InitCloud:
-    """points float32 (P, 3) in E, colors float32 (P, 3) in [0, 1], voxel (m), extent (m)."""
+    """points float32 (P, 3) in E, colors float32 (P, 3) in [0, 1], voxel (m), extent (m); max_scale
+    float32 (P,) an upper bound on each point's initial scale (m, inf: none) or None; n_thin of the
+    points are on thin structures (:mod:`.thin`), after the fused ones."""
 
     points: np.ndarray
     colors: np.ndarray
     voxel: float
     extent: float
     n_raw: int
+    max_scale: np.ndarray | None = None
+    n_thin: int = 0
 
 
 def _erode(mask: np.ndarray) -> np.ndarray:
@@ -48,9 +53,11 @@ def voxel_downsample(points: np.ndarray, colors: np.ndarray, voxel: float) -> tu
     return out_p / counts[:, None], out_c / counts[:, None]
 
 
-def fused_cloud(views: Views, T_E_C: np.ndarray | None = None, max_points: int = 12000) -> InitCloud:
+def fused_cloud(views: Views, T_E_C: np.ndarray | None = None, max_points: int = 12000,
+                thin: bool = False) -> InitCloud:
     """Fuse the masked depth of all views in E; choose the smallest voxel that keeps <= max_points, but
-    at least half the footprint of a pixel at the median depth."""
+    at least half the footprint of a pixel at the median depth. ``thin``: add points on the masks'
+    structures under 3 px wide (:func:`.thin.thin_points`), which the erosion would delete."""
     T = views.T_E_C if T_E_C is None else T_E_C
     K = views.intrinsics.K
     pts, cols, zs = [], [], []
@@ -86,4 +93,17 @@ def fused_cloud(views: Views, T_E_C: np.ndarray | None = None, max_points: int =
     footprint = float(np.median(np.concatenate(zs))) / float(np.sqrt(K[0, 0] * K[1, 1]))
     voxel = max(hi_v, 0.5 * footprint)
     p, c = voxel_downsample(points, colors, voxel)
-    return InitCloud(p.astype(np.float32), np.clip(c, 0, 1).astype(np.float32), float(voxel), extent, len(points))
+    cloud = InitCloud(p.astype(np.float32), np.clip(c, 0, 1).astype(np.float32), float(voxel), extent, len(points))
+    return with_thin(cloud, views, T) if thin else cloud
+
+
+def with_thin(cloud: InitCloud, views: Views, T_E_C: np.ndarray) -> InitCloud:
+    """``cloud`` with the thin-structure points appended (their initial scale bounded by half a pixel)."""
+    from .thin import thin_points
+
+    tp = thin_points(views, T_E_C, cloud.points.astype(np.float64), covered_radius=0.5 * cloud.voxel)
+    if not len(tp.points):
+        return cloud
+    bound = np.concatenate([np.full(len(cloud.points), np.inf, np.float32), tp.scales])
+    return InitCloud(np.concatenate([cloud.points, tp.points]), np.concatenate([cloud.colors, tp.colors]),
+                     cloud.voxel, cloud.extent, cloud.n_raw, bound, len(tp.points))

@@ -67,11 +67,12 @@ def fit_views(views: Views, rc: ReconstructConfig, splatter: Any, *, seed: int =
               resume: bool = False, T_W_C: np.ndarray | None = None) -> tuple[FitResult, float]:
     """Initialise from depth and fit. Returns (fit result, seconds spent on initialisation)."""
     t0 = time.perf_counter()
-    cloud = fused_cloud(views, max_points=rc.fit.init_max_points)
+    cloud = fused_cloud(views, max_points=rc.fit.init_max_points, thin=rc.fit.init_thin)
     init = GaussianModel.from_cloud(cloud, rc.fit.init_opacity, rc.fit.sh_degree)
     t_init = time.perf_counter() - t0
+    thin = f", {cloud.n_thin} on thin structures" if rc.fit.init_thin else ""
     log.info(f"init: {cloud.n_raw} masked depth points -> {len(init)} Gaussians (voxel {cloud.voxel * 1000:.1f} mm, "
-             f"extent {cloud.extent:.3f} m)")
+             f"extent {cloud.extent:.3f} m{thin})")
     fitter = Fitter(views, splatter, rc, init, cloud.extent, seed=seed, ckpt_path=ckpt_path,
                     R_W_C=None if T_W_C is None else np.asarray(T_W_C)[:3, :3])
     return fitter.run(resume=resume), t_init
