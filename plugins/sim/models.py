@@ -74,6 +74,21 @@ def background_regions(rgb: np.ndarray, bg: np.ndarray, min_area: int) -> list[n
 
 
 # ============================================================================= sim-sam
+def label_regions(mask: np.ndarray, min_area: int) -> list[np.ndarray]:
+    """The regions of one label's pixels (bool (H, W)) that a segmenter of the image would see, each of at
+    least ``min_area`` pixels: pixels with a gap of at most two pixels between them are one region. The
+    labels are point samples (the pixel centre's ray), so a part thinner than a pixel is labelled in dashes
+    where the rays miss it; the image shows it whole (an edge pixel blends what its area covers), and SAM
+    segments the image."""
+    import cv2
+
+    grown = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8))
+    n, comp, _, _ = cv2.connectedComponentsWithStats(grown, connectivity=8)
+    comp[~mask] = 0
+    areas = np.bincount(comp.ravel(), minlength=n)
+    return [comp == i for i in range(1, n) if areas[i] >= min_area]
+
+
 class SimSam(Segmenter):
     """Simulated SAM automatic mask generator: three-level masks from ground-truth labels.
 
@@ -92,7 +107,6 @@ class SimSam(Segmenter):
         return _identity("sim-sam", self.options)
 
     def segment(self, image: ImageInput, prompts: Prompts | None = None) -> MaskSet:
-        import cv2
 
         truth = _need_truth(image, "sim-sam")
         labels = truth.labels
@@ -105,11 +119,9 @@ class SimSam(Segmenter):
         for lab in np.unique(labels):
             if lab == 0:
                 continue
-            n, comp, stats, _ = cv2.connectedComponentsWithStats((labels == lab).astype(np.uint8), connectivity=8)
-            for i in range(1, n):
-                if stats[i, cv2.CC_STAT_AREA] >= o.min_area_px:
-                    parts.append(comp == i)
-                    part_ids.append(int(lab))
+            for region in label_regions(labels == lab, o.min_area_px):
+                parts.append(region)
+                part_ids.append(int(lab))
         subparts: list[np.ndarray] = []
         for m in parts:
             subparts += self._split(image.rgb, m)

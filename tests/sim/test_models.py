@@ -174,3 +174,28 @@ def test_sim_dino_first_component_separates_foreground_mostly(views):
     assert F.shape == (240 // 14, 320 // 14, 384) and F.dtype == np.float32
     noisy = _create("feature_extractor", "sim-dino", seed=3)
     assert sum(separated(noisy, v) for v in views) >= len(views) // 2
+
+
+def test_sim_sam_reports_a_part_labelled_in_dashes_as_one_segment():
+    """A rod thinner than a pixel is labelled in dashes (the centre rays miss it between them): 14 dashes of
+    6 px, each under min_area_px, make one 84 px segment, as the image (which blends it into every pixel
+    it crosses) shows it to SAM; two blocks of one label three pixels apart stay two."""
+    from gautoao_plugins.sim.models import label_regions
+
+    labels = np.zeros((60, 130), np.uint8)
+    labels[30:50, 10:40] = 10  # a body
+    for k in range(14):  # the rod, from the body's corner: dashes of 6 px with one-pixel gaps
+        labels[20 + k // 7, 20 + 7 * k:26 + 7 * k] = 11
+    labels[2:8, 2:30] = 12  # two blocks of one label, a 3 px gap between them: two regions
+    labels[2:8, 33:60] = 12
+    rod = labels == 11
+    import cv2
+
+    n, _, stats, _ = cv2.connectedComponentsWithStats(rod.astype(np.uint8), connectivity=8)
+    assert n - 1 == 14 and stats[1:, cv2.CC_STAT_AREA].max() < 24  # alone, each dash is too small to report
+    assert len(label_regions(rod, 24)) == 1 and label_regions(rod, 24)[0].sum() == rod.sum() == 84
+    assert len(label_regions(labels == 12, 24)) == 2
+    truth = GroundTruth(labels, 0, {0: "background", 10: "body", 11: "rod", 12: "tag"}, "a thing")
+    rgb = np.full((60, 130, 3), 128, np.uint8)
+    masks = _create("segmenter", "sim-sam", strength=0.0).segment(ImageInput(rgb, truth)).levels["part"].masks
+    assert any(np.array_equal(m, rod) for m in masks)
