@@ -34,3 +34,6 @@ class QueryConfig(BaseModel):
         "A query's steps are too small to share across threads."))
     heatmap_views: int = Field(3, ge=0, description="Capture views rendered as relevancy heat maps per task.")
     heatmap_width: int = Field(320, ge=16, description="Width (px) of the heat-map renders (height follows the camera).")
+    eval_sampling: Literal["area", "point"] = Field("area", description=(
+        "How gautoao eval rasterises its maps and its 3D truth's visibility: area = as fitted (antialiased); "
+        "point = classic (no opacity scaling): a sub-pixel part keeps its opacity on its pixel."))

@@ -15,7 +15,8 @@ Protocol (docs/evaluation.md):
   object, as the 3D query does), weighted by their rendered share of each pixel. Both modes
   composite the map over the empty background, whose relevancy is 0: a pixel's relevancy is its
   rendered coverage times that of its rendered feature (LangSplat's scenes cover every pixel; an object rendered alone does not, and unweighted, the
-  faint fringe of its Gaussians would carry full relevancy).
+  faint fringe of its Gaussians would carry full relevancy). ``query.eval_sampling: point`` renders the
+  maps point-sampled, as the labels are (:func:`map_splatter`).
 * mIoU and localisation accuracy follow :func:`gautoao_core.query.relevancy.evaluate_view`
   (smoothing, min-max normalisation, threshold 0.7, argmax inside a GT box); both in percent.
 * 3D IoU over Gaussians: each Gaussian gets the GT label its centre projects onto, by majority over
@@ -31,6 +32,7 @@ Protocol (docs/evaluation.md):
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -139,8 +141,26 @@ def render_in_box(sc: SceneContext, channels: np.ndarray, view: np.ndarray, Kr: 
     return img, alpha
 
 
-def gaussian_labels(sc: SceneContext, cap: Capture, views: list[int], tol_m: float = 0.01) -> np.ndarray:
-    """GT label per Gaussian (-1 = never seen): majority over ``views`` of the label under its centre."""
+#: The rasteriser of ``query.eval_sampling: point``: the original 3DGS (a 0.3 px^2 low-pass, opacities as fitted).
+def map_splatter(sc: SceneContext, registry: Any, ref: Any, sampling: str) -> Any:
+    """The splatter the evaluation renders its relevancy maps with. ``area``: the scene's own (antialiased:
+    a Gaussian's opacity is scaled by the share of the pixel-sized low-pass it fills, right for colour, which
+    the camera integrates over the pixel). ``point``: the same low-pass without that scaling (classic), so a
+    Gaussian thinner than a pixel keeps its opacity on the pixel it crosses; the labels are point samples
+    (one ray per pixel centre), which give a part thinner than a pixel every pixel it crosses. A scene fitted
+    classic, or a splatter without these options: its own."""
+    from ..reconstruct.scene import rasterizer_of
+
+    have = rasterizer_of(sc.splatter)
+    if sampling == "area" or have is None or have.rasterize_mode == "classic":
+        return sc.splatter
+    return registry.create(ref.kind, ref.plugin, sc.splatter.options.model_copy(update={"rasterize_mode": "classic"}))
+
+
+def gaussian_labels(sc: SceneContext, cap: Capture, views: list[int], tol_m: float = 0.01,
+                    splatter: Any = None) -> np.ndarray:
+    """GT label per Gaussian (-1 = never seen): majority over ``views`` of the label under its centre, where
+    the render with ``splatter`` (default the scene's; :func:`map_splatter`) shows it there."""
     Kr = raster_K(sc.K)  # the splatter's pixel convention
     n = len(sc.scene)
     votes: dict[int, np.ndarray] = {}
@@ -151,7 +171,7 @@ def gaussian_labels(sc: SceneContext, cap: Capture, views: list[int], tol_m: flo
             continue
         lab = _resize_labels(lab, sc.width, sc.height)
         view = np.linalg.inv(sc.T_E_C[i])
-        _, depth, alpha = render_channels(sc.splatter, sc.scene, ones, view, Kr, sc.width, sc.height)
+        _, depth, alpha = render_channels(splatter or sc.splatter, sc.scene, ones, view, Kr, sc.width, sc.height)
         pc = sc.scene.means @ view[:3, :3].T + view[:3, 3]
         z = pc[:, 2]
         ok = z > 1e-3
@@ -191,8 +211,9 @@ class TaskEval:
 
 
 def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phrase: str, task: str, part: str,
-                  cfg: QueryConfig, mode: str, g_labels: np.ndarray | None) -> TaskEval:
-    """Scores of one (task, mode) over the held-out ``views``."""
+                  cfg: QueryConfig, mode: str, g_labels: np.ndarray | None, map_splatter: Any = None) -> TaskEval:
+    """Scores of one (task, mode) over the held-out ``views``; the maps rendered with ``map_splatter``
+    (default: the scene's splatter; :func:`map_splatter`)."""
     Kr = raster_K(sc.K)  # the splatter's pixel convention
     ids = part_ids(cap.ground_truth or GroundTruthInfo(), part)
     res = run_query(sc, object_phrase, part, cfg, mode=mode)
@@ -204,6 +225,7 @@ def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phras
     radius = scaled_majority_radius(sc.width)
     out = TaskEval(task, part, mode, confidence=dict(res.info.get("confidence") or {}))
     levels = ["subpart", "part", "whole"] if mode == "langsplat" else [res.level]
+    msc = sc if map_splatter is None else dataclasses.replace(sc, splatter=map_splatter)
     for i in views:
         lab = cap.load_labels(i)
         if lab is None:
@@ -220,11 +242,11 @@ def evaluate_task(sc: SceneContext, cap: Capture, views: list[int], object_phras
                 ind[res.object_set] = 1
                 f = np.zeros_like(feats)
                 f[res.object_set] = feats[res.object_set]
-                img, _ = render_in_box(sc, np.concatenate([f, ind], 1), view, Kr, keep=res.object_set)
+                img, _ = render_in_box(msc, np.concatenate([f, ind], 1), view, Kr, keep=res.object_set)
                 # coverage by the object set: outside it, and over the empty background, relevancy is 0
                 maps.append(normalise_inside(relevancy(img[..., :-1], q, neg, alternatives=alt), np.clip(img[..., -1], 0, 1)))
             else:
-                img, alpha = render_in_box(sc, feats, view, Kr)
+                img, alpha = render_in_box(msc, feats, view, Kr)
                 # composited over the empty background (relevancy 0): a faint Gaussian fringe carries
                 # the full direction of its feature, so unweighted it would light up beyond the object
                 maps.append(relevancy(img, q, neg) * np.clip(alpha, 0, 1))
@@ -334,11 +356,12 @@ def evaluate_run(run_dir: Path, cfg: Any, registry: Any, views: list[int], modes
     part_class = info.klass or UNCLASSED
     train = [i for i in range(len(cap)) if i not in set(views)]
     pick = [train[k] for k in np.unique(np.linspace(0, len(train) - 1, min(label_views, len(train))).round().astype(int))]
-    g_labels = gaussian_labels(sc, cap, pick)
+    splat = map_splatter(sc, registry, cfg.reconstruct.splatter, cfg.query.eval_sampling)
+    g_labels = gaussian_labels(sc, cap, pick, splatter=splat)
     out: dict[str, list[TaskEval]] = {m: [] for m in modes}
     for t in info.tasks:
         for m in modes:
-            out[m].append(evaluate_task(sc, cap, views, phrase, t.task, t.part, cfg.query, m, g_labels))
+            out[m].append(evaluate_task(sc, cap, views, phrase, t.task, t.part, cfg.query, m, g_labels, splat))
             out[m][-1].part_class = part_class
     return out
 
