@@ -104,7 +104,8 @@ class SimSam(Segmenter):
         self.options = options
 
     def identity(self) -> str:
-        return _identity("sim-sam", self.options)
+        # "/2": label regions join dashes (label_regions); masks cached under the old identity are not reused
+        return _identity("sim-sam/2", self.options)
 
     def segment(self, image: ImageInput, prompts: Prompts | None = None) -> MaskSet:
 
