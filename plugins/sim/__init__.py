@@ -129,6 +129,9 @@ class SimSamOptions(PluginOptions):
     min_area_px: int = Field(24, ge=1, description="Segments smaller than this many pixels are not reported (not a corruption).")
     subpart_px: int = Field(900, ge=16, description="Parts larger than this are split into pieces of about this many pixels at the subpart level.")
     bg_min_area_frac: float = Field(0.004, ge=0, le=1, description="Background regions smaller than this share of the image are not reported.")
+    join_dashes: bool = Field(False, description=(
+        "A label's pixels with gaps of at most 2 px between them are one part region: a part under a pixel wide, "
+        "labelled in dashes by the centre rays, is reported whole."))
 
 
 class SimClipOptions(PluginOptions):

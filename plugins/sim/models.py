@@ -74,15 +74,15 @@ def background_regions(rgb: np.ndarray, bg: np.ndarray, min_area: int) -> list[n
 
 
 # ============================================================================= sim-sam
-def label_regions(mask: np.ndarray, min_area: int) -> list[np.ndarray]:
-    """The regions of one label's pixels (bool (H, W)) that a segmenter of the image would see, each of at
-    least ``min_area`` pixels: pixels with a gap of at most two pixels between them are one region. The
-    labels are point samples (the pixel centre's ray), so a part thinner than a pixel is labelled in dashes
-    where the rays miss it; the image shows it whole (an edge pixel blends what its area covers), and SAM
-    segments the image."""
+def label_regions(mask: np.ndarray, min_area: int, join_dashes: bool = False) -> list[np.ndarray]:
+    """The regions of one label's pixels (bool (H, W)) that the simulated segmenter reports, each of at
+    least ``min_area`` pixels: its connected regions, or with ``join_dashes`` pixels with a gap of at most
+    two pixels between them as one region. The labels are point samples (the pixel centre's ray), so a
+    part thinner than a pixel is labelled in dashes where the rays miss it; the image shows it whole (an
+    edge pixel blends what its area covers), and SAM segments the image."""
     import cv2
 
-    grown = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8))
+    grown = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8)) if join_dashes else mask.astype(np.uint8)
     n, comp, _, _ = cv2.connectedComponentsWithStats(grown, connectivity=8)
     comp[~mask] = 0
     areas = np.bincount(comp.ravel(), minlength=n)
@@ -104,8 +104,7 @@ class SimSam(Segmenter):
         self.options = options
 
     def identity(self) -> str:
-        # "/2": label regions join dashes (label_regions); masks cached under the old identity are not reused
-        return _identity("sim-sam/2", self.options)
+        return _identity("sim-sam", self.options)
 
     def segment(self, image: ImageInput, prompts: Prompts | None = None) -> MaskSet:
 
@@ -120,7 +119,7 @@ class SimSam(Segmenter):
         for lab in np.unique(labels):
             if lab == 0:
                 continue
-            for region in label_regions(labels == lab, o.min_area_px):
+            for region in label_regions(labels == lab, o.min_area_px, o.join_dashes):
                 parts.append(region)
                 part_ids.append(int(lab))
         subparts: list[np.ndarray] = []

@@ -176,7 +176,7 @@ def test_sim_dino_first_component_separates_foreground_mostly(views):
     assert sum(separated(noisy, v) for v in views) >= len(views) // 2
 
 
-def test_sim_sam_reports_a_part_labelled_in_dashes_as_one_segment():
+def test_sim_sam_with_join_dashes_reports_a_part_labelled_in_dashes_as_one_segment():
     """A rod thinner than a pixel is labelled in dashes (the centre rays miss it between them): 14 dashes of
     6 px, each under min_area_px, make one 84 px segment, as the image (which blends it into every pixel
     it crosses) shows it to SAM; two blocks of one label three pixels apart stay two."""
@@ -193,9 +193,13 @@ def test_sim_sam_reports_a_part_labelled_in_dashes_as_one_segment():
 
     n, _, stats, _ = cv2.connectedComponentsWithStats(rod.astype(np.uint8), connectivity=8)
     assert n - 1 == 14 and stats[1:, cv2.CC_STAT_AREA].max() < 24  # alone, each dash is too small to report
-    assert len(label_regions(rod, 24)) == 1 and label_regions(rod, 24)[0].sum() == rod.sum() == 84
-    assert len(label_regions(labels == 12, 24)) == 2
+    assert label_regions(rod, 24) == []  # sim-sam's default: connected regions only
+    joined = label_regions(rod, 24, join_dashes=True)
+    assert len(joined) == 1 and joined[0].sum() == rod.sum() == 84
+    assert len(label_regions(labels == 12, 24, join_dashes=True)) == 2
     truth = GroundTruth(labels, 0, {0: "background", 10: "body", 11: "rod", 12: "tag"}, "a thing")
     rgb = np.full((60, 130, 3), 128, np.uint8)
-    masks = _create("segmenter", "sim-sam", strength=0.0).segment(ImageInput(rgb, truth)).levels["part"].masks
-    assert any(np.array_equal(m, rod) for m in masks)
+    for join in (False, True):
+        sam = _create("segmenter", "sim-sam", strength=0.0, join_dashes=join)
+        masks = sam.segment(ImageInput(rgb, truth)).levels["part"].masks
+        assert any(np.array_equal(m, rod) for m in masks) == join
