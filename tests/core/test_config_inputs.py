@@ -44,7 +44,7 @@ def test_a_binary_file_given_as_config(cli, capsys, tmp_path, content):
     ("seed=18446744073709551616", "seed: Input should be less than"),
     ("name=../../elsewhere", "name: Value error, must be a plain folder name"),
     ("capture.T_W_C=[[1,0,0],[0,1,0],[0,0,1]]", "capture.T_W_C: Value error, expected a 4x4 matrix"),
-    ("capture.T_W_C=[[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,.inf]]", "every entry must be a finite number"),
+    ("capture.T_W_C=[[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,.inf]]", "capture.T_W_C.3.3: inf is not a finite number"),
 ])
 def test_validate_checks_what_run_checks(cli, capsys, tmp_path, cfg, over, words):
     for err in _both(cli, capsys, tmp_path, cfg, over):
