@@ -160,36 +160,54 @@ class Coverage:
         return Coverage(np.concatenate([self.weights, other.weights]), np.concatenate([self.directions, other.directions]))
 
 
+def part_extent(means: np.ndarray) -> tuple[np.ndarray, float]:
+    """Centre (3,) and size (m: twice the 90th-percentile distance from the centre) of Gaussians ``means`` (P, 3)."""
+    centre = means.mean(0)
+    return centre, 2 * float(np.percentile(np.linalg.norm(means - centre, axis=1), 90)) + 1e-4
+
+
+def camera_pixels(means: np.ndarray, T: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pixel coordinates u, v and depth z (each (V, P)) of ``means`` (P, 3) in E seen from the poses ``T``
+    (V, 4, 4; OpenCV axes); u and v are finite behind the camera too (z <= 1e-4 there)."""
+    eyes = T[:, :3, 3]
+    R_cw = np.transpose(T[:, :3, :3], (0, 2, 1))                                 # E -> camera rotations
+    pc = np.einsum("vij,pj->vpi", R_cw, means) - np.einsum("vij,vj->vi", R_cw, eyes)[:, None]
+    z = pc[..., 2]
+    zs = np.where(z > 1e-4, z, 1.0)
+    return K[0, 0] * pc[..., 0] / zs + K[0, 2], K[1, 1] * pc[..., 1] / zs + K[1, 2], z
+
+
+def incidence(T: np.ndarray, means: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """(V, P) |cos| between each Gaussian's normal and the ray from it to each pose's eye, 0 below
+    :data:`MIN_INCIDENCE` (a 3D Gaussian shows both faces)."""
+    rays = T[:, None, :3, 3] - means[None]
+    cos = np.abs(np.einsum("vpi,pi->vp", rays, normals)) / np.maximum(np.linalg.norm(rays, axis=2), 1e-9)
+    return np.where(cos >= MIN_INCIDENCE, cos, 0.0)
+
+
+def resolution(T: np.ndarray, K: np.ndarray, centre: np.ndarray, size: float) -> np.ndarray:
+    """(V,) min(1, pixels across a part of ``size`` at ``centre`` / :data:`FULL_RESOLUTION_PX`) per pose."""
+    px = K[0, 0] * size / np.maximum(np.linalg.norm(T[:, :3, 3] - centre, axis=1), 1e-6)
+    return np.minimum(1.0, px / FULL_RESOLUTION_PX)
+
+
 def view_coverage(means: np.ndarray, normals: np.ndarray, T_E_C: np.ndarray, K: np.ndarray, width: int,
                   height: int) -> Coverage:
     """How well each camera pose ``T_E_C`` (V, 4, 4; OpenCV axes) sees the Gaussians at ``means``
     (P, 3) with ``normals`` (P, 3), for intrinsics K at (width, height).
 
     A view's weight is the mean over the Gaussians of [in front of the camera and inside the image]
-    x incidence (|cos| between normal and ray, 0 below :data:`MIN_INCIDENCE`: a 3D Gaussian shows
-    both faces), times min(1, pixels across the part / :data:`FULL_RESOLUTION_PX`). Occlusion is
-    not modelled (no render): the gripper may hide a part that a view counts as seen."""
+    x :func:`incidence`, times :func:`resolution`. Occlusion is not modelled (no render): the gripper
+    may hide a part that a view counts as seen (:mod:`.views_evidence` models it)."""
     T = np.asarray(T_E_C, np.float64).reshape(-1, 4, 4)
     if len(means) == 0 or len(T) == 0:
         return Coverage(np.zeros(len(T)), np.zeros((len(T), 3)))
-    centre = means.mean(0)
-    size = 2 * float(np.percentile(np.linalg.norm(means - centre, axis=1), 90)) + 1e-4
-    eyes = T[:, :3, 3]
-    R_cw = np.transpose(T[:, :3, :3], (0, 2, 1))                                 # E -> camera rotations
-    pc = np.einsum("vij,pj->vpi", R_cw, means) - np.einsum("vij,vj->vi", R_cw, eyes)[:, None]
-    z = pc[..., 2]
-    zs = np.where(z > 1e-4, z, 1.0)
-    u = K[0, 0] * pc[..., 0] / zs + K[0, 2]
-    v = K[1, 1] * pc[..., 1] / zs + K[1, 2]
+    centre, size = part_extent(means)
+    u, v, z = camera_pixels(means, T, K)
     inside = (z > 1e-4) & (u >= 0) & (u < width) & (v >= 0) & (v < height)
-    rays = eyes[:, None] - means[None]
-    dist = np.linalg.norm(rays, axis=2)
-    cos = np.abs(np.einsum("vpi,pi->vp", rays, normals)) / np.maximum(dist, 1e-9)
-    inc = np.where(cos >= MIN_INCIDENCE, cos, 0.0)
-    d_centre = np.linalg.norm(eyes - centre, axis=1)
-    px = K[0, 0] * size / np.maximum(d_centre, 1e-6)
-    weights = (inside * inc).mean(1) * np.minimum(1.0, px / FULL_RESOLUTION_PX)
-    dirs = (eyes - centre) / np.maximum(d_centre, 1e-9)[:, None]
+    weights = (inside * incidence(T, means, normals)).mean(1) * resolution(T, K, centre, size)
+    d_centre = np.linalg.norm(T[:, :3, 3] - centre, axis=1)
+    dirs = (T[:, :3, 3] - centre) / np.maximum(d_centre, 1e-9)[:, None]
     return Coverage(weights, dirs)
 
 

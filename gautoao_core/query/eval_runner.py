@@ -88,13 +88,13 @@ def _evaluate(job: _Job) -> dict[str, list[TaskEval]]:
 FIT_KEYS = ("seed", "preprocess", "reconstruct")
 
 
-def _fit_options(data: dict[str, Any], registry: Any) -> dict[str, Any]:
-    """The :data:`FIT_KEYS` of config ``data`` as the reconstruct stage resolves them: options added
-    since a run wrote its config.yaml take their defaults, as in a config that does not name them."""
-    from ..config import load_config, resolve, to_dict
+def _fit_options(cfg: Any, registry: Any) -> dict[str, Any]:
+    """The :data:`FIT_KEYS` of ``cfg`` (a loaded RunConfig) as the reconstruct stage resolves them:
+    options added since a run wrote its config.yaml take their defaults, as in a config that does not
+    name them."""
+    from ..config import resolve, to_dict
 
-    cfg = load_config(data={**data, "stages": ["reconstruct"]})
-    resolve(cfg, registry)
+    resolve(cfg, registry, stages=["reconstruct"])
     full = to_dict(cfg)
     return {key: full.get(key) for key in FIT_KEYS}
 
@@ -133,16 +133,16 @@ def rescore_fitted(cfg_data: dict[str, Any], registry: Any, run_dir: Path, *, ho
     if not (run_dir / "scene" / "meta.json").exists() or not (run_dir / "config.yaml").exists():
         raise GautoaoError(f"eval --rescore: {run_dir} holds no fit (scene/meta.json, config.yaml); {again}")
     then = yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8")) or {}
-    now_fit = _fit_options(cfg_data, registry)
+    cfg = load_config(data={**cfg_data, "stages": ["reconstruct"]})
+    now_fit = _fit_options(cfg, registry)
     try:
-        then_fit = _fit_options(then, registry)
+        then_fit = _fit_options(load_config(data={**then, "stages": ["reconstruct"]}), registry)
     except ConfigError as exc:
         raise GautoaoError(f"eval --rescore: the config.yaml of the fit in {run_dir} does not load with this "
                            f"version ({exc}); {again}") from exc
     for key in FIT_KEYS:
         if now_fit[key] != then_fit[key]:
             raise GautoaoError(f"eval --rescore: the fit in {run_dir} was made with other '{key}' options; {again}")
-    cfg = load_config(data={**cfg_data, "stages": ["reconstruct"]})
     now_input, then_input = str(cfg.capture.input), str((then.get("capture") or {}).get("input"))
     if not _same_capture(run_dir, now_input, then_input):
         raise GautoaoError(f"eval --rescore: the fit in {run_dir} is of another capture than {now_input} (it read "

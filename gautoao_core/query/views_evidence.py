@@ -6,9 +6,8 @@ and no other Gaussian of the scene (the gripper's included) lies in front of it 
 a z-buffer of the scene's Gaussian centres, each widened to its pixel's neighbours so that the
 gaps between centres do not let a hidden surface show through, and a Gaussian counts as seen
 within :data:`DEPTH_TOL_M` of the nearest depth there. What a view tells about a seen Gaussian
-is its incidence (|cos| between the Gaussian's normal and the ray, 0 below
-:data:`~.confidence.MIN_INCIDENCE`) times the view's resolution of the part (pixels across it
-over :data:`~.confidence.FULL_RESOLUTION_PX`, at most 1), as in :func:`~.confidence.view_coverage`.
+is its incidence (:func:`~.confidence.incidence`) times the view's resolution of the part
+(:func:`~.confidence.resolution`), as in :func:`~.confidence.view_coverage`.
 
 A part Gaussian's evidence is the sum of what the views tell about it; the part's known surface
 is the mean over its Gaussians of ``1 - exp(-evidence)`` (one view head-on at full resolution
@@ -21,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .confidence import FULL_RESOLUTION_PX, MIN_INCIDENCE
+from .confidence import camera_pixels, incidence, part_extent, resolution
 
 #: A Gaussian counts as seen within this depth (m) of the nearest one along its pixel (the
 #: evaluation's visibility tolerance, query/evaluate.py ``gaussian_labels``).
@@ -38,15 +37,6 @@ def _nearest_depth(u: np.ndarray, v: np.ndarray, z: np.ndarray, width: int, heig
                    for dy in (-1, 0, 1) for dx in (-1, 0, 1)], axis=0)
 
 
-def _project(points: np.ndarray, T_E_C: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pixel coordinates (u, v) and depth z of ``points`` (P, 3) in E seen from ``T_E_C`` (4, 4)."""
-    R_cw = T_E_C[:3, :3].T
-    pc = points @ R_cw.T - R_cw @ T_E_C[:3, 3]
-    z = pc[:, 2]
-    zs = np.where(z > 1e-4, z, 1.0)
-    return K[0, 0] * pc[:, 0] / zs + K[0, 2], K[1, 1] * pc[:, 1] / zs + K[1, 2], z
-
-
 def surface_evidence(means: np.ndarray, normals: np.ndarray, part: np.ndarray, T_E_C: np.ndarray, K: np.ndarray,
                      width: int, height: int) -> np.ndarray:
     """(V, P) what each view ``T_E_C`` (V, 4, 4; OpenCV axes) tells about each part Gaussian:
@@ -58,20 +48,17 @@ def surface_evidence(means: np.ndarray, normals: np.ndarray, part: np.ndarray, T
     if len(part) == 0:
         return out
     pm = means[part]
-    centre = pm.mean(0)
-    size = 2 * float(np.percentile(np.linalg.norm(pm - centre, axis=1), 90)) + 1e-4
-    for k, view in enumerate(T):
-        u, v, z = _project(means, view, K)
+    centre, size = part_extent(pm)
+    terms = incidence(T, pm, normals[part]) * resolution(T, K, centre, size)[:, None]
+    for k in range(len(T)):  # one view at a time: the z-buffer projects every Gaussian of the scene
+        u, v, z = (a[0] for a in camera_pixels(means, T[k:k + 1], K))
         ui, vi = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
         inside = (z > 1e-4) & (ui >= 0) & (ui < width) & (vi >= 0) & (vi < height)
         nearest = _nearest_depth(ui[inside], vi[inside], z[inside], width, height)
         pu, pv, pz, pin = ui[part], vi[part], z[part], inside[part]
         seen = np.zeros(len(part), bool)
         seen[pin] = pz[pin] <= nearest[pv[pin], pu[pin]] + DEPTH_TOL_M
-        ray = view[:3, 3] - pm
-        cos = np.abs(np.einsum("pi,pi->p", ray, normals[part])) / np.maximum(np.linalg.norm(ray, axis=1), 1e-9)
-        resolution = min(1.0, K[0, 0] * size / max(float(np.linalg.norm(view[:3, 3] - centre)), 1e-6) / FULL_RESOLUTION_PX)
-        out[k] = seen * np.where(cos >= MIN_INCIDENCE, cos, 0.0) * resolution
+        out[k] = seen * terms[k]
     return out
 
 
