@@ -30,6 +30,8 @@ def frame(height: int = 480, width: int = 640, seed: int = 0) -> np.ndarray:
 #: the SAM encoders --sam offers (keys of gautoao_plugins.models.hf_bench.SAM_ARCHS; kept here so
 #: the CLI parser is built without importing the hf extra)
 SAM_CHOICES = ("vit-b", "slimsam-50", "slimsam-77")
+#: hf-sam's ``attention`` values
+SAM_ATTENTION = ("auto", "blocked", "transformers")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -38,12 +40,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="SAM image encoder to build: vit-b (SAM ViT-B, the quality choice), slimsam-50 or "
                              "slimsam-77 (SlimSAM, SAM ViT-B pruned to half / a quarter of its width: the speed "
                              "choices); default vit-b")
+    parser.add_argument("--sam-attention", choices=SAM_ATTENTION, default="auto",
+                        help="hf-sam's attention option for the encoder: auto (blocked on the CPU), blocked or "
+                             "transformers; default auto")
 
 
 def run(json: bool = False, quick: bool = False, n_masks: int = 120, points_per_side: int = 32,
-        sam: str = "vit-b") -> list[dict]:
+        sam: str = "vit-b", sam_attention: str = "auto") -> list[dict]:
     """Time one frame per device; ``quick``: tiny models, 4x4 grid, 6 masks (a smoke run); ``sam``:
-    the SAM encoder (one of :data:`SAM_CHOICES`)."""
+    the SAM encoder (one of :data:`SAM_CHOICES`); ``sam_attention``: hf-sam's ``attention``."""
     try:
         import torch
 
@@ -60,12 +65,13 @@ def run(json: bool = False, quick: bool = False, n_masks: int = 120, points_per_
     devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
     rows: list[dict] = []
     for device in devices:
-        clip, dino, seg = hf_bench.build(quick, device, AmgOptions(points_per_side=points_per_side), sam)
+        clip, dino, seg = hf_bench.build(quick, device, AmgOptions(points_per_side=points_per_side), sam, sam_attention)
         t = hf_bench.bench_frame(image, masks, clip, dino, seg)
         for suffix in ("", "_cpu"):
             t["prompted_total" + suffix] = sum(t[k + suffix] for k in ("sam_embed", "sam_prompted", "clip_3_masks", "dino"))
             t["automatic_total" + suffix] = sum(t[k + suffix] for k in ("sam_embed", "sam_amg", "clip_masks", "dino"))
         rows.append({"benchmark": "models", "device": device, "sam": sam, "sam_checkpoint": hf_bench.SAM_ARCHS[sam][0],
+                     "sam_attention": sam_attention,
                      "size": "640x480", "quick": quick, "n_masks": n_masks,
                      "points_per_side": points_per_side, "cpus": os.cpu_count(),
                      "torch_threads": torch.get_num_threads(), "load_avg_1m": round(os.getloadavg()[0], 2),
@@ -76,7 +82,7 @@ def run(json: bool = False, quick: bool = False, n_masks: int = 120, points_per_
         print(f"{'stage (s/frame)':<18}" + "".join(f"{r['device'] + ' wall':>11}{'CPU':>9}" for r in rows))
         for k in keys:
             print(f"{k:<18}" + "".join(f"{r[k]:>11.3f}{r[k + '_cpu']:>9.3f}" for r in rows))
-        print(f"SAM encoder: {sam} ({rows[0]['sam_checkpoint']} sizes); masks for CLIP: {n_masks}; AMG grid {points_per_side}x{points_per_side}; AMG masks kept "
+        print(f"SAM encoder: {sam} ({rows[0]['sam_checkpoint']} sizes, attention {sam_attention}); masks for CLIP: {n_masks}; AMG grid {points_per_side}x{points_per_side}; AMG masks kept "
               f"(random weights): {', '.join(str(int(r['amg_masks_kept'])) for r in rows)}; "
               f"load average {rows[0]['load_avg_1m']} on {rows[0]['cpus']} CPUs")
     return rows

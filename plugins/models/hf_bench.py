@@ -78,21 +78,38 @@ def real_configs(quick: bool = False, sam: str = "vit-b") -> dict[str, Any]:
     }
 
 
-def build(quick: bool = False, device: str = "cpu", amg: AmgOptions | None = None, sam_arch: str = "vit-b"):
+def spread_weights(model: Any) -> Any:
+    """Random weights of a realistic scale: normal with std 1/sqrt(fan-in) for every matrix and
+    kernel (layer norms and biases as initialised). transformers' SAM initialiser uses std 1e-10,
+    whose activations (about 1e-19) are nothing like a trained model's."""
+    import torch
+
+    with torch.no_grad():
+        for name, param in model.named_parameters():
+            if param.ndim > 1 and "layer_norm" not in name:
+                param.normal_(0.0, 1.0 / param[0].numel() ** 0.5)
+    return model
+
+
+def build(quick: bool = False, device: str = "cpu", amg: AmgOptions | None = None, sam_arch: str = "vit-b",
+          sam_attention: str = "auto"):
     """(hf-clip extractor, hf-dino extractor, hf-sam segmenter) on random weights of the real sizes
-    (``sam_arch``: a key of :data:`SAM_ARCHS`)."""
+    (``sam_arch``: a key of :data:`SAM_ARCHS`; ``sam_attention``: hf-sam's ``attention`` option)."""
     import torch
     import transformers as tf
 
     from .hf_clip import HfClipExtractor
     from .hf_dino import HfDinoExtractor
     from .hf_sam import HfSamSegmenter
+    from .sam_attention import use_blocked_attention
 
     cfg = real_configs(quick, sam_arch)
     torch.manual_seed(0)
     clip = tf.CLIPModel(cfg["clip"]).eval().to(device)
     dino = tf.Dinov2Model(cfg["dino"]).eval().to(device)
-    sam = tf.SamModel(cfg["sam"]).eval().to(device)
+    sam = spread_weights(tf.SamModel(cfg["sam"])).eval().to(device)
+    if sam_attention == "blocked" or (sam_attention == "auto" and device == "cpu"):
+        use_blocked_attention(sam)
     return (HfClipExtractor(clip, None, cfg["clip"].vision_config.image_size, device=device),
             HfDinoExtractor(dino, 56 if quick else 448, device), HfSamSegmenter(sam, amg, device))
 

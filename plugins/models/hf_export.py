@@ -135,7 +135,8 @@ def export_hf_sam(opt: Any, out: Path) -> dict[str, Path]:
 
     from .hf_sam import make_hf_sam
 
-    seg = make_hf_sam(opt.model_copy(update={"device": "cpu", "dtype": "fp32"}))
+    # transformers' attention: the exported graph is its plain one, which ONNX Runtime optimises itself
+    seg = make_hf_sam(opt.model_copy(update={"device": "cpu", "dtype": "fp32", "attention": "transformers"}))
     m = seg.model
     encoder = _module(torch, {"forward": lambda image: m.get_image_embeddings(image)})
     encoder.add_module("m", m)

@@ -5,7 +5,8 @@ image); the mask decoder is then prompted by the point grid of the three-level a
 generator in :mod:`gautoao_core.masks` (``amg.points_per_batch`` prompts per decoder call), or by
 the given points / box. Pre- and post-processing are those of :mod:`.sam` (resize the longer side
 to the encoder size, pixel mean/std, zero padding; logits upsampled, cropped and resized back),
-which are also what transformers' SamProcessor does.
+which are also what transformers' SamProcessor does. On the CPU the image encoder's attention runs
+through :mod:`.sam_attention` (option ``attention``).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from gautoao_core.masks import AmgOptions
 
 from . import HfSamOptions, hf
 from .sam import SAM_PIXEL_MEAN, SAM_PIXEL_STD, _SamSegmenter, sam_input, upscale_logits
+from .sam_attention import use_blocked_attention
 
 PLUGIN = "hf-sam"
 KINDS = {"sam": "SamModel"}
@@ -65,6 +67,8 @@ class HfSamSegmenter(_SamSegmenter):
 
 def make_hf_sam(opt: HfSamOptions) -> HfSamSegmenter:
     model, folder, device = hf.load_model(PLUGIN, opt, KINDS)
+    if opt.attention == "blocked" or (opt.attention == "auto" and device == "cpu"):
+        use_blocked_attention(model)
     pre = hf.preprocessor_config(folder)
     # the processor stores mean/std on the 0-1 scale; SAM's pixel statistics are on 0-255
     mean = [255.0 * v for v in pre["image_mean"]] if "image_mean" in pre else SAM_PIXEL_MEAN

@@ -58,9 +58,12 @@ def test_bench_models_sam_option_reaches_run(monkeypatch, capsys):
     import gautoao_plugins.models.benchmark as bench
 
     seen = {}
-    monkeypatch.setattr(bench, "run", lambda json=False, quick=False, sam="vit-b": seen.update(sam=sam, quick=quick) or [])
+    monkeypatch.setattr(bench, "run", lambda json=False, quick=False, sam="vit-b", sam_attention="auto":
+                        seen.update(sam=sam, quick=quick, sam_attention=sam_attention) or [])
     assert main(["bench", "models", "--quick", "--sam", "slimsam-77"]) == 0
-    assert seen == {"sam": "slimsam-77", "quick": True}
+    assert seen == {"sam": "slimsam-77", "quick": True, "sam_attention": "auto"}
+    assert main(["bench", "models", "--quick", "--sam-attention", "transformers"]) == 0
+    assert seen["sam_attention"] == "transformers"
     assert set(bench.SAM_CHOICES) == set(__import__("gautoao_plugins.models.hf_bench", fromlist=["x"]).SAM_ARCHS)
     with pytest.raises(SystemExit):
         main(["bench", "models", "--sam", "vit-h"])
