@@ -45,17 +45,19 @@ def relpos_attention(q: Any, k: Any, v: Any, rel_h: Any, rel_w: Any, block_eleme
     else:
         heads, rows = 1, max(1, block_elements // (w * N))
     kt = k.transpose(1, 2)
-    out = v.new_empty(B, N, v.shape[-1])
+    # no writes into views of other tensors: a traced copy (torch.onnx, torch.jit) keeps every step
+    chunks = []
     for b0 in range(0, B, heads):
         b1 = min(b0 + heads, B)
+        blocks = []
         for y0 in range(0, h, rows):
             y1 = min(y0 + rows, h)
-            logits = torch.bmm(q[b0:b1, y0 * w:y1 * w], kt[b0:b1])
-            grid = logits.view(b1 - b0, y1 - y0, w, h, w)
-            grid.add_(rel_h[b0:b1, y0:y1, :, :, None]).add_(rel_w[b0:b1, y0:y1, :, None, :])
-            probs = torch.softmax(logits, -1, dtype=torch.float32).to(v.dtype)
-            out[b0:b1, y0 * w:y1 * w] = torch.bmm(probs, v[b0:b1])
-    return out
+            grid = torch.bmm(q[b0:b1, y0 * w:y1 * w], kt[b0:b1]).view(b1 - b0, y1 - y0, w, h, w)
+            grid = grid.add_(rel_h[b0:b1, y0:y1, :, :, None]).add_(rel_w[b0:b1, y0:y1, :, None, :])
+            probs = torch.softmax(grid.view(b1 - b0, (y1 - y0) * w, N), -1, dtype=torch.float32).to(v.dtype)
+            blocks.append(torch.bmm(probs, v[b0:b1]))
+        chunks.append(torch.cat(blocks, 1) if len(blocks) > 1 else blocks[0])
+    return torch.cat(chunks, 0) if len(chunks) > 1 else chunks[0]
 
 
 def _blocked_forward(self: Any, hidden_states: Any, output_attentions: Any = None) -> tuple[Any, None]:

@@ -4,6 +4,7 @@ computation and against transformers' SamVisionAttention on the tiny checkpoint.
 from __future__ import annotations
 
 import logging
+import warnings
 
 import numpy as np
 import pytest
@@ -87,3 +88,25 @@ def test_hf_sam_attention_option(attention, switched, hf_sam_dir, models_registr
     other = models_registry.create("segmenter", "hf-sam", {"model": str(hf_sam_dir), "attention": "transformers"})
     np.testing.assert_allclose(seg.embedding(rgb).numpy(), other.embedding(rgb).numpy(), rtol=1e-5, atol=1e-5)
     assert seg.identity() != other.identity() or not switched  # the option is part of the per-frame cache key
+
+
+def test_a_traced_copy_keeps_the_bias(tmp_path):
+    """torch.onnx's tracer drops in-place writes into views; the blocks must not rely on them."""
+    import onnxruntime as ort
+
+    class Attention(torch.nn.Module):
+        def forward(self, q, k, v, rel_h, rel_w):
+            return relpos_attention(q, k, v, rel_h, rel_w, 70)
+
+    g = torch.Generator().manual_seed(1)
+    B, h, w = 2, 5, 7
+    args = (torch.randn(B, h * w, 8, generator=g), torch.randn(B, h * w, 8, generator=g),
+            torch.randn(B, h * w, 6, generator=g), torch.randn(B, h, w, h, generator=g),
+            torch.randn(B, h, w, w, generator=g))
+    path = tmp_path / "attention.onnx"
+    with warnings.catch_warnings():  # the legacy exporter's deprecation and tracer warnings
+        warnings.simplefilter("ignore")
+        torch.onnx.export(Attention(), args, str(path), opset_version=17, dynamo=False)
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    got = session.run(None, {i.name: a.numpy() for i, a in zip(session.get_inputs(), args, strict=True)})[0]
+    np.testing.assert_allclose(got, _plain(*args).numpy(), rtol=1e-5, atol=1e-5)
