@@ -16,7 +16,7 @@ import os
 
 import numpy as np
 
-from gautoao_core.errors import MissingDependencyError
+from gautoao_core.errors import ConfigError, MissingDependencyError
 
 
 def frame(height: int = 480, width: int = 640, seed: int = 0) -> np.ndarray:
@@ -40,15 +40,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="SAM image encoder to build: vit-b (SAM ViT-B, the quality choice), slimsam-50 or "
                              "slimsam-77 (SlimSAM, SAM ViT-B pruned to half / a quarter of its width: the speed "
                              "choices); default vit-b")
+    parser.add_argument("--device", choices=("all", "cpu", "cuda"), default="all",
+                        help="where to time the frame: all (the CPU, and the GPU when torch sees one), cpu or cuda; "
+                             "default all")
     parser.add_argument("--sam-attention", choices=SAM_ATTENTION, default="auto",
                         help="hf-sam's attention option for the encoder: auto (blocked on the CPU), blocked or "
                              "transformers; default auto")
 
 
 def run(json: bool = False, quick: bool = False, n_masks: int = 120, points_per_side: int = 32,
-        sam: str = "vit-b", sam_attention: str = "auto") -> list[dict]:
+        sam: str = "vit-b", sam_attention: str = "auto", device: str = "all") -> list[dict]:
     """Time one frame per device; ``quick``: tiny models, 4x4 grid, 6 masks (a smoke run); ``sam``:
-    the SAM encoder (one of :data:`SAM_CHOICES`); ``sam_attention``: hf-sam's ``attention``."""
+    the SAM encoder (one of :data:`SAM_CHOICES`); ``sam_attention``: hf-sam's ``attention``;
+    ``device``: ``all`` (the CPU, and CUDA when torch sees a GPU), ``cpu`` or ``cuda``."""
     try:
         import torch
 
@@ -62,15 +66,19 @@ def run(json: bool = False, quick: bool = False, n_masks: int = 120, points_per_
         n_masks, points_per_side = 6, 4
     image = frame()
     masks, _ = synthetic_masks(n_masks, *image.shape[:2])
-    devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ConfigError("bench models --device cuda: torch sees no CUDA GPU; use --device cpu (or all)")
+    if device not in ("all", "cpu", "cuda"):
+        raise ConfigError(f"bench models: unknown device '{device}'; choose all, cpu or cuda")
+    devices = {"all": ["cpu"] + (["cuda"] if torch.cuda.is_available() else []), "cpu": ["cpu"], "cuda": ["cuda"]}[device]
     rows: list[dict] = []
-    for device in devices:
-        clip, dino, seg = hf_bench.build(quick, device, AmgOptions(points_per_side=points_per_side), sam, sam_attention)
-        t = hf_bench.bench_frame(image, masks, clip, dino, seg)
+    for dev in devices:
+        clip, dino, seg = hf_bench.build(quick, dev, AmgOptions(points_per_side=points_per_side), sam, sam_attention)
+        t = hf_bench.bench_frame(image, masks, clip, dino, seg, sync=torch.cuda.synchronize if dev == "cuda" else None)
         for suffix in ("", "_cpu"):
             t["prompted_total" + suffix] = sum(t[k + suffix] for k in ("sam_embed", "sam_prompted", "clip_3_masks", "dino"))
             t["automatic_total" + suffix] = sum(t[k + suffix] for k in ("sam_embed", "sam_amg", "clip_masks", "dino"))
-        rows.append({"benchmark": "models", "device": device, "sam": sam, "sam_checkpoint": hf_bench.SAM_ARCHS[sam][0],
+        rows.append({"benchmark": "models", "device": dev, "sam": sam, "sam_checkpoint": hf_bench.SAM_ARCHS[sam][0],
                      "sam_attention": sam_attention,
                      "size": "640x480", "quick": quick, "n_masks": n_masks,
                      "points_per_side": points_per_side, "cpus": os.cpu_count(),

@@ -23,6 +23,7 @@ threads on otherwise idle cores the wall time is about the CPU time divided by t
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -114,8 +115,11 @@ def build(quick: bool = False, device: str = "cpu", amg: AmgOptions | None = Non
             HfDinoExtractor(dino, 56 if quick else 448, device), HfSamSegmenter(sam, amg, device))
 
 
-def bench_frame(image: np.ndarray, masks: np.ndarray, clip: Any, dino: Any, sam: Any, amg: bool = True) -> dict[str, float]:
-    """Seconds of each stage on one frame (see the module docstring); the models are warmed up first."""
+def bench_frame(image: np.ndarray, masks: np.ndarray, clip: Any, dino: Any, sam: Any, amg: bool = True,
+                sync: Callable[[], None] | None = None) -> dict[str, float]:
+    """Seconds of each stage on one frame (see the module docstring); the models are warmed up first.
+    ``sync`` waits for the device's queued work (``torch.cuda.synchronize`` on a GPU), before and
+    after each stage, so that a stage whose result stays on the device is timed whole."""
     from gautoao_core.masks import generate_masks
 
     h, w = image.shape[:2]
@@ -123,11 +127,16 @@ def bench_frame(image: np.ndarray, masks: np.ndarray, clip: Any, dino: Any, sam:
     small = np.zeros((h, w, 3), np.uint8)
     dino.dense(ImageInput(rgb=small))
     clip.embed_masks(img, masks[:2])
+    sam.embedding(small)  # another image: the frame's own embedding is still computed (and timed) below
     out: dict[str, float] = {}
 
     def timed(name: str, fn) -> Any:
+        if sync is not None:
+            sync()
         c0, t0 = time.process_time(), time.perf_counter()
         res = fn()
+        if sync is not None:
+            sync()
         out[name] = time.perf_counter() - t0
         # CPU seconds of this process: on a busy shared machine the wall time mostly measures the others
         out[f"{name}_cpu"] = time.process_time() - c0

@@ -68,3 +68,31 @@ def test_bench_models_sam_option_reaches_run(monkeypatch, capsys):
     with pytest.raises(SystemExit):
         main(["bench", "models", "--sam", "vit-h"])
     assert "invalid choice" in capsys.readouterr().err
+
+
+def test_bench_models_on_cuda_without_a_gpu_is_refused(capsys):
+    import torch
+
+    if torch.cuda.is_available():  # a GPU machine times it instead (scripts/gpu_check.sh)
+        assert main(["bench", "models", "--quick", "--device", "cuda", "--json"]) == 0
+        return
+    assert main(["bench", "models", "--quick", "--device", "cuda"]) == 2
+    assert "torch sees no CUDA GPU" in capsys.readouterr().err
+
+
+def test_a_device_stage_is_timed_whole():
+    """bench_frame waits for the device before and after each stage (sync), so an embedding that
+    stays on the GPU is not timed as queued work only."""
+    from gautoao_plugins.models import hf_bench
+    from gautoao_plugins.models.benchmark import frame
+
+    from gautoao_core.benchmarks.dedup import synthetic_masks
+    from gautoao_core.masks import AmgOptions
+
+    clip, dino, seg = hf_bench.build(quick=True, amg=AmgOptions(points_per_side=2))
+    image = frame(48, 64)
+    masks, _ = synthetic_masks(3, 48, 64)
+    calls = []
+    out = hf_bench.bench_frame(image, masks, clip, dino, seg, amg=False, sync=lambda: calls.append(1))
+    timed = [k for k in out if not k.endswith("_cpu")]
+    assert len(calls) == 2 * len(timed) and "sam_embed" in timed
