@@ -7,7 +7,7 @@ that bias for all query-key pairs before the softmax; in the four global-attenti
 again, which is most of those layers' CPU time. :func:`relpos_attention` computes the same
 softmax(q k^T + bias) v one block of query rows at a time, adding the two bias terms by
 broadcasting into a block of logits small enough to stay in the CPU's cache. The result equals
-transformers' up to float rounding (tests/models/test_hf_models.py compares them).
+transformers' up to float rounding (tests/models/test_sam_attention.py compares them).
 
 :func:`use_blocked_attention` swaps this in for the ``forward`` of each ``SamVisionAttention``
 of a loaded ``SamModel`` (the module's weights and state dict are untouched); hf-sam does so on
@@ -22,7 +22,7 @@ from typing import Any
 
 log = logging.getLogger(__name__)
 
-#: logits per block (4 MB of float32): one head's 256 query rows against a 64x64 grid of keys
+#: logits per block (4 MB of float32): one head's 256 queries against a 64x64 grid of keys
 BLOCK_ELEMENTS = 1 << 20
 
 _ATTRS = ("qkv", "proj", "num_attention_heads", "scale", "use_rel_pos", "rel_pos_h", "rel_pos_w", "get_rel_pos")
