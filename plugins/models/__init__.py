@@ -97,9 +97,9 @@ class HfDinoOptions(HfOptions):
 
 
 class HfSamOptions(HfOptions):
-    model: str = Field("facebook/sam-vit-base", description="SAM checkpoint: hub id or local folder (recommended: facebook/sam-vit-base; facebook/sam-vit-huge is LangSplat's)")
+    model: str = Field("facebook/sam-vit-base", description="SAM or SAM 2 checkpoint: hub id or local folder (recommended: facebook/sam-vit-base; facebook/sam-vit-huge is LangSplat's)")
     amg: AmgOptions = Field(default_factory=AmgOptions, description="automatic mask generation (used when no prompts are given); amg.points_per_batch is the decoder batch size")
-    attention: Literal["auto", "blocked", "transformers"] = Field("auto", description="image-encoder attention: blocked (position bias added per block of queries, faster on the CPU), transformers (its own), auto (blocked on the CPU, else transformers)")
+    attention: Literal["auto", "blocked", "transformers"] = Field("auto", description="SAM image-encoder attention: blocked (position bias added per block of queries, faster on CPU), transformers (its own), auto (blocked on CPU, else transformers)")
 
 
 @hookimpl

@@ -133,10 +133,13 @@ def hf_sam_decoder_module(model: Any) -> Any:
 def export_hf_sam(opt: Any, out: Path) -> dict[str, Path]:
     import torch
 
-    from .hf_sam import make_hf_sam
+    from .hf_sam import HfSam2Segmenter, make_hf_sam
 
     # transformers' attention: the exported graph is its plain one, which ONNX Runtime optimises itself
     seg = make_hf_sam(opt.model_copy(update={"device": "cpu", "dtype": "fp32", "attention": "transformers"}))
+    if isinstance(seg, HfSam2Segmenter):
+        raise PluginError(f"export-onnx hf-sam: '{opt.model}' is a SAM 2 checkpoint; sam-onnx reads SAM's encoder and "
+                          "decoder signature, so only SAM (SamModel) checkpoints export; run SAM 2 through hf-sam")
     m = seg.model
     encoder = _module(torch, {"forward": lambda image: m.get_image_embeddings(image)})
     encoder.add_module("m", m)

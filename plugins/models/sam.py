@@ -126,11 +126,16 @@ class _SamSegmenter(Segmenter):
             self._cache_emb, self._cache_key = self._embed(rgb), key
         return self._cache_emb
 
+    def prompt_scale(self, height: int, width: int) -> np.ndarray:
+        """float32 (2,) x and y factors from image pixels to the encoder input's pixels: SAM resizes
+        the longer side to ``img_size`` (one factor for both)."""
+        return np.full(2, self.img_size / max(height, width), np.float32)
+
     def mask_decoder(self, rgb: np.ndarray) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
         """The :data:`gautoao_core.masks.MaskDecoder` of this image: one foreground point per prompt."""
         emb = self.embedding(rgb)
         h, w = rgb.shape[:2]
-        scale = self.img_size / max(h, w)
+        scale = self.prompt_scale(h, w)
 
         def decode(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             coords = (np.asarray(points, np.float32) * scale)[:, None, :]
@@ -144,9 +149,9 @@ class _SamSegmenter(Segmenter):
         if prompts is None or (prompts.points is None and prompts.box is None):
             return generate_masks(self.mask_decoder(rgb), h, w, self.amg)
         pts, labels, box = _prompt_arrays(prompts, h, w)
-        scale = self.img_size / max(h, w)
+        scale = self.prompt_scale(h, w)
         logits, iou = self._decode(self.embedding(rgb), (pts * scale)[None], labels[None],
-                                   None if box is None else box * scale, (h, w))
+                                   None if box is None else box * np.tile(scale, 2), (h, w))
         stab = stability_scores(logits, self.amg.mask_threshold, self.amg.stability_offset)
         score = np.clip(stab * iou, 0.0, 1.0).astype(np.float32)
         masks = logits > self.amg.mask_threshold

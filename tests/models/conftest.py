@@ -147,3 +147,11 @@ def hf_sam_dir(tmp_path_factory) -> Path:
     from hf_tiny import save_sam
 
     return save_sam(tmp_path_factory.mktemp("hf_sam"))
+
+
+@pytest.fixture(scope="session")
+def hf_sam2_dir(tmp_path_factory) -> Path:
+    """A tiny Sam2Model checkpoint folder (128x128 input)."""
+    from hf_tiny import save_sam2
+
+    return save_sam2(tmp_path_factory.mktemp("hf_sam2"))
