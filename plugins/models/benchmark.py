@@ -2,7 +2,8 @@
 
 Random weights with the architectures of CLIP ViT-B/16, DINOv2-S/14 and a SAM-family encoder
 (``--sam``: ``vit-b``, SAM ViT-B, the default and the quality choice; ``slimsam-50`` or
-``slimsam-77``, pruned SAM ViT-B, the speed choices; see gautoao_plugins.models.hf_bench), one 640x480 frame, on the CPU (and on the GPU too when torch
+``slimsam-77``, pruned SAM ViT-B, the speed choices; ``sam2-tiny``, ``sam2-small``, ``sam2-base-plus``,
+SAM 2's Hiera encoders; see gautoao_plugins.models.hf_bench), one 640x480 frame, on the CPU (and on the GPU too when torch
 sees one). Two totals: ``prompted`` is what the preprocess stage runs per frame (one SAM
 embedding, the decoder on the projected object centre, CLIP on its three masks, DINO);
 ``automatic`` replaces the prompt by the 32x32-point automatic mask generator and CLIP on
@@ -27,9 +28,9 @@ def frame(height: int = 480, width: int = 640, seed: int = 0) -> np.ndarray:
     return np.clip(127 + 100 * base + rng.normal(0, 10, base.shape), 0, 255).astype(np.uint8)
 
 
-#: the SAM encoders --sam offers (keys of gautoao_plugins.models.hf_bench.SAM_ARCHS; kept here so
+#: the SAM encoders --sam offers (keys of gautoao_plugins.models.hf_bench.SAM_ARCHS and SAM2_ARCHS; kept here so
 #: the CLI parser is built without importing the hf extra)
-SAM_CHOICES = ("vit-b", "slimsam-50", "slimsam-77")
+SAM_CHOICES = ("vit-b", "slimsam-50", "slimsam-77", "sam2-tiny", "sam2-small", "sam2-base-plus")
 #: hf-sam's ``attention`` values
 SAM_ATTENTION = ("auto", "blocked", "transformers")
 
@@ -39,7 +40,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sam", choices=SAM_CHOICES, default="vit-b",
                         help="SAM image encoder to build: vit-b (SAM ViT-B, the quality choice), slimsam-50 or "
                              "slimsam-77 (SlimSAM, SAM ViT-B pruned to half / a quarter of its width: the speed "
-                             "choices); default vit-b")
+                             "choices), sam2-tiny, sam2-small or sam2-base-plus (SAM 2's Hiera-T / S / B+); "
+                             "default vit-b")
     parser.add_argument("--device", choices=("all", "cpu", "cuda"), default="all",
                         help="where to time the frame: all (the CPU, and the GPU when torch sees one), cpu or cuda; "
                              "default all")
@@ -78,7 +80,7 @@ def run(json: bool = False, quick: bool = False, n_masks: int = 120, points_per_
         for suffix in ("", "_cpu"):
             t["prompted_total" + suffix] = sum(t[k + suffix] for k in ("sam_embed", "sam_prompted", "clip_3_masks", "dino"))
             t["automatic_total" + suffix] = sum(t[k + suffix] for k in ("sam_embed", "sam_amg", "clip_masks", "dino"))
-        rows.append({"benchmark": "models", "device": dev, "sam": sam, "sam_checkpoint": hf_bench.SAM_ARCHS[sam][0],
+        rows.append({"benchmark": "models", "device": dev, "sam": sam, "sam_checkpoint": hf_bench.sam_checkpoint(sam),
                      "sam_attention": sam_attention,
                      "size": "640x480", "quick": quick, "n_masks": n_masks,
                      "points_per_side": points_per_side, "cpus": os.cpu_count(),

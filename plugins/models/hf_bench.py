@@ -45,25 +45,65 @@ SAM_ARCHS: dict[str, tuple[str, int, int]] = {
     "slimsam-77": ("nielsr/slimsam-77-uniform", 168, 696),
 }
 
+#: SAM 2 image encoders: name -> (checkpoint whose size it has, Hiera settings beyond transformers'
+#: defaults, which are Hiera-T's). Hiera-T/S/B+ of the SAM 2 release: stages, channels, heads and the
+#: blocks with global attention.
+SAM2_ARCHS: dict[str, tuple[str, dict[str, Any]]] = {
+    "sam2-tiny": ("facebook/sam2-hiera-tiny-hf", {}),
+    "sam2-small": ("facebook/sam2-hiera-small-hf", dict(blocks_per_stage=[1, 2, 11, 2], global_attention_blocks=[7, 10, 13])),
+    "sam2-base-plus": ("facebook/sam2-hiera-base-plus-hf", dict(
+        hidden_size=112, num_attention_heads=2, blocks_per_stage=[2, 3, 16, 3], global_attention_blocks=[12, 16, 20],
+        window_positional_embedding_background_size=[14, 14], embed_dim_per_stage=[112, 224, 448, 896],
+        num_attention_heads_per_stage=[2, 4, 8, 16])),
+}
+
+
+def sam_checkpoint(sam: str) -> str:
+    """The hub id whose sizes the encoder ``sam`` (a key of :data:`SAM_ARCHS` or :data:`SAM2_ARCHS`) has."""
+    return SAM2_ARCHS[sam][0] if sam in SAM2_ARCHS else SAM_ARCHS[sam][0]
+
+
+def _sam2_config(quick: bool, hiera: dict[str, Any]) -> Any:
+    import transformers as tf
+
+    if quick:  # a 128 px Hiera of 16-128 channels (a global block must not open a stage)
+        hiera = dict(hidden_size=16, num_attention_heads=1, image_size=[128, 128], blocks_per_stage=[1, 2, 2, 1],
+                     embed_dim_per_stage=[16, 32, 64, 128], num_attention_heads_per_stage=[1, 1, 2, 2],
+                     window_size_per_stage=[8, 4, 4, 2], global_attention_blocks=[4],
+                     window_positional_embedding_background_size=[2, 2])
+    backbone = tf.Sam2HieraDetConfig(**hiera)
+    size = backbone.image_size[0]
+    vision = dict(backbone_config=backbone, backbone_channel_list=list(reversed(backbone.embed_dim_per_stage)))
+    if quick:
+        s = size // 4
+        vision.update(backbone_feature_sizes=[[s, s], [s // 2, s // 2], [s // 4, s // 4]], fpn_hidden_size=32)
+        return tf.Sam2Config(vision_config=tf.Sam2VisionConfig(**vision),
+                             prompt_encoder_config=dict(hidden_size=32, image_size=size, patch_size=16),
+                             mask_decoder_config=dict(hidden_size=32, num_attention_heads=2, mlp_dim=64, iou_head_hidden_dim=32))
+    return tf.Sam2Config(vision_config=tf.Sam2VisionConfig(**vision))
+
 
 def real_configs(quick: bool = False, sam: str = "vit-b") -> dict[str, Any]:
     """transformers configs of CLIP ViT-B/16, DINOv2-S/14 and the SAM encoder ``sam`` (a key of
-    :data:`SAM_ARCHS`); tiny ones if ``quick`` (whatever ``sam``)."""
+    :data:`SAM_ARCHS`, or of :data:`SAM2_ARCHS` for a SAM 2 config); tiny ones if ``quick``."""
     import transformers as tf
 
-    if sam not in SAM_ARCHS:
-        raise ConfigError(f"bench models: unknown SAM architecture '{sam}'; choose one of {sorted(SAM_ARCHS)}")
-    _, sam_width, sam_mlp = SAM_ARCHS[sam]
+    if sam not in SAM_ARCHS and sam not in SAM2_ARCHS:
+        raise ConfigError(f"bench models: unknown SAM architecture '{sam}'; choose one of "
+                          f"{sorted(SAM_ARCHS) + sorted(SAM2_ARCHS)}")
+    sam2 = _sam2_config(quick, SAM2_ARCHS[sam][1]) if sam in SAM2_ARCHS else None
+    _, sam_width, sam_mlp = SAM_ARCHS.get(sam, SAM_ARCHS["vit-b"])
 
     if quick:
         vit = dict(hidden_size=32, intermediate_size=64, num_hidden_layers=2, num_attention_heads=2)
-        return {"clip": tf.CLIPConfig(vision_config=dict(vit, image_size=32, patch_size=8), text_config=dict(vit), projection_dim=16),
+        cfgs = {"clip": tf.CLIPConfig(vision_config=dict(vit, image_size=32, patch_size=8), text_config=dict(vit), projection_dim=16),
                 "dino": tf.Dinov2Config(**vit, patch_size=14),
                 "sam": tf.SamConfig(vision_config=dict(vit, image_size=128, patch_size=16, output_channels=32, window_size=4,
                                                        global_attn_indexes=[1], num_pos_feats=16, mlp_dim=64),
                                     prompt_encoder_config=dict(hidden_size=32, image_size=128, patch_size=16),
                                     mask_decoder_config=dict(hidden_size=32, num_attention_heads=2, mlp_dim=64))}
-    return {
+        return cfgs if sam2 is None else {**cfgs, "sam": sam2}
+    cfgs = {
         # openai/clip-vit-base-patch16 (text tower built too: it is part of the checkpoint, not timed)
         "clip": tf.CLIPConfig(vision_config=dict(hidden_size=768, intermediate_size=3072, num_hidden_layers=12,
                                                  num_attention_heads=12, image_size=224, patch_size=16),
@@ -77,6 +117,7 @@ def real_configs(quick: bool = False, sam: str = "vit-b") -> dict[str, Any]:
                                                mlp_dim=sam_mlp, global_attn_indexes=[2, 5, 8, 11], window_size=14,
                                                image_size=1024, patch_size=16, output_channels=256)),
     }
+    return cfgs if sam2 is None else {**cfgs, "sam": sam2}
 
 
 def spread_weights(model: Any) -> Any:
@@ -95,24 +136,26 @@ def spread_weights(model: Any) -> Any:
 def build(quick: bool = False, device: str = "cpu", amg: AmgOptions | None = None, sam_arch: str = "vit-b",
           sam_attention: str = "auto"):
     """(hf-clip extractor, hf-dino extractor, hf-sam segmenter) on random weights of the real sizes
-    (``sam_arch``: a key of :data:`SAM_ARCHS`; ``sam_attention``: hf-sam's ``attention`` option)."""
+    (``sam_arch``: a key of :data:`SAM_ARCHS` or :data:`SAM2_ARCHS`; ``sam_attention``: hf-sam's
+    ``attention`` option, SAM only)."""
     import torch
     import transformers as tf
 
     from .hf_clip import HfClipExtractor
     from .hf_dino import HfDinoExtractor
-    from .hf_sam import HfSamSegmenter
+    from .hf_sam import HfSam2Segmenter, HfSamSegmenter
     from .sam_attention import use_blocked_attention
 
     cfg = real_configs(quick, sam_arch)
     torch.manual_seed(0)
     clip = tf.CLIPModel(cfg["clip"]).eval().to(device)
     dino = tf.Dinov2Model(cfg["dino"]).eval().to(device)
-    sam = spread_weights(tf.SamModel(cfg["sam"])).eval().to(device)
-    if sam_attention == "blocked" or (sam_attention == "auto" and device == "cpu"):
+    two = sam_arch in SAM2_ARCHS
+    sam = spread_weights((tf.Sam2Model if two else tf.SamModel)(cfg["sam"])).eval().to(device)
+    if not two and (sam_attention == "blocked" or (sam_attention == "auto" and device == "cpu")):
         use_blocked_attention(sam)
     return (HfClipExtractor(clip, None, cfg["clip"].vision_config.image_size, device=device),
-            HfDinoExtractor(dino, 56 if quick else 448, device), HfSamSegmenter(sam, amg, device))
+            HfDinoExtractor(dino, 56 if quick else 448, device), (HfSam2Segmenter if two else HfSamSegmenter)(sam, amg, device))
 
 
 def bench_frame(image: np.ndarray, masks: np.ndarray, clip: Any, dino: Any, sam: Any, amg: bool = True,

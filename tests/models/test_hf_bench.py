@@ -64,7 +64,8 @@ def test_bench_models_sam_option_reaches_run(monkeypatch, capsys):
     assert seen == {"sam": "slimsam-77", "quick": True, "sam_attention": "auto"}
     assert main(["bench", "models", "--quick", "--sam-attention", "transformers"]) == 0
     assert seen["sam_attention"] == "transformers"
-    assert set(bench.SAM_CHOICES) == set(__import__("gautoao_plugins.models.hf_bench", fromlist=["x"]).SAM_ARCHS)
+    hb = __import__("gautoao_plugins.models.hf_bench", fromlist=["x"])
+    assert set(bench.SAM_CHOICES) == set(hb.SAM_ARCHS) | set(hb.SAM2_ARCHS)
     with pytest.raises(SystemExit):
         main(["bench", "models", "--sam", "vit-h"])
     assert "invalid choice" in capsys.readouterr().err
@@ -96,3 +97,23 @@ def test_a_device_stage_is_timed_whole():
     out = hf_bench.bench_frame(image, masks, clip, dino, seg, amg=False, sync=lambda: calls.append(1))
     timed = [k for k in out if not k.endswith("_cpu")]
     assert len(calls) == 2 * len(timed) and "sam_embed" in timed
+
+
+def test_sam2_configs_have_the_hiera_sizes():
+    from gautoao_plugins.models.hf_bench import real_configs
+
+    sizes = {}
+    for arch in ("sam2-tiny", "sam2-small", "sam2-base-plus"):
+        b = real_configs(sam=arch)["sam"].vision_config.backbone_config
+        sizes[arch] = (b.blocks_per_stage, b.embed_dim_per_stage, b.global_attention_blocks, b.image_size)
+    assert sizes["sam2-tiny"] == ([1, 2, 7, 2], [96, 192, 384, 768], [5, 7, 9], [1024, 1024])
+    assert sizes["sam2-small"] == ([1, 2, 11, 2], [96, 192, 384, 768], [7, 10, 13], [1024, 1024])
+    assert sizes["sam2-base-plus"] == ([2, 3, 16, 3], [112, 224, 448, 896], [12, 16, 20], [1024, 1024])
+
+
+@pytest.mark.slow
+def test_bench_models_quick_runs_a_sam2_encoder(capsys):
+    assert main(["bench", "models", "--quick", "--sam", "sam2-tiny", "--device", "cpu", "--json"]) == 0
+    row = json.loads(capsys.readouterr().out)[0]
+    assert row["sam"] == "sam2-tiny" and row["sam_checkpoint"] == "facebook/sam2-hiera-tiny-hf"
+    assert row["sam_embed"] > 0 and row["prompted_total"] > row["sam_embed"]
