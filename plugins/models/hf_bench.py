@@ -63,7 +63,8 @@ def sam_checkpoint(sam: str) -> str:
     return SAM2_ARCHS[sam][0] if sam in SAM2_ARCHS else SAM_ARCHS[sam][0]
 
 
-def _sam2_config(quick: bool, hiera: dict[str, Any]) -> Any:
+def sam2_config(quick: bool, hiera: dict[str, Any]) -> Any:
+    """A SAM 2 config with the Hiera settings ``hiera``; a tiny 128 px one if ``quick``."""
     import transformers as tf
 
     if quick:  # a 128 px Hiera of 16-128 channels (a global block must not open a stage)
@@ -91,19 +92,24 @@ def real_configs(quick: bool = False, sam: str = "vit-b") -> dict[str, Any]:
     if sam not in SAM_ARCHS and sam not in SAM2_ARCHS:
         raise ConfigError(f"bench models: unknown SAM architecture '{sam}'; choose one of "
                           f"{sorted(SAM_ARCHS) + sorted(SAM2_ARCHS)}")
-    sam2 = _sam2_config(quick, SAM2_ARCHS[sam][1]) if sam in SAM2_ARCHS else None
-    _, sam_width, sam_mlp = SAM_ARCHS.get(sam, SAM_ARCHS["vit-b"])
 
     if quick:
         vit = dict(hidden_size=32, intermediate_size=64, num_hidden_layers=2, num_attention_heads=2)
-        cfgs = {"clip": tf.CLIPConfig(vision_config=dict(vit, image_size=32, patch_size=8), text_config=dict(vit), projection_dim=16),
+        return {"clip": tf.CLIPConfig(vision_config=dict(vit, image_size=32, patch_size=8), text_config=dict(vit), projection_dim=16),
                 "dino": tf.Dinov2Config(**vit, patch_size=14),
-                "sam": tf.SamConfig(vision_config=dict(vit, image_size=128, patch_size=16, output_channels=32, window_size=4,
-                                                       global_attn_indexes=[1], num_pos_feats=16, mlp_dim=64),
-                                    prompt_encoder_config=dict(hidden_size=32, image_size=128, patch_size=16),
-                                    mask_decoder_config=dict(hidden_size=32, num_attention_heads=2, mlp_dim=64))}
-        return cfgs if sam2 is None else {**cfgs, "sam": sam2}
-    cfgs = {
+                "sam": sam2_config(True, {}) if sam in SAM2_ARCHS else tf.SamConfig(
+                    vision_config=dict(vit, image_size=128, patch_size=16, output_channels=32, window_size=4,
+                                       global_attn_indexes=[1], num_pos_feats=16, mlp_dim=64),
+                    prompt_encoder_config=dict(hidden_size=32, image_size=128, patch_size=16),
+                    mask_decoder_config=dict(hidden_size=32, num_attention_heads=2, mlp_dim=64))}
+    if sam in SAM2_ARCHS:
+        sam_config = sam2_config(False, SAM2_ARCHS[sam][1])
+    else:  # facebook/sam-vit-base, or a SlimSAM checkpoint (the same but for the two widths)
+        _, width, mlp = SAM_ARCHS[sam]
+        sam_config = tf.SamConfig(vision_config=dict(hidden_size=width, num_hidden_layers=12, num_attention_heads=12,
+                                                     mlp_dim=mlp, global_attn_indexes=[2, 5, 8, 11], window_size=14,
+                                                     image_size=1024, patch_size=16, output_channels=256))
+    return {
         # openai/clip-vit-base-patch16 (text tower built too: it is part of the checkpoint, not timed)
         "clip": tf.CLIPConfig(vision_config=dict(hidden_size=768, intermediate_size=3072, num_hidden_layers=12,
                                                  num_attention_heads=12, image_size=224, patch_size=16),
@@ -112,12 +118,8 @@ def real_configs(quick: bool = False, sam: str = "vit-b") -> dict[str, Any]:
         # facebook/dinov2-small
         "dino": tf.Dinov2Config(hidden_size=384, num_hidden_layers=12, num_attention_heads=6, mlp_ratio=4,
                                 patch_size=14, image_size=518),
-        # facebook/sam-vit-base, or a SlimSAM checkpoint (the same but for the two widths)
-        "sam": tf.SamConfig(vision_config=dict(hidden_size=sam_width, num_hidden_layers=12, num_attention_heads=12,
-                                               mlp_dim=sam_mlp, global_attn_indexes=[2, 5, 8, 11], window_size=14,
-                                               image_size=1024, patch_size=16, output_channels=256)),
+        "sam": sam_config,
     }
-    return cfgs if sam2 is None else {**cfgs, "sam": sam2}
 
 
 def spread_weights(model: Any) -> Any:
@@ -144,7 +146,7 @@ def build(quick: bool = False, device: str = "cpu", amg: AmgOptions | None = Non
     from .hf_clip import HfClipExtractor
     from .hf_dino import HfDinoExtractor
     from .hf_sam import HfSam2Segmenter, HfSamSegmenter
-    from .sam_attention import use_blocked_attention
+    from .sam_attention import apply_attention_option
 
     cfg = real_configs(quick, sam_arch)
     torch.manual_seed(0)
@@ -152,8 +154,8 @@ def build(quick: bool = False, device: str = "cpu", amg: AmgOptions | None = Non
     dino = tf.Dinov2Model(cfg["dino"]).eval().to(device)
     two = sam_arch in SAM2_ARCHS
     sam = spread_weights((tf.Sam2Model if two else tf.SamModel)(cfg["sam"])).eval().to(device)
-    if not two and (sam_attention == "blocked" or (sam_attention == "auto" and device == "cpu")):
-        use_blocked_attention(sam)
+    if not two:
+        apply_attention_option(sam, sam_attention, device)
     return (HfClipExtractor(clip, None, cfg["clip"].vision_config.image_size, device=device),
             HfDinoExtractor(dino, 56 if quick else 448, device), (HfSam2Segmenter if two else HfSamSegmenter)(sam, amg, device))
 

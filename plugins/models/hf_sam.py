@@ -21,7 +21,7 @@ from gautoao_core.masks import AmgOptions
 
 from . import HfSamOptions, hf
 from .sam import SAM_PIXEL_MEAN, SAM_PIXEL_STD, _SamSegmenter, sam_input, upscale_logits
-from .sam_attention import use_blocked_attention
+from .sam_attention import apply_attention_option
 
 PLUGIN = "hf-sam"
 KINDS = {"sam": "SamModel", "sam2": "Sam2Model"}
@@ -126,8 +126,7 @@ def make_hf_sam(opt: HfSamOptions) -> HfSamSegmenter:
         pre = hf.preprocessor_config(folder)
         return HfSam2Segmenter(model, opt.amg, device, pre.get("image_mean", SAM2_MEAN), pre.get("image_std", SAM2_STD),
                                hf.identity(PLUGIN, opt, folder))
-    if opt.attention == "blocked" or (opt.attention == "auto" and device == "cpu"):
-        use_blocked_attention(model)
+    apply_attention_option(model, opt.attention, device)
     pre = hf.preprocessor_config(folder)
     # the processor stores mean/std on the 0-1 scale; SAM's pixel statistics are on 0-255
     mean = [255.0 * v for v in pre["image_mean"]] if "image_mean" in pre else SAM_PIXEL_MEAN

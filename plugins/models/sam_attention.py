@@ -11,7 +11,7 @@ transformers' up to float rounding (tests/models/test_sam_attention.py compares 
 
 :func:`use_blocked_attention` swaps this in for the ``forward`` of each ``SamVisionAttention``
 of a loaded ``SamModel`` (the module's weights and state dict are untouched); hf-sam does so on
-the CPU (option ``attention``).
+the CPU (option ``attention``, :func:`apply_attention_option`).
 """
 
 from __future__ import annotations
@@ -76,6 +76,15 @@ def _blocked_forward(self: Any, hidden_states: Any, output_attentions: Any = Non
     out = relpos_attention(q * self.scale, k, v, rel_h, rel_w)
     out = out.reshape(B, heads, h, w, -1).permute(0, 2, 3, 1, 4).reshape(B, h, w, -1)
     return self.proj(out), None
+
+
+def apply_attention_option(model: Any, attention: str, device: str) -> int:
+    """hf-sam's ``attention`` option: :func:`use_blocked_attention` for ``blocked``, and for
+    ``auto`` on the CPU; ``transformers`` (or ``auto`` elsewhere) keeps transformers' attention.
+    Returns how many modules were switched."""
+    if attention == "blocked" or (attention == "auto" and device == "cpu"):
+        return use_blocked_attention(model)
+    return 0
 
 
 def use_blocked_attention(model: Any) -> int:

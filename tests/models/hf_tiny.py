@@ -91,27 +91,16 @@ SAM2_SIZE = 128
 
 
 def save_sam2(folder: Path, seed: int = 3) -> Path:
-    """A SAM 2 with a 4-stage Hiera of 16-128 channels on 128x128 input (feature maps 32, 16, 8)."""
+    """A SAM 2 with a 4-stage Hiera of 16-128 channels on 128x128 input (feature maps 32, 16, 8):
+    the tiny config of ``gautoao bench models --quick``, weights spread as its benchmark's."""
     import torch
-    from transformers import Sam2Config, Sam2HieraDetConfig, Sam2Model, Sam2VisionConfig
+    from gautoao_plugins.models.hf_bench import sam2_config, spread_weights
+    from transformers import Sam2Model
 
-    s = SAM2_SIZE // 4
-    # a global-attention block must not open a stage (its pooled window would be 0)
-    hiera = Sam2HieraDetConfig(hidden_size=16, num_attention_heads=1, image_size=[SAM2_SIZE, SAM2_SIZE],
-                               blocks_per_stage=[1, 2, 2, 1], embed_dim_per_stage=[16, 32, 64, 128],
-                               num_attention_heads_per_stage=[1, 1, 2, 2], window_size_per_stage=[8, 4, 4, 2],
-                               global_attention_blocks=[4], window_positional_embedding_background_size=[2, 2])
-    vision = Sam2VisionConfig(backbone_config=hiera, backbone_channel_list=[128, 64, 32, 16],
-                              backbone_feature_sizes=[[s, s], [s // 2, s // 2], [s // 4, s // 4]], fpn_hidden_size=32)
     torch.manual_seed(seed)
-    model = Sam2Model(Sam2Config(vision_config=vision,
-                                 prompt_encoder_config=dict(hidden_size=32, image_size=SAM2_SIZE, patch_size=16),
-                                 mask_decoder_config=dict(hidden_size=32, num_attention_heads=2, mlp_dim=64,
-                                                          iou_head_hidden_dim=32)))
-    with torch.no_grad():  # spread the weights, as save_sam does, so that masks have edges
-        for name, param in model.named_parameters():
-            if param.ndim > 1 and "layer_norm" not in name:
-                param.normal_(0.0, 1.0 / param[0].numel() ** 0.5)
+    model = spread_weights(Sam2Model(sam2_config(True, {})))
+    assert model.config.prompt_encoder_config.image_size == SAM2_SIZE
+    with torch.no_grad():
         model.mask_decoder.iou_prediction_head.proj_out.bias.fill_(2.0)  # sigmoid: predicted IoUs near 0.88
     model.eval().save_pretrained(folder)
     return folder
